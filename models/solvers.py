@@ -1,0 +1,349 @@
+"""Two solvers for one model: an event-aware reference and a fast batched integrator.
+
+* :func:`solve_reference` integrates one parameter set with scipy's ``solve_ivp``
+  (DOP853), stopping at every switch of the piecewise right-hand side — valve opening and
+  closing, the SEA end stop, the end of the SEA release, the plate starting to move against
+  F_ext, the TCPA activation onset — so that no step straddles a kink, and iterates whole
+  cycles to the periodic steady state.
+* :func:`solve_batched` advances N parameter sets at once with a fixed-step classical
+  Runge–Kutta (RK4) scheme on numpy arrays, segment by segment (advance, hold, diastole),
+  and iterates to the periodic steady state by the same criterion.
+
+Both return :class:`CycleTrace` objects over one periodic cycle (0 ≤ t ≤ t_cycle).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from models import awk3
+from models.awk3 import Coefficients
+
+
+@dataclass
+class CycleTrace:
+    """One periodic cycle as arrays (plain data).
+
+    Attributes:
+        t: time within the cycle (s).
+        P: chamber pressure (mmHg).
+        V: chamber volume (mL).
+        Q: valve flow (mL/s): outlet flow in systole, inlet flow in diastole (≥ 0).
+        P_act: actuation pressure (mmHg).
+        z: actuator state, SEA motor position (m) or TCPA thermal state (1).
+        dPdt: dP/dt from the model's right-hand side (mmHg/s).
+        phase: label per sample, one of IVC, ejection, IVR, filling.
+        t_sys: systole duration (s).
+        cycles: cycles integrated to reach the periodic state.
+        periodic_error: largest change of (P mmHg, V mL) over the last cycle.
+    """
+
+    t: np.ndarray
+    P: np.ndarray
+    V: np.ndarray
+    Q: np.ndarray
+    P_act: np.ndarray
+    z: np.ndarray
+    dPdt: np.ndarray
+    phase: np.ndarray
+    t_sys: float
+    cycles: int
+    periodic_error: float
+
+
+def segments(c: Coefficients) -> list[tuple[float, float, bool, bool]]:
+    """Integration segments of one cycle: (t0, t1, systole, motor advancing)."""
+    if c.kind == "sea" and 0 < c.t_adv < c.t_sys:
+        return [(0.0, c.t_adv, True, True), (c.t_adv, c.t_sys, True, False), (c.t_sys, c.t_cycle, False, False)]
+    advancing = c.kind == "sea"
+    return [(0.0, c.t_sys, True, advancing), (c.t_sys, c.t_cycle, False, False)]
+
+
+def _eval(tau: float, y, c: Coefficients, systole: bool, advancing: bool):
+    P, V, z = y
+    if systole:
+        return awk3.rhs_systole(tau, P, V, z, c, advancing)
+    return awk3.rhs_diastole(tau, P, V, z, c)
+
+
+# --------------------------------------------------------------------------- reference
+
+
+def _switches(c: Coefficients, systole: bool, advancing: bool):
+    """Event functions g(t, y) whose zero marks a kink of the right-hand side, with the
+    state component to clamp onto the switching surface (or None).
+    """
+    ev = []
+    if systole:
+        ev.append((lambda t, y: y[0] - c.P_th, None))
+    else:
+
+        def inlet(t, y):
+            x_drive = awk3.drive_diastole(t, y[2], c)[0]
+            return c.P_ref - y[0] - awk3.actuation_pressure(x_drive, y[1], c)
+
+        ev.append((inlet, None))
+    if c.kind == "sea":
+        ev.append((lambda t, y: c.k_s * y[2] - c.F_ext, None))
+        if systole and advancing:
+            ev.append((lambda t, y: y[2] - c.x_stop, ("z", float(c.x_stop))))
+
+            def stall(t, y):
+                x_c = max(0.0, (c.k_s * y[2] - c.F_ext) / (c.k_s + c.k_par))
+                return c.duty - c.k_s * (y[2] - x_c) / c.F_stall
+
+            ev.append((stall, None))
+        if not systole:
+            ev.append((lambda t, y: y[2], ("z", 0.0)))
+    elif c.thermal:
+        ev.append((lambda t, y: y[2] - c.theta_on, None))
+    return ev
+
+
+def _integrate_segment(c, y0, t0, t1, systole, advancing, rtol, atol, t_eval):
+    """Integrate one segment, restarting at every switch; returns (t, Y) samples and y1."""
+
+    def f(t, y):
+        dP, dV, dz, _, _ = _eval(t, y, c, systole, advancing)
+        return [float(dP), float(dV), float(dz)]
+
+    switches = _switches(c, systole, advancing)
+    ts, ys = [np.array([t0])], [np.asarray(y0, dtype=float)[:, None]]
+    t, y = t0, np.asarray(y0, dtype=float)
+    last = None  # (index, direction) of the switch we stand on
+    held: set[int] = set()  # clamped switches (end stop, end of release): final in this segment
+    for _ in range(10_000):
+        events, index = [], []
+        for i, (g, _clamp) in enumerate(switches):
+            if i in held:
+                continue
+            g0 = g(t, y)
+            if last is not None and last[0] == i:
+                direction = -last[1]
+            elif abs(g0) < 1e-12:
+                # standing on this switch: arm it only for coming back across it
+                delta = 1e-9 * max(1.0, t1 - t0)
+                ahead = g(t + delta, y + delta * np.asarray(f(t, y)))
+                if abs(ahead) < 1e-15:
+                    continue  # not moving off it: it cannot fire from here
+                direction = -1.0 if ahead > 0 else 1.0
+            else:
+                direction = 0.0
+
+            def ev(tt, yy, g=g):
+                return g(tt, yy)
+
+            ev.terminal = True
+            ev.direction = direction
+            events.append(ev)
+            index.append(i)
+        sol = solve_ivp(
+            f, (t, t1), y, method="DOP853", rtol=rtol, atol=atol, events=events, dense_output=t_eval.size > 0
+        )
+        if sol.status == -1:
+            raise RuntimeError(f"reference solver failed: {sol.message}")
+        t_end = float(sol.t[-1])
+        if t_eval.size:
+            grid = t_eval[(t_eval > t) & (t_eval < t_end)]
+            if grid.size:
+                ts.append(grid)
+                ys.append(sol.sol(grid))
+        if sol.status == 0:
+            y = sol.y[:, -1]
+            ts.append(np.array([t1]))
+            ys.append(np.asarray(y)[:, None])
+            return np.concatenate(ts), np.concatenate(ys, axis=1), np.asarray(y)
+        # a switch fired
+        k = next(j for j, te in enumerate(sol.t_events) if te.size)
+        hit = index[k]
+        t_hit, y_hit = float(sol.t_events[k][0]), np.array(sol.y_events[k][0], dtype=float)
+        g = switches[hit][0]
+        direction = 1.0 if g(t, y) < 0 else -1.0
+        clamp = switches[hit][1]
+        if clamp is not None:
+            y_hit[2] = clamp[1]
+            held.add(hit)
+        ts.append(np.array([t_hit]))
+        ys.append(y_hit[:, None])
+        t, y, last = t_hit, y_hit, (hit, direction)
+        if t1 - t < 1e-12:
+            return np.concatenate(ts), np.concatenate(ys, axis=1), y
+    raise RuntimeError("reference solver: too many switches in one segment (chattering)")
+
+
+def _cycle_reference(c, y0, rtol, atol, t_eval):
+    ts, ys = [], []
+    y = np.asarray(y0, dtype=float)
+    for t0, t1, systole, advancing in segments(c):
+        t, Y, y = _integrate_segment(c, y, t0, t1, systole, advancing, rtol, atol, t_eval)
+        ts.append(t)
+        ys.append(Y)
+    return np.concatenate(ts), np.concatenate(ys, axis=1), y
+
+
+def _periodic_error(y0, y1) -> float:
+    return float(max(abs(y1[0] - y0[0]), abs(y1[1] - y0[1])))
+
+
+def solve_reference(
+    c: Coefficients,
+    samples: int = 3001,
+    tol: float = 1e-7,
+    max_cycles: int = 200,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+) -> CycleTrace:
+    """Periodic cycle of one parameter set with the event-aware reference solver.
+
+    Cycles are integrated from :func:`awk3.initial_state` until pressure (mmHg) and
+    volume (mL) at the end of a cycle match its start within ``tol``.
+
+    Raises:
+        ValueError: if ``c`` is a batch.
+        RuntimeError: if no periodic state is reached within ``max_cycles``.
+    """
+    if c.size is not None:
+        raise ValueError("solve_reference takes one parameter set; use solve_batched for a batch")
+    y = np.array([float(v) for v in awk3.initial_state(c)])
+    t_eval = np.linspace(0.0, c.t_cycle, samples)
+    err = np.inf
+    for n in range(1, max_cycles + 1):
+        y_end = _cycle_reference(c, y, rtol, atol, np.array([]))[2]
+        err = _periodic_error(y, y_end)
+        y = y_end
+        if err < tol:
+            break
+    else:
+        raise RuntimeError(f"no periodic state after {max_cycles} cycles (last change {err:.3g})")
+    t, Y, _ = _cycle_reference(c, y, rtol, atol, t_eval)
+    order = np.argsort(t, kind="stable")
+    t, Y = t[order], Y[:, order]
+    return _trace(c, t, Y, n, err)
+
+
+def _trace(c: Coefficients, t, Y, cycles: int, err: float) -> CycleTrace:
+    P, V, z = Y
+    out = [np.empty_like(t) for _ in range(3)]
+    for k, tk in enumerate(t):
+        systole = tk < c.t_sys
+        advancing = c.kind == "sea" and tk < c.t_adv
+        dP, _, _, P_act, Q = _eval(tk, (P[k], V[k], z[k]), c, systole, advancing)
+        out[0][k], out[1][k], out[2][k] = dP, P_act, Q
+    dPdt, P_act, Q = out
+    return CycleTrace(
+        t=t,
+        P=P,
+        V=V,
+        Q=Q,
+        P_act=P_act,
+        z=z,
+        dPdt=dPdt,
+        phase=awk3.label_phases(t, Q, c.t_sys),
+        t_sys=c.t_sys,
+        cycles=cycles,
+        periodic_error=err,
+    )
+
+
+# --------------------------------------------------------------------------- batched
+
+
+@dataclass
+class BatchResult:
+    """Per-set results of :func:`solve_batched` (arrays of shape (N,))."""
+
+    EDV: np.ndarray
+    ESV: np.ndarray
+    SV: np.ndarray
+    P_max: np.ndarray
+    EDP: np.ndarray
+    cycles: int
+    periodic_error: np.ndarray
+    traces: list[CycleTrace] | None = None
+
+
+def _steps(t0: float, t1: float, dt: float) -> int:
+    return max(1, int(np.ceil((t1 - t0) / dt - 1e-9)))
+
+
+def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
+    V0 = V.copy()
+    P_max = P.copy()
+    V_min = V.copy()
+    rows = [] if record else None
+    if record:
+        rows.append((0.0, P.copy(), V.copy(), z.copy()))
+    for t0, t1, systole, advancing in segments(c):
+        n = _steps(t0, t1, dt)
+        h = (t1 - t0) / n
+        for k in range(n):
+            tau = t0 + k * h
+            k1 = _eval(tau, (P, V, z), c, systole, advancing)
+            k2 = _eval(
+                tau + 0.5 * h, (P + 0.5 * h * k1[0], V + 0.5 * h * k1[1], z + 0.5 * h * k1[2]), c, systole, advancing
+            )
+            k3 = _eval(
+                tau + 0.5 * h, (P + 0.5 * h * k2[0], V + 0.5 * h * k2[1], z + 0.5 * h * k2[2]), c, systole, advancing
+            )
+            k4 = _eval(tau + h, (P + h * k3[0], V + h * k3[1], z + h * k3[2]), c, systole, advancing)
+            s = h / 6.0
+            P = P + s * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+            V = V + s * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+            z = z + s * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+            if c.kind == "sea":
+                z = np.minimum(z, c.x_stop) if systole else np.maximum(z, 0.0)
+            np.maximum(P_max, P, out=P_max)
+            np.minimum(V_min, V, out=V_min)
+            if record:
+                rows.append((tau + h, P.copy(), V.copy(), z.copy()))
+    return P, V, z, V0, P_max, V_min, rows
+
+
+def solve_batched(
+    c: Coefficients, dt: float = 0.05, tol: float = 1e-4, max_cycles: int = 50, record: bool = False
+) -> BatchResult:
+    """Periodic cycles of a batch of parameter sets with fixed-step RK4 (step ``dt`` in s).
+
+    Iterates whole cycles from :func:`awk3.initial_state` until every set's end-of-cycle
+    pressure (mmHg) and volume (mL) match its start within ``tol``. With ``record`` the
+    last cycle is kept as one :class:`CycleTrace` per set (sampled at the step points).
+    """
+    if c.size is None:
+        raise ValueError("solve_batched takes a batch; build one with stack_coefficients")
+    P, V, z = (np.array(a, dtype=float) for a in awk3.initial_state(c))
+    err = np.full(P.shape, np.inf)
+    n = 0
+    for n in range(1, max_cycles + 1):
+        last = n == max_cycles
+        P1, V1, z1, V0, P_max, V_min, rows = _cycle_batched(c, P, V, z, dt, record and last)
+        err = np.maximum(np.abs(P1 - P), np.abs(V1 - V))
+        if not last and np.all(err < tol):
+            # one more cycle from the converged start gives the reported (periodic) cycle
+            P, V, z = P1, V1, z1
+            P1, V1, z1, V0, P_max, V_min, rows = _cycle_batched(c, P, V, z, dt, record)
+            err = np.maximum(np.abs(P1 - P), np.abs(V1 - V))
+            n += 1
+            break
+        P, V, z = P1, V1, z1
+    traces = None
+    if record:
+        traces = [_batched_trace(c, rows, i, n, float(err[i])) for i in range(P.shape[0])]
+    return BatchResult(
+        EDV=V0, ESV=V_min, SV=V0 - V_min, P_max=P_max, EDP=P, cycles=n, periodic_error=err, traces=traces
+    )
+
+
+def _batched_trace(c: Coefficients, rows, i: int, cycles: int, err: float) -> CycleTrace:
+    from models.awk3 import Coefficients as _C  # local: slice one set out of the batch
+
+    one = {}
+    for name in _C.__dataclass_fields__:
+        v = getattr(c, name)
+        one[name] = float(v[i]) if isinstance(v, np.ndarray) else v
+    ci = _C(**one)
+    t = np.array([r[0] for r in rows])
+    Y = np.array([[r[1][i], r[2][i], r[3][i]] for r in rows]).T
+    return _trace(ci, t, Y, cycles, err)
