@@ -184,6 +184,21 @@ def _cycle_reference(c, y0, rtol, atol, t_eval):
     return np.concatenate(ts), np.concatenate(ys, axis=1), y
 
 
+def aitken(y0, y1, y2):
+    """Aitken Δ² extrapolation of a linearly converging sequence y0, y1, y2 (elementwise).
+
+    The periodic-state iteration converges linearly, at a rate set by the slowest mode of
+    the cycle map (down to a few per cent per cycle near the valve-opening threshold); where
+    the last two steps shrink by a steady ratio 0 < r < 1 the limit is y2 − r/(1 − r)·Δy2.
+    Elements without such a ratio are returned as y2.
+    """
+    d1, d2 = y1 - y0, y2 - y1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(d1 != 0, d2 / d1, 0.0)
+    ok = (r > 0.0) & (r < 0.999)
+    return np.where(ok, y2 + np.where(ok, r / (1.0 - r), 0.0) * d2, y2)
+
+
 def _periodic_error(y0, y1) -> float:
     return float(max(abs(y1[0] - y0[0]), abs(y1[1] - y0[1])))
 
@@ -210,12 +225,18 @@ def solve_reference(
     y = np.array([float(v) for v in awk3.initial_state(c)])
     t_eval = np.linspace(0.0, c.t_cycle, samples)
     err = np.inf
+    history = [y]
+    n = 0
     for n in range(1, max_cycles + 1):
         y_end = _cycle_reference(c, y, rtol, atol, np.array([]))[2]
         err = _periodic_error(y, y_end)
         y = y_end
         if err < tol:
             break
+        history.append(y)
+        if len(history) == 3:
+            y = aitken(*history)
+            history = [y]
     else:
         raise RuntimeError(f"no periodic state after {max_cycles} cycles (last change {err:.3g})")
     t, Y, _ = _cycle_reference(c, y, rtol, atol, t_eval)
@@ -269,70 +290,181 @@ def _steps(t0: float, t1: float, dt: float) -> int:
     return max(1, int(np.ceil((t1 - t0) / dt - 1e-9)))
 
 
+def _take(c: Coefficients, idx: np.ndarray) -> Coefficients:
+    """The sub-batch ``idx`` of a batch of coefficients."""
+    out = {}
+    for name in Coefficients.__dataclass_fields__:
+        v = getattr(c, name)
+        out[name] = v[idx] if isinstance(v, np.ndarray) else v
+    return Coefficients(**out)
+
+
+def _rk4_segment(rate, state: list, t0: float, h: float, n: int, clamp, on_step) -> list:
+    """N classical RK4 steps of size h for a list of state arrays; ``rate(tau, state)``
+    returns the list of their rates, ``clamp`` projects a state back onto its bounds.
+    """
+    half, sixth = 0.5 * h, h / 6.0
+    for k in range(n):
+        tau = t0 + k * h
+        k1 = rate(tau, state)
+        k2 = rate(tau + half, [y + half * d for y, d in zip(state, k1)])
+        k3 = rate(tau + half, [y + half * d for y, d in zip(state, k2)])
+        k4 = rate(tau + h, [y + h * d for y, d in zip(state, k3)])
+        state = [y + sixth * (a + 2.0 * (b + cc) + d) for y, a, b, cc, d in zip(state, k1, k2, k3, k4)]
+        state = clamp(state)
+        on_step(tau + h, state)
+    return state
+
+
 def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
+    """One cycle of RK4 for a batch; returns the end state, EDV, P_max, V_min and samples."""
     V0 = V.copy()
     P_max = P.copy()
     V_min = V.copy()
-    rows = [] if record else None
-    if record:
-        rows.append((0.0, P.copy(), V.copy(), z.copy()))
+    rows = [(0.0, P.copy(), V.copy(), z.copy())] if record else None
+    z_static = c.kind == "tcpa" and not c.thermal  # the Eq. F8 template: z plays no part
+
     for t0, t1, systole, advancing in segments(c):
         n = _steps(t0, t1, dt)
-        h = (t1 - t0) / n
-        for k in range(n):
-            tau = t0 + k * h
-            k1 = _eval(tau, (P, V, z), c, systole, advancing)
-            k2 = _eval(
-                tau + 0.5 * h, (P + 0.5 * h * k1[0], V + 0.5 * h * k1[1], z + 0.5 * h * k1[2]), c, systole, advancing
-            )
-            k3 = _eval(
-                tau + 0.5 * h, (P + 0.5 * h * k2[0], V + 0.5 * h * k2[1], z + 0.5 * h * k2[2]), c, systole, advancing
-            )
-            k4 = _eval(tau + h, (P + h * k3[0], V + h * k3[1], z + h * k3[2]), c, systole, advancing)
-            s = h / 6.0
-            P = P + s * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-            V = V + s * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-            z = z + s * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-            if c.kind == "sea":
-                z = np.minimum(z, c.x_stop) if systole else np.maximum(z, 0.0)
-            np.maximum(P_max, P, out=P_max)
-            np.minimum(V_min, V, out=V_min)
+
+        if z_static:
+
+            def rate(tau, y, systole=systole, advancing=advancing):
+                r = _eval(tau, (y[0], y[1], z), c, systole, advancing)
+                return [r[0], r[1]]
+
+            state = [P, V]
+        else:
+
+            def rate(tau, y, systole=systole, advancing=advancing):
+                r = _eval(tau, y, c, systole, advancing)
+                return [r[0], r[1], r[2]]
+
+            state = [P, V, z]
+
+        if c.kind == "sea":
+
+            def clamp(y, systole=systole):
+                y[2] = np.minimum(y[2], c.x_stop) if systole else np.maximum(y[2], 0.0)
+                return y
+        else:
+
+            def clamp(y):
+                return y
+
+        def on_step(t, y):
+            np.maximum(P_max, y[0], out=P_max)
+            np.minimum(V_min, y[1], out=V_min)
             if record:
-                rows.append((tau + h, P.copy(), V.copy(), z.copy()))
+                rows.append((t, y[0].copy(), y[1].copy(), (y[2] if len(y) > 2 else z).copy()))
+
+        state = _rk4_segment(rate, state, t0, (t1 - t0) / n, n, clamp, on_step)
+        P, V = state[0], state[1]
+        if not z_static:
+            z = state[2]
     return P, V, z, V0, P_max, V_min, rows
 
 
+def fastest_rate(c: Coefficients) -> float:
+    """An upper bound of the model's fastest rate (1/s) over the batch.
+
+    The pressure–volume dynamics are linear between switches, with 2×2 Jacobians whose
+    eigenvalues are bounded by max(|trace|, √det). Systole (E = k_c/A_c², P_act falling as
+    fluid leaves): trace = −(1 + R1/R2)/(R1·C1), det = E/(R1·C1·R2). Diastole: trace =
+    −((2E + 1/C2)/R4 + 1/(R3·C2)), det = E/(R4·R3·C2). RK4 is stable for rate·dt < 2.78.
+    """
+    E = c.K / c.ml_per_m
+    systole = np.maximum((1.0 + c.R1 / c.R2) / (c.R1 * c.C1), np.sqrt(E / (c.R1 * c.C1 * c.R2)))
+    diastole = np.maximum((2.0 * E + 1.0 / c.C2) / c.R4 + 1.0 / (c.R3 * c.C2), np.sqrt(E / (c.R4 * c.R3 * c.C2)))
+    return float(np.max(np.maximum(systole, diastole)))
+
+
+def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycles: int):
+    """Iterate whole cycles of a batch (in place on P, V, z) until each set is periodic.
+
+    Converged sets drop out, and every two cycles the slow sets are extrapolated with
+    :func:`aitken` (Steffensen's method). P, V, z are left at the start of each set's last
+    cycle. Returns the cycles each set used, the change over its last cycle, and that
+    cycle's EDV, P_max, V_min (mL, mmHg, mL).
+    """
+    n_sets = P.shape[0]
+    cycles = np.zeros(n_sets, dtype=int)
+    last_err = np.zeros(n_sets)
+    summary = np.zeros((3, n_sets))
+    active = np.arange(n_sets)
+    history: list[tuple[np.ndarray, np.ndarray]] = []
+    for _ in range(max_cycles):
+        ca = _take(c, active)
+        P0, V0 = P[active], V[active]
+        P1, V1, z1, EDV, P_max, V_min, _ = _cycle_batched(ca, P0, V0, z[active], dt, False)
+        err = np.maximum(np.abs(P1 - P0), np.abs(V1 - V0))
+        keep = err >= tol
+        done = active[~keep]
+        summary[:, done] = np.array([EDV, P_max, V_min])[:, ~keep]
+        last_err[active] = err
+        if not history:
+            history.append((P0, V0))
+        history = [(hp[keep], hv[keep]) for hp, hv in history]
+        history.append((P1[keep], V1[keep]))
+        # converged sets keep the start of their last cycle; the others move on
+        idx = active[keep]
+        P[idx], V[idx], z[idx] = P1[keep], V1[keep], z1[keep]
+        cycles[active] += 1
+        active = idx
+        if active.size == 0:
+            return cycles, last_err, summary
+        if len(history) == 3:
+            P[active] = aitken(*(hp for hp, _ in history))
+            V[active] = aitken(*(hv for _, hv in history))
+            history = []
+    raise RuntimeError(f"{active.size} parameter sets have no periodic state after {max_cycles} cycles")
+
+
 def solve_batched(
-    c: Coefficients, dt: float = 0.05, tol: float = 1e-4, max_cycles: int = 50, record: bool = False
+    c: Coefficients,
+    dt: float = 0.1,
+    tol: float = 1e-4,
+    max_cycles: int = 100,
+    record: bool = False,
+    warm_dt: float = 0.5,
 ) -> BatchResult:
     """Periodic cycles of a batch of parameter sets with fixed-step RK4 (step ``dt`` in s).
 
-    Iterates whole cycles from :func:`awk3.initial_state` until every set's end-of-cycle
-    pressure (mmHg) and volume (mL) match its start within ``tol``. With ``record`` the
-    last cycle is kept as one :class:`CycleTrace` per set (sampled at the step points).
+    Each set iterates whole cycles from :func:`awk3.initial_state` until its end-of-cycle
+    pressure (mmHg) and volume (mL) match its start within ``tol`` (:func:`_iterate_periodic`);
+    a first pass at the coarse step ``warm_dt`` brings every set close to its periodic
+    state cheaply. Both steps are capped by the stiffness bound :func:`fastest_rate`. The reported metrics are those of the converged (last) cycle; with
+    ``record`` that cycle is integrated once more and kept as one :class:`CycleTrace` per
+    set, sampled at the step points.
+
+    Raises:
+        ValueError: if ``c`` is a single parameter set.
+        RuntimeError: if some set has no periodic state after ``max_cycles``.
     """
     if c.size is None:
         raise ValueError("solve_batched takes a batch; build one with stack_coefficients")
     P, V, z = (np.array(a, dtype=float) for a in awk3.initial_state(c))
-    err = np.full(P.shape, np.inf)
-    n = 0
-    for n in range(1, max_cycles + 1):
-        last = n == max_cycles
-        P1, V1, z1, V0, P_max, V_min, rows = _cycle_batched(c, P, V, z, dt, record and last)
-        err = np.maximum(np.abs(P1 - P), np.abs(V1 - V))
-        if not last and np.all(err < tol):
-            # one more cycle from the converged start gives the reported (periodic) cycle
-            P, V, z = P1, V1, z1
-            P1, V1, z1, V0, P_max, V_min, rows = _cycle_batched(c, P, V, z, dt, record)
-            err = np.maximum(np.abs(P1 - P), np.abs(V1 - V))
-            n += 1
-            break
-        P, V, z = P1, V1, z1
+    cycles = np.zeros(P.shape[0], dtype=int)
+    rate = fastest_rate(c)
+    dt = min(dt, 1.5 / rate)
+    warm_dt = min(warm_dt, 2.5 / rate) if warm_dt else 0.0
+    if warm_dt and warm_dt > dt:
+        cycles += _iterate_periodic(c, P, V, z, warm_dt, 100 * tol, max_cycles)[0]
+    fine, err, (EDV, P_max, V_min) = _iterate_periodic(c, P, V, z, dt, tol, max_cycles)
+    cycles += fine
     traces = None
     if record:
-        traces = [_batched_trace(c, rows, i, n, float(err[i])) for i in range(P.shape[0])]
+        rows = _cycle_batched(c, P, V, z, dt, True)[-1]
+        traces = [_batched_trace(c, rows, i, int(cycles[i]), float(err[i])) for i in range(P.shape[0])]
     return BatchResult(
-        EDV=V0, ESV=V_min, SV=V0 - V_min, P_max=P_max, EDP=P, cycles=n, periodic_error=err, traces=traces
+        EDV=EDV,
+        ESV=V_min,
+        SV=EDV - V_min,
+        P_max=P_max,
+        EDP=P.copy(),
+        cycles=int(cycles.max()),
+        periodic_error=err,
+        traces=traces,
     )
 
 
