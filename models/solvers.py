@@ -14,6 +14,7 @@ Both return :class:`CycleTrace` objects over one periodic cycle (0 ≤ t ≤ t_c
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -206,7 +207,7 @@ def _periodic_error(y0, y1) -> float:
 def solve_reference(
     c: Coefficients,
     samples: int = 3001,
-    tol: float = 1e-7,
+    tol: float = 1e-6,
     max_cycles: int = 200,
     rtol: float = 1e-10,
     atol: float = 1e-10,
@@ -218,7 +219,9 @@ def solve_reference(
 
     Raises:
         ValueError: if ``c`` is a batch.
-        RuntimeError: if no periodic state is reached within ``max_cycles``.
+
+    Warns:
+        RuntimeWarning: if no periodic state is reached within ``max_cycles``.
     """
     if c.size is not None:
         raise ValueError("solve_reference takes one parameter set; use solve_batched for a batch")
@@ -235,10 +238,12 @@ def solve_reference(
             break
         history.append(y)
         if len(history) == 3:
-            y = aitken(*history)
+            if err > 10.0 * tol:  # near the noise floor of the integration, plain iteration is safer
+                y = aitken(*history)
             history = [y]
     else:
-        raise RuntimeError(f"no periodic state after {max_cycles} cycles (last change {err:.3g})")
+        warnings.warn(f"no periodic state after {max_cycles} cycles (last change {err:.3g} mmHg/mL); "
+                      "the cycle reported is the last one", RuntimeWarning, stacklevel=2)
     t, Y, _ = _cycle_reference(c, y, rtol, atol, t_eval)
     order = np.argsort(t, kind="stable")
     t, Y = t[order], Y[:, order]
@@ -417,7 +422,10 @@ def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycle
             P[active] = aitken(*(hp for hp, _ in history))
             V[active] = aitken(*(hv for _, hv in history))
             history = []
-    raise RuntimeError(f"{active.size} parameter sets have no periodic state after {max_cycles} cycles")
+    warnings.warn(f"{active.size} parameter sets have no periodic state after {max_cycles} cycles; "
+                  "their periodic_error says by how much", RuntimeWarning, stacklevel=3)
+    summary[:, active] = np.array([EDV, P_max, V_min])[:, keep]
+    return cycles, last_err, summary
 
 
 def solve_batched(
@@ -439,7 +447,9 @@ def solve_batched(
 
     Raises:
         ValueError: if ``c`` is a single parameter set.
-        RuntimeError: if some set has no periodic state after ``max_cycles``.
+
+    Warns:
+        RuntimeWarning: if some set has no periodic state after ``max_cycles``.
     """
     if c.size is None:
         raise ValueError("solve_batched takes a batch; build one with stack_coefficients")

@@ -1,0 +1,205 @@
+"""The AWK3 model: closure, phases, analytic limits, Frank–Starling trends, solver agreement."""
+
+import numpy as np
+import pytest
+
+from models import actuation
+from models.awk3 import coefficients, stack_coefficients
+from models.parameters import get_preset, with_overrides
+from models.simulate import simulate
+from models.solvers import solve_batched, solve_reference
+
+
+def run(preset, **overrides):
+    return simulate(with_overrides(get_preset(preset), overrides))
+
+
+@pytest.fixture(scope="module")
+def sea():
+    return run("sea")
+
+
+@pytest.fixture(scope="module")
+def tcpa():
+    return run("tcpa")
+
+
+@pytest.mark.parametrize("preset", ["sea", "tcpa"])
+def test_default_presets_have_all_four_phases_and_close(preset, sea, tcpa):
+    r = sea if preset == "sea" else tcpa
+    m = r.metrics
+    for phase in ("IVC", "ejection", "IVR", "filling"):
+        assert m[f"t_{phase}"] > 0.2, phase
+    assert m["t_IVC"] + m["t_ejection"] + m["t_IVR"] + m["t_filling"] == pytest.approx(30.0)
+    assert m["closure_error"] < 1e-6
+    assert r.trace.periodic_error < 1e-6
+    assert m["SV"] > 1.0 and m["P_max"] > r.params.hydraulics.P_th
+    # phases in cycle order, each once
+    order = [p for i, p in enumerate(r.trace.phase) if i == 0 or p != r.trace.phase[i - 1]]
+    assert order == ["IVC", "ejection", "IVR", "filling"]
+
+
+@pytest.mark.parametrize(("preset", "param", "values"), [
+    ("sea", "x_ED", (0.0, 0.01, 0.02, 0.025)),
+    ("sea", "R2_scale", (0.25, 8.0)),
+    ("sea", "F_ext", (0.0, 30.0)),
+    ("tcpa", "phi_M", (2, 12)),
+    ("tcpa", "I", (0.3, 0.6)),
+    ("tcpa", "drive", ("thermal",)),
+])
+def test_every_loop_closes(preset, param, values):
+    for v in values:
+        r = run(preset, **{param: v})
+        assert r.metrics["closure_error"] < 1e-6, (param, v)
+        assert r.trace.periodic_error < 1e-6
+
+
+def test_ejection_is_bounded_by_the_plate(sea, tcpa):
+    # the fluid that leaves can never exceed the volume the actuator sweeps
+    for r in (sea, tcpa):
+        c = coefficients(r.params)
+        swept = c.ml_per_m * (c.x_stop * c.k_s / (c.k_s + c.k_par) if c.kind == "sea" else c.dx)
+        assert r.metrics["SV"] < swept
+        assert np.all(r.trace.V <= c.V_rest + 1e-9)
+
+
+def test_isovolumic_rc_relaxation_matches_the_exponential():
+    """With the valve never opening, Eq. 7 during the SEA hold is P_act − (P_act − P0)·e^(−t/R1C1)."""
+    r = run("sea", P_th=1000.0, P_ref=5.0)
+    tr, h = r.trace, r.params.hydraulics
+    hold = (tr.t > 2.0) & (tr.t < 9.0)
+    t0 = tr.t[hold][0]
+    P_act = tr.P_act[hold][0]
+    assert np.ptp(tr.P_act[hold]) < 1e-9  # motor at the end stop, volume constant
+    expected = P_act - (P_act - tr.P[hold][0]) * np.exp(-(tr.t[hold] - t0) / (h.R1 * h.C1))
+    assert np.max(np.abs(tr.P[hold] - expected)) < 1e-6
+    assert r.metrics["SV"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_quasi_static_ejection_stops_where_the_wall_falls_to_the_threshold():
+    """A very slow outlet on a long systole: ejection ends where P_act = P_th.
+
+    With R2/E ≫ R1·C1 the chamber pressure follows the wall, P ≈ P_act = (k_c/A_c)(x_c − x_p),
+    and the outflow stops at P = P_th, so ESV = V_rest − A_c·(x_c − P_th·A_c/k_c).
+    """
+    r = run("sea", R2=400.0, systole_fraction=0.9, t_cycle=300.0)
+    c = coefficients(r.params)
+    x_c = actuation.sea_compression_from_position(c.x_stop, c.F_ext, c.k_s, c.k_par)
+    esv_static = c.V_rest - c.ml_per_m * (x_c - c.P_th / c.K)
+    assert r.metrics["ESV"] == pytest.approx(esv_static, abs=0.01 * r.metrics["SV"])
+
+
+def test_end_systolic_actuation_pressure_is_eq19_during_ivc(sea):
+    c = coefficients(sea.params)
+    i = np.flatnonzero(sea.trace.phase == "IVC")[-1]
+    x_c = actuation.sea_compression_from_position(sea.trace.z[i], c.F_ext, c.k_s, c.k_par)
+    assert sea.trace.P_act[i] == pytest.approx(c.K * x_c + (sea.trace.V[i] - c.V_rest) * c.K / c.ml_per_m)
+
+
+# ------------------------------------------------------------------ Frank–Starling
+
+
+def sweep(preset, param, values, **base):
+    return [run(preset, **{**base, param: v}).metrics for v in values]
+
+
+def test_sea_preload_larger_sv_higher_peak_and_loops_converge_at_end_systole():
+    m = sweep("sea", "x_ED", (0.020, 0.0175, 0.015))  # preload up: x_ED down
+    sv, pmax, edv, esv = ([x[k] for x in m] for k in ("SV", "P_max", "EDV", "ESV"))
+    assert np.all(np.diff(sv) > 0) and np.all(np.diff(pmax) > 0) and np.all(np.diff(edv) > 0)
+    assert np.ptp(esv) < 0.6 * np.ptp(edv)  # end-systolic points gather (end stop)
+
+
+def test_sea_inotropy_parallel_springs_external_load_and_duty():
+    for param, values in (("phi_M", (0, 2, 4, 8)), ("F_ext", (0.0, 5.0, 10.0)), ("duty", (0.8, 0.7, 0.6))):
+        m = sweep("sea", param, values)
+        assert np.all(np.diff([x["P_max"] for x in m]) < 0), param
+        assert np.all(np.diff([x["SV"] for x in m]) < 0), param
+
+
+def test_sea_peak_actuation_pressure_independent_of_duty_at_the_end_stop():
+    """Eq. 19 remark: once arrested, the compression is set by geometry, not by the duty."""
+    r = [run("sea", x_ED=0.02, duty=d) for d in (1.0, 0.9)]
+    for x in r:
+        c = coefficients(x.params)
+        assert x.trace.z.max() == pytest.approx(c.x_stop, rel=1e-12)  # both reach the stop
+    peak = [actuation.sea_compression_from_position(x.trace.z.max(), 0.0, 2.5e3, 2.9e3) for x in r]
+    assert peak[0] == peak[1]
+    # the loops differ only by when the stop is reached
+    assert r[0].metrics["SV"] == pytest.approx(r[1].metrics["SV"], rel=1e-3)
+    assert r[0].metrics["P_max"] == pytest.approx(r[1].metrics["P_max"], rel=1e-3)
+
+
+def test_sea_afterload_raises_peak_pressure():
+    m = sweep("sea", "R2_scale", (0.5, 1.0, 2.0, 4.0))
+    assert np.all(np.diff([x["P_max"] for x in m]) > 0)
+    # with the 9 s systole the ejection is complete long before end-systole, so SV is set by
+    # the wall's statics, not R2 (docs/model.md): it changes by under 15 % for an 8x R2
+    sv = [x["SV"] for x in m]
+    assert np.ptp(sv) < 0.15 * np.mean(sv)
+
+
+def test_sea_afterload_reduces_sv_when_ejection_is_time_limited():
+    m = sweep("sea", "R2_scale", (0.5, 1.0, 2.0, 4.0), systole_fraction=0.1)
+    assert np.all(np.diff([x["SV"] for x in m]) < 0)
+    assert np.all(np.diff([x["P_max"] for x in m]) > 0)
+
+
+def test_tcpa_afterload_higher_peak_smaller_sv():
+    m = sweep("tcpa", "R2_scale", (0.5, 1.0, 2.0, 4.0))
+    assert np.all(np.diff([x["P_max"] for x in m]) > 0)
+    assert np.all(np.diff([x["SV"] for x in m]) < 0)
+
+
+@pytest.mark.parametrize("drive", ["template", "thermal"])
+def test_tcpa_lower_current_lower_peak_smaller_sv(drive):
+    m = sweep("tcpa", "I", (0.45, 0.425, 0.40), drive=drive)
+    assert np.all(np.diff([x["P_max"] for x in m]) < 0)
+    assert np.all(np.diff([x["SV"] for x in m]) < 0)
+
+
+def test_thermal_drive_reproduces_the_template_at_the_reference_current(tcpa):
+    thermal = run("tcpa", drive="thermal")
+    for k in ("SV", "P_max", "EDV", "ESV", "stroke_work"):
+        assert thermal.metrics[k] == pytest.approx(tcpa.metrics[k], rel=1e-6), k
+    # phase durations are resolved to the trace's sampling (10 ms)
+    assert thermal.metrics["t_ejection"] == pytest.approx(tcpa.metrics["t_ejection"], abs=0.02)
+
+
+def test_thermal_drive_is_more_sensitive_to_current_than_eq_f9():
+    low = {d: run("tcpa", drive=d, I=0.40).metrics["SV"] for d in ("template", "thermal")}
+    assert low["thermal"] < low["template"]
+
+
+# ------------------------------------------------------------------ solvers agree
+
+
+@pytest.mark.parametrize("preset", ["sea", "tcpa"])
+def test_batched_solver_agrees_with_the_reference(preset):
+    base = get_preset(preset)
+    if preset == "sea":
+        batch = [with_overrides(base, {"x_ED": x, "R2_scale": s}) for x in (0.015, 0.02) for s in (1.0, 2.0)]
+    else:
+        batch = [with_overrides(base, {"phi_M": p, "I": i}) for p in (3, 6) for i in (0.42, 0.45)]
+    res = solve_batched(stack_coefficients(batch))
+    for k, p in enumerate(batch):
+        tr = solve_reference(coefficients(p))
+        sv = tr.V[0] - tr.V.min()
+        # TCPA: within the bench's 0.1 %; SEA: the end-stop kink inside a step costs ~0.2 %
+        tol = 1e-3 if preset == "tcpa" else 5e-3
+        assert res.SV[k] == pytest.approx(sv, rel=tol)
+        assert res.P_max[k] == pytest.approx(tr.P.max(), rel=tol)
+        assert res.periodic_error[k] < 1e-4
+
+
+def test_batched_solver_is_deterministic_and_batch_order_independent():
+    base = get_preset("tcpa")
+    batch = [with_overrides(base, {"F_ext": f}) for f in (0.0, 5.0, 10.0)]
+    a = solve_batched(stack_coefficients(batch))
+    b = solve_batched(stack_coefficients(batch[::-1]))
+    assert np.array_equal(a.SV, b.SV[::-1])
+
+
+def test_batch_must_share_timing():
+    with pytest.raises(ValueError, match="t_sys differs across the batch"):
+        stack_coefficients([get_preset("tcpa"), with_overrides(get_preset("tcpa"), {"systole_fraction": 0.4})])

@@ -1,0 +1,81 @@
+"""The ``ventricle`` CLI: the JSON contract and one-line errors with exit code 2."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from models.metrics import METRIC_UNITS
+from scripts.cli import main
+
+METRICS = ["EDV", "ESV", "SV", "EF", "EDP", "ESP", "P_max", "stroke_work", "dPdt_max", "dPdt_min",
+           "t_IVC", "t_ejection", "t_IVR", "t_filling", "closure_error"]
+
+
+def run_json(capsys, argv):
+    assert main(argv) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_simulate_json_contract(capsys):
+    d = run_json(capsys, ["simulate", "--preset", "tcpa", "--json", "--trace"])
+    assert d["preset"] == "tcpa"
+    assert set(METRICS) <= set(d["metrics"]) and set(d["metrics"]) <= set(METRIC_UNITS)
+    assert d["params"]["R1"] == {"value": 22.0, "unit": "mmHg·s/mL"}
+    tr = d["trace"]
+    n = len(tr["t"])
+    assert all(len(tr[k]) == n for k in ("P", "V", "Q", "P_act", "phase"))
+    assert set(tr["phase"]) == {"IVC", "ejection", "IVR", "filling"}
+
+
+def test_simulate_set_and_plot(capsys, tmp_path):
+    png = tmp_path / "cycle.png"
+    d = run_json(capsys, ["simulate", "--preset", "sea", "--set", "x_ED=0.02", "--set", "R2_scale=2",
+                          "--json", "--plot", str(png)])
+    assert d["params"]["x_ED"]["value"] == 0.02 and d["params"]["R2"]["value"] == pytest.approx(4.8)
+    assert png.stat().st_size > 10_000
+
+
+def test_sweep_json_is_a_list_per_value(capsys, tmp_path):
+    d = run_json(capsys, ["sweep", "--preset", "sea", "--param", "x_ED", "--values", "0.015,0.02", "--json",
+                          "--plot", str(tmp_path / "s.png"), "--quiet"])
+    assert [x["sweep"]["value"] for x in d] == [0.015, 0.02]
+    assert d[0]["metrics"]["SV"] > d[1]["metrics"]["SV"]
+
+
+def test_sweep_batched_solver(capsys):
+    d = run_json(capsys, ["sweep", "--preset", "tcpa", "--param", "I", "--values", "0.45,0.4", "--json",
+                          "--solver", "batched", "--quiet"])
+    assert d[0]["solver"] == "batched" and d[0]["metrics"]["SV"] > d[1]["metrics"]["SV"]
+
+
+@pytest.mark.parametrize(("argv", "fragment"), [
+    (["simulate", "--preset", "heart"], "preset='heart' is unknown"),
+    (["simulate", "--preset", "sea", "--set", "R1=-2"], "R1=-2.0 is out of range: must be > 0"),
+    (["simulate", "--preset", "sea", "--set", "duty=2"], "duty=2.0 is out of range: must be in [0.0, 1.0]"),
+    (["simulate", "--preset", "tcpa", "--set", "F_ext=99"], "F_ext=99.0 is out of range"),
+    (["simulate", "--preset", "tcpa", "--set", "tcpa_type=Q"], "tcpa_type='Q' is not a Table 1 TCPA type"),
+    (["simulate", "--preset", "sea", "--set", "nope=1"], "unknown parameter 'nope'"),
+    (["simulate", "--preset", "sea", "--set", "R1"], "is malformed: expected NAME=VALUE"),
+    (["sweep", "--preset", "sea", "--param", "x_ED", "--values", ","], "--values ',' is malformed"),
+    (["simulate"], "the following arguments are required: --preset"),
+])
+def test_bad_input_is_one_line_exit_2(capsys, argv, fragment):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert fragment in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_console_script_exit_code_and_no_traceback():
+    p = subprocess.run([sys.executable, "-m", "scripts.cli", "simulate", "--preset", "sea", "--set", "C1=0"],
+                       capture_output=True, text=True)
+    assert p.returncode == 2
+    assert p.stderr.startswith("error: C1=0.0 is out of range") and "Traceback" not in p.stderr
+
+
+def test_figures_and_demo(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "demo")]) == 0
+    out = capsys.readouterr().out
+    assert "TCPA baseline" in out and (tmp_path / "demo" / "sea_preload_sweep.png").exists()

@@ -1,0 +1,109 @@
+"""Parameters: the paper's tables, validation with clear errors, the illustrative table."""
+
+from pathlib import Path
+
+import pytest
+
+from models.parameters import (
+    ILLUSTRATIVE, PARAMETERS, get_preset, parse_assignments, with_overrides,
+)
+from models.tcpa_types import TCPA_TYPES, get_tcpa_type
+
+DOCS = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
+
+
+def test_table2_values():
+    sea, tcpa = get_preset("sea"), get_preset("tcpa")
+    assert (sea.hydraulics.R1, sea.hydraulics.R2, sea.hydraulics.R3, sea.hydraulics.R4) == (11, 2.4, 60, 0.8)
+    assert (sea.hydraulics.C1, sea.hydraulics.C2, sea.hydraulics.P_th) == (0.25, 0.11, 40)
+    assert (tcpa.hydraulics.R1, tcpa.hydraulics.R2, tcpa.hydraulics.R3, tcpa.hydraulics.R4) == (22, 1.8, 1.8, 14)
+    assert (tcpa.hydraulics.C1, tcpa.hydraulics.C2, tcpa.hydraulics.P_th) == (0.55, 0.45, 30)
+    assert (sea.actuator.k_s, sea.actuator.k_p, sea.chamber.k_c) == (2.5e3, 1.4e2, 2.9e3)
+    assert tcpa.chamber.k_c == 7.1e2
+    assert sea.chamber.A_c == tcpa.chamber.A_c == 1.2e-3
+
+
+def test_protocol_numbers():
+    for p in (get_preset("sea"), get_preset("tcpa")):
+        assert p.protocol.t_cycle == 30.0 and p.protocol.t_sys == pytest.approx(9.0)
+    sea, tcpa = get_preset("sea").actuator, get_preset("tcpa").actuator
+    assert (sea.L_max, sea.x_ED, sea.stroke_free, sea.t_advance) == (30e-3, 15e-3, 17.16e-3, 1.5)
+    assert (tcpa.I_ref, tcpa.tau_h, tcpa.tau_c, tcpa.I) == (0.45, 5.19, 7.62, 0.45)
+
+
+def test_table1_has_ten_types_and_appendix_c_slopes():
+    assert len(TCPA_TYPES) == 10
+    s = get_tcpa_type("S-0.47-0.75")
+    assert (s.k_p_per_strain_N, s.k_t_per_strain_N) == (15.66, 18.38)
+    assert s.k_p == pytest.approx(15.66 / s.length_m)
+    assert {t.structure for t in TCPA_TYPES.values()} == {"Monocoil", "Supercoil", "Hypercoil"}
+
+
+def test_table1_trends_the_paper_states():
+    t = TCPA_TYPES
+    # passive force falls as the mandrel grows (Fig. 5d), monocoils and supercoils alike
+    assert t["M-1-0.75"].k_p > t["M-1-1.15"].k_p > t["M-1-2.33"].k_p
+    assert t["M-1.3-0.75"].k_p > t["M-1.3-1.15"].k_p > t["M-1.3-2.33"].k_p
+    assert t["S-0.47-0.75"].k_p > t["S-0.47-1.5"].k_p
+    # S-0.47-0.75 has the highest active force (Fig. 5e)
+    assert max(t.values(), key=lambda m: m.F_M0_N).name == "S-0.47-0.75"
+
+    # H-0.47-0.32 has the highest active-to-passive ratio at 10 % strain (Fig. S1f)
+    def ratio(m):
+        return (m.F_M0_N + (m.k_t_per_strain_N - m.k_p_per_strain_N) * 0.1) / (m.k_p_per_strain_N * 0.1)
+    assert max(t.values(), key=ratio).name == "H-0.47-0.32"
+
+
+@pytest.mark.parametrize(
+    ("preset", "name", "value", "fragment"),
+    [
+        ("sea", "R1", "0", "R1=0.0 is out of range: must be > 0"),
+        ("sea", "C2", "-1", "C2=-1.0 is out of range"),
+        ("sea", "k_s", "0", "k_s=0.0 is out of range"),
+        ("tcpa", "k_c", "-5", "k_c=-5.0 is out of range"),
+        ("sea", "A_c", "0", "A_c=0.0 is out of range"),
+        ("sea", "duty", "1.2", "duty=1.2 is out of range: must be in [0.0, 1.0]"),
+        ("sea", "PWM", "300", "PWM=300 is out of range: must be in [0, 255]"),
+        ("tcpa", "F_ext", "70", "F_ext=70.0 is out of range: the TCPAs contract only if F_ext <"),
+        ("tcpa", "tcpa_type", "X-1", "tcpa_type='X-1' is not a Table 1 TCPA type; valid: M-1-0.75"),
+        ("sea", "bogus", "1", "unknown parameter 'bogus' for a SEA preset; valid: R1"),
+        ("tcpa", "x_ED", "0.01", "unknown parameter 'x_ED' for a TCPA preset"),
+        ("sea", "x_ED", "0.03", "x_ED=0.03 is out of range"),
+        ("sea", "phi_M", "2.5", "phi_M='2.5' must be a whole number"),
+        ("sea", "R2", "abc", "R2='abc' is not a number"),
+    ],
+)
+def test_bad_values_name_the_parameter_and_range(preset, name, value, fragment):
+    with pytest.raises(ValueError) as err:
+        with_overrides(get_preset(preset), {name: value})
+    assert fragment in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_unknown_preset_and_malformed_assignment():
+    with pytest.raises(ValueError, match="preset='heart' is unknown; valid: sea, tcpa"):
+        get_preset("heart")
+    with pytest.raises(ValueError, match="malformed: expected NAME=VALUE"):
+        parse_assignments(["R2"])
+    assert parse_assignments(["R2=3", " x_ED = 0.02 "]) == {"R2": "3", "x_ED": "0.02"}
+
+
+def test_aliases():
+    p = with_overrides(get_preset("sea"), {"R2_scale": "2", "PWM": "232"})
+    assert p.hydraulics.R2 == pytest.approx(4.8)
+    assert p.actuator.duty == pytest.approx(232 / 255)
+
+
+def test_describe_lists_every_parameter_with_a_unit():
+    for preset in ("sea", "tcpa"):
+        d = get_preset(preset).describe()
+        assert d, preset
+        for name, entry in d.items():
+            assert set(entry) == {"value", "unit", "description"}
+            assert name in PARAMETERS
+
+
+def test_every_illustrative_value_is_documented():
+    text = DOCS.read_text()
+    for name in ILLUSTRATIVE:
+        assert name in text, f"{name} missing from docs/parameters.md"
