@@ -286,8 +286,9 @@ def rhs_diastole(tau: float, P, V, z, c: Coefficients):
 
 
 def rhs(t: float, P, V, z, c: Coefficients):
-    """(dP/dt, dV/dt, dz/dt, P_act, Q) at absolute time t (s); Q is the outlet flow in
-    systole and the inlet flow in diastole (both ≥ 0).
+    """(dP/dt, dV/dt, dz/dt, P_act, Q) at absolute time t (s).
+
+    Q is the outlet flow in systole and the inlet flow in diastole (both ≥ 0).
     """
     tau = t % c.t_cycle
     if tau < c.t_sys:

@@ -74,8 +74,9 @@ def _eval(tau: float, y, c: Coefficients, systole: bool, advancing: bool):
 
 
 def _switches(c: Coefficients, systole: bool, advancing: bool):
-    """Event functions g(t, y) whose zero marks a kink of the right-hand side, with the
-    state component to clamp onto the switching surface (or None).
+    """Event functions g(t, y) whose zero marks a kink of the right-hand side.
+
+    Each comes with the state component to clamp onto the switching surface, or None.
     """
     ev = []
     if systole:
@@ -230,7 +231,7 @@ def solve_reference(
     err = np.inf
     history = [y]
     n = 0
-    for n in range(1, max_cycles + 1):
+    for n in range(1, max_cycles + 1):  # noqa: B007 - n is reported after the loop
         y_end = _cycle_reference(c, y, rtol, atol, np.array([]))[2]
         err = _periodic_error(y, y_end)
         y = y_end
@@ -305,17 +306,19 @@ def _take(c: Coefficients, idx: np.ndarray) -> Coefficients:
 
 
 def _rk4_segment(rate, state: list, t0: float, h: float, n: int, clamp, on_step) -> list:
-    """N classical RK4 steps of size h for a list of state arrays; ``rate(tau, state)``
-    returns the list of their rates, ``clamp`` projects a state back onto its bounds.
+    """``n`` classical RK4 steps of size h for a list of state arrays.
+
+    ``rate(tau, state)`` returns the list of their rates, ``clamp`` projects a state back
+    onto its bounds and ``on_step(t, state)`` sees every step.
     """
     half, sixth = 0.5 * h, h / 6.0
     for k in range(n):
         tau = t0 + k * h
         k1 = rate(tau, state)
-        k2 = rate(tau + half, [y + half * d for y, d in zip(state, k1)])
-        k3 = rate(tau + half, [y + half * d for y, d in zip(state, k2)])
-        k4 = rate(tau + h, [y + h * d for y, d in zip(state, k3)])
-        state = [y + sixth * (a + 2.0 * (b + cc) + d) for y, a, b, cc, d in zip(state, k1, k2, k3, k4)]
+        k2 = rate(tau + half, [y + half * d for y, d in zip(state, k1, strict=True)])
+        k3 = rate(tau + half, [y + half * d for y, d in zip(state, k2, strict=True)])
+        k4 = rate(tau + h, [y + h * d for y, d in zip(state, k3, strict=True)])
+        state = [y + sixth * (a + 2.0 * (b + cc) + d) for y, a, b, cc, d in zip(state, k1, k2, k3, k4, strict=True)]
         state = clamp(state)
         on_step(tau + h, state)
     return state
@@ -334,7 +337,7 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
 
         if z_static:
 
-            def rate(tau, y, systole=systole, advancing=advancing):
+            def rate(tau, y, systole=systole, advancing=advancing, z=z):
                 r = _eval(tau, (y[0], y[1], z), c, systole, advancing)
                 return [r[0], r[1]]
 
@@ -357,7 +360,7 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
             def clamp(y):
                 return y
 
-        def on_step(t, y):
+        def on_step(t, y, z=z):
             np.maximum(P_max, y[0], out=P_max)
             np.minimum(V_min, y[1], out=V_min)
             if record:
@@ -441,9 +444,10 @@ def solve_batched(
     Each set iterates whole cycles from :func:`awk3.initial_state` until its end-of-cycle
     pressure (mmHg) and volume (mL) match its start within ``tol`` (:func:`_iterate_periodic`);
     a first pass at the coarse step ``warm_dt`` brings every set close to its periodic
-    state cheaply. Both steps are capped by the stiffness bound :func:`fastest_rate`. The reported metrics are those of the converged (last) cycle; with
-    ``record`` that cycle is integrated once more and kept as one :class:`CycleTrace` per
-    set, sampled at the step points.
+    state cheaply. Both steps are capped by the stiffness bound :func:`fastest_rate`.
+    The reported metrics are those of the converged (last) cycle; with ``record`` that
+    cycle is integrated once more and kept as one :class:`CycleTrace` per set, sampled at
+    the step points.
 
     Raises:
         ValueError: if ``c`` is a single parameter set.

@@ -103,13 +103,15 @@ def format_bench(r: dict[str, Any]) -> str:
     """Human-readable table of :func:`run_bench` results."""
     lines = [
         "reduced-order AWK3 (TCPA, random parameter sets, one core)",
-        f"  batched solver, 10,000 periodic cycles  {r['batched_s_10000']:.3f} s   (goal ≤ {r['goal_batched_s_10000']} s)",
+        f"  batched solver, 10,000 periodic cycles  {r['batched_s_10000']:.3f} s   "
+        f"(goal ≤ {r['goal_batched_s_10000']} s)",
         f"  plain RK4, one cycle of the batch, 50 ms {r['plain_rk4_one_cycle_s']:.3f} s   "
         f"(batched/plain {r['batched_vs_plain_one_cycle']:.2f}x)",
         f"  reference solver per cycle              {r['reference_s_per_cycle'] * 1e3:.1f} ms",
         f"  reference solver per periodic set       {r['reference_s_per_periodic_set'] * 1e3:.1f} ms",
         f"  speedup batched vs reference            {r['speedup']:.0f}x",
-        f"  max rel. error SV / P_max ({r['n_checked']} sets)   {r['max_rel_err_SV']:.2e} / {r['max_rel_err_P_max']:.2e}"
+        f"  max rel. error SV / P_max ({r['n_checked']} sets)   "
+        f"{r['max_rel_err_SV']:.2e} / {r['max_rel_err_P_max']:.2e}"
         f"   (goal ≤ {r['goal_max_rel_err']:g})",
     ]
     rigid = [k for k in ("rigid_realtime_factor", "bare_mj_step_per_s", "coupled_step_per_s",

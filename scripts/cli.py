@@ -55,6 +55,7 @@ def _metrics_table(rows: list[tuple[str, dict[str, float]]]) -> str:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    """``ventricle simulate``: one periodic cycle."""
     params = _params_from_args(args)
     result = _run(params, args)
     if args.plot:
@@ -81,6 +82,7 @@ def _parse_values(text: str) -> list[str]:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    """``ventricle sweep``: one cycle per value of one parameter."""
     base = _params_from_args(args)
     values = _parse_values(args.values)
     results = []
@@ -113,6 +115,7 @@ def _number(v: str) -> Any:
 
 
 def cmd_figures(args: argparse.Namespace) -> int:
+    """``ventricle figures``: the paper's panels as PNGs."""
     from scripts.figures import make_figures
 
     for path in make_figures(args.out, progress=sys.stderr.isatty()):
@@ -121,6 +124,7 @@ def cmd_figures(args: argparse.Namespace) -> int:
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
+    """``ventricle bench``: solver speed and accuracy."""
     from scripts.bench import format_bench, run_bench
 
     r = run_bench(quick=args.quick)

@@ -80,7 +80,8 @@ def plot_wk3(comparison, path: str | Path, title: str = "") -> Path:
     """Fig. 3c: the WK3's volume from the AWK3 pressure (clean and noisy) against the AWK3."""
     c = comparison
     fig, (ax_p, ax_v) = plt.subplots(2, 1, figsize=(6, 5.5), sharex=True)
-    ax_p.plot(c.t, c.P_noisy, color="0.6", lw=0.8, label=f"P + noise ({c.noise_mmHg} mmHg RMS, {c.sample_rate_Hz:g} Hz)")
+    label = f"P + noise ({c.noise_mmHg} mmHg RMS, {c.sample_rate_Hz:g} Hz)"
+    ax_p.plot(c.t, c.P_noisy, color="0.6", lw=0.8, label=label)
     ax_p.set_ylabel("P (mmHg)")
     ax_p.legend(fontsize=8)
     ax_p.grid(alpha=0.3)

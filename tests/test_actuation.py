@@ -53,7 +53,7 @@ def test_every_fig4b_preload_reaches_the_end_stop():
         a = with_overrides(get_preset("sea"), {"x_ED": x_ED}).actuator
         k_par = get_preset("sea").chamber.k_c
 
-        def rate(t, y):
+        def rate(t, y, a=a, k_par=k_par):
             x_c = actuation.sea_compression_from_position(y[0], 0.0, a.k_s, k_par)
             return [actuation.sea_motor_speed(a.k_s * (y[0] - x_c), a.duty, a.v_free, a.F_stall)]
         x = solve_ivp(rate, (0, a.t_advance), [0.0], rtol=1e-10).y[0, -1]

@@ -5,7 +5,11 @@ from pathlib import Path
 import pytest
 
 from models.parameters import (
-    ILLUSTRATIVE, PARAMETERS, get_preset, parse_assignments, with_overrides,
+    ILLUSTRATIVE,
+    PARAMETERS,
+    get_preset,
+    parse_assignments,
+    with_overrides,
 )
 from models.tcpa_types import TCPA_TYPES, get_tcpa_type
 
