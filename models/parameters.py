@@ -353,6 +353,7 @@ PARAMETERS: dict[str, ParamSpec] = {
 ALIASES: dict[str, str] = {
     "R2_scale": "scale of R2 relative to the preset's Table 2 value (1)",
     "PWM": "PWM command 0–255 (sets duty = PWM/255)",
+    "EDV": "end-diastolic rest volume in mL, the preload (sets x_ED for the SEA, F_ext for TCPAs)",
 }
 """Names accepted by :func:`with_overrides` that set another parameter."""
 
@@ -410,6 +411,8 @@ def with_overrides(params: VentricleParams, overrides: dict[str, Any]) -> Ventri
                 raise ValueError(f"R2_scale={raw} is out of range: must be > 0")
             groups["hydraulics"]["R2"] = get_preset(params.preset).hydraulics.R2 * scale
             continue
+        if name == "EDV":
+            name, raw = _preload_setting(params, _coerce(name, raw, float), groups)
         if name == "PWM":
             pwm = _coerce(name, raw, float)
             if not 0 <= pwm <= 255:
@@ -424,6 +427,19 @@ def with_overrides(params: VentricleParams, overrides: dict[str, Any]) -> Ventri
         protocol=replace(params.protocol, **groups["protocol"]),
         actuator=replace(params.actuator, **groups["actuator"]),
     )
+
+
+def _preload_setting(params: VentricleParams, edv_ml: float, groups: dict) -> tuple[str, float]:
+    """The x_ED (SEA) or F_ext (TCPA) that puts the chamber's rest volume at ``edv_ml``.
+
+    SEA: V_rest = V_free − A_c·x_ED; TCPA: V_rest = V_free + A_c·F_ext/(k_c + φ_M·k_p) (Eq. 20).
+    """
+    c = replace(params.chamber, **groups["chamber"])
+    a = replace(params.actuator, **groups["actuator"])
+    dx = units.ml_to_m3(edv_ml - c.V_free) / c.A_c
+    if isinstance(a, SEAActuator):
+        return "x_ED", -dx
+    return "F_ext", dx * (c.k_c + a.phi_M * a.muscle.k_p)
 
 
 def parse_assignments(items: list[str]) -> dict[str, str]:

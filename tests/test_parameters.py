@@ -98,6 +98,17 @@ def test_aliases():
     assert p.actuator.duty == pytest.approx(232 / 255)
 
 
+def test_edv_alias_sets_the_preload():
+    from models.awk3 import v_rest_ml
+    sea = with_overrides(get_preset("sea"), {"EDV": 40.0})
+    assert sea.actuator.x_ED == pytest.approx((60.0 - 40.0) * 1e-6 / 1.2e-3)
+    assert v_rest_ml(sea) == pytest.approx(40.0)
+    tcpa = with_overrides(get_preset("tcpa"), {"EDV": 66.0})
+    assert v_rest_ml(tcpa) == pytest.approx(66.0)
+    with pytest.raises(ValueError, match="x_ED="):
+        with_overrides(get_preset("sea"), {"EDV": 70.0})  # above the free volume: x_ED < 0
+
+
 def test_describe_lists_every_parameter_with_a_unit():
     for preset in ("sea", "tcpa"):
         d = get_preset(preset).describe()
