@@ -175,12 +175,16 @@ def build_spec(params: VentricleParams, config: RigidConfig | None = None, physi
     opt = spec.option
     opt.timestep = physics_dt
     opt.gravity = [0.0, 0.0, -GRAVITY]
-    opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST if params.kind == "sea" else mujoco.mjtIntegrator.mjINT_EULER
+    opt.integrator = (
+        mujoco.mjtIntegrator.mjINT_IMPLICITFAST if params.kind == "sea" else mujoco.mjtIntegrator.mjINT_EULER
+    )
     opt.disableflags = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     vis = spec.visual
     vis.global_.offwidth = 1920
     vis.global_.offheight = 1080
     vis.quality.shadowsize = 0
+    vis.quality.numslices = 12  # coarse cylinders and capsules: llvmpipe draws every triangle
+    vis.quality.numstacks = 4
     vis.headlight.ambient = [0.35, 0.35, 0.35]
     vis.headlight.diffuse = [0.6, 0.6, 0.6]
 
@@ -206,7 +210,9 @@ def build_spec(params: VentricleParams, config: RigidConfig | None = None, physi
         top = config.spring_length + _SITE_GAP
     top = max(top, rest_height)
     frame = world.add_body(name=FRAME, pos=[0, 0, top])
-    _geom(frame, "frame_plate", mujoco.mjtGeom.mjGEOM_BOX, [ring + 0.012, ring + 0.012, 0.003], rgba=(0.45, 0.45, 0.5, 1))
+    _geom(
+        frame, "frame_plate", mujoco.mjtGeom.mjGEOM_BOX, [ring + 0.012, ring + 0.012, 0.003], rgba=(0.45, 0.45, 0.5, 1)
+    )
 
     plate = world.add_body(name=PLATE_BODY, pos=[0, 0, 0], gravcomp=1.0)
     _slide(
@@ -220,9 +226,34 @@ def build_spec(params: VentricleParams, config: RigidConfig | None = None, physi
         solref_limit=solref,
         solimp_limit=solimp,
     )
-    _geom(plate, "plate_disc", mujoco.mjtGeom.mjGEOM_CYLINDER, [ring + 0.006, 0.002], rgba=(0.8, 0.8, 0.82, 1), mass=config.plate_mass)
-    weight = plate.add_body(name=DEAD_WEIGHT, pos=[0, 0, -0.02])
-    _geom(weight, "dead_weight", mujoco.mjtGeom.mjGEOM_BOX, [0.012, 0.012, 0.008], rgba=(0.25, 0.25, 0.28, 1), mass=m_weight)
+    _geom(
+        plate,
+        "plate_disc",
+        mujoco.mjtGeom.mjGEOM_CYLINDER,
+        [ring + 0.006, 0.002],
+        rgba=(0.8, 0.8, 0.82, 1),
+        mass=config.plate_mass,
+    )
+    weight_pos = [0, 0, -0.02] if isinstance(a, TCPAActuator) else [ring + 0.02, 0, -0.012]
+    weight = plate.add_body(name=DEAD_WEIGHT, pos=weight_pos)
+    alpha = 1.0 if m_weight > 0 else 0.0
+    _geom(
+        weight,
+        "dead_weight",
+        mujoco.mjtGeom.mjGEOM_BOX,
+        [0.01, 0.01, 0.008],
+        rgba=(0.25, 0.25, 0.28, alpha),
+        mass=m_weight,
+    )
+    if isinstance(a, SEAActuator):
+        _geom(
+            plate,
+            "weight_hanger",
+            mujoco.mjtGeom.mjGEOM_BOX,
+            [0.5 * (ring + 0.02), 0.0015, 0.0015],
+            pos=[0.5 * (ring + 0.02), 0, -0.003],
+            rgba=(0.25, 0.25, 0.28, alpha),
+        )
     if m_weight == 0:
         weight.mass = 0.0
 
@@ -239,7 +270,14 @@ def build_spec(params: VentricleParams, config: RigidConfig | None = None, physi
 
     # end stop marker at the plate's collapse limit (TCPA) or on the motor's travel (SEA, in _build_sea)
     if isinstance(a, TCPAActuator):
-        _geom(frame, END_STOP, mujoco.mjtGeom.mjGEOM_BOX, [0.008, 0.008, 0.004], pos=[0, 0, x_collapse - top + 0.006], rgba=(0.85, 0.15, 0.1, 1))
+        _geom(
+            frame,
+            END_STOP,
+            mujoco.mjtGeom.mjGEOM_BOX,
+            [0.008, 0.008, 0.004],
+            pos=[0, 0, x_collapse - top + 0.006],
+            rgba=(0.85, 0.15, 0.1, 1),
+        )
 
     s_pos = spec.add_sensor(name="plate_pos", type=mujoco.mjtSensor.mjSENS_JOINTPOS)
     s_pos.objtype, s_pos.objname = mujoco.mjtObj.mjOBJ_JOINT, PLATE_JOINT
@@ -260,10 +298,31 @@ def _build_sea(spec, world, plate, params, config, solref, solimp, top) -> None:
         solref_limit=solref,
         solimp_limit=solimp,
     )
-    _geom(motor, "carriage", mujoco.mjtGeom.mjGEOM_BOX, [0.012, 0.012, 0.006], rgba=(0.2, 0.35, 0.7, 1), mass=config.motor_mass)
+    _geom(
+        motor,
+        "carriage",
+        mujoco.mjtGeom.mjGEOM_BOX,
+        [0.012, 0.012, 0.006],
+        rgba=(0.2, 0.35, 0.7, 1),
+        mass=config.motor_mass,
+    )
     # end stop: the carriage's top face meets it after x_stop of travel
-    _geom(world, END_STOP, mujoco.mjtGeom.mjGEOM_BOX, [0.02, 0.004, 0.002], pos=[0.03, 0, z0 + 0.006 + a.x_stop + 0.002], rgba=(0.85, 0.15, 0.1, 1))
-    _geom(world, "motor_housing", mujoco.mjtGeom.mjGEOM_BOX, [0.016, 0.016, 0.01], pos=[0, 0, z0 - 0.02], rgba=(0.15, 0.15, 0.18, 1))
+    _geom(
+        world,
+        END_STOP,
+        mujoco.mjtGeom.mjGEOM_BOX,
+        [0.006, 0.014, 0.002],
+        pos=[0.012, 0, z0 + 0.006 + a.x_stop + 0.002],
+        rgba=(0.85, 0.15, 0.1, 1),
+    )
+    _geom(
+        world,
+        "motor_housing",
+        mujoco.mjtGeom.mjGEOM_BOX,
+        [0.016, 0.016, 0.01],
+        pos=[0, 0, z0 - 0.02],
+        rgba=(0.15, 0.15, 0.18, 1),
+    )
 
     series = spec.add_tendon(name=SERIES_SPRING)
     series.wrap_joint(MOTOR_JOINT, 1.0)

@@ -35,11 +35,10 @@ import mujoco
 import numpy as np
 
 from models import actuation, awk3, mjcf, units
-from models.awk3 import Coefficients
 from models.metrics import compute_metrics
 from models.parameters import SEAActuator, VentricleParams
 from models.simulate import CycleResult
-from models.solvers import CycleTrace
+from models.solvers import CycleTrace, trace_from_samples
 
 MODES: tuple[str, ...] = ("two-way", "one-way")
 """Coupling modes: with or without the fluid load on the plate."""
@@ -156,9 +155,11 @@ class RigidVentricle:
     # ------------------------------------------------------------------ state
 
     def reset(self) -> None:
-        """Back to the initial state: plate at ED rest, motor home, hydraulics at the
-        diastolic equilibrium of awk3.initial_state; every MuJoCo buffer (warm start included)
-        cleared, so that a reset run repeats exactly.
+        """Back to the initial state, exactly.
+
+        Plate at ED rest, motor home, hydraulics at the diastolic equilibrium of
+        awk3.initial_state; every MuJoCo buffer (warm start included) is cleared, so that a
+        reset run repeats exactly.
         """
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
@@ -224,7 +225,9 @@ class RigidVentricle:
             return 0.0
         if self.c.thermal:
             return self.theta
-        return float(actuation.thermal_template(self.cycle_time, self.c.t_sys, self.c.t_cycle, self.c.tau_h, self.c.tau_c))
+        return float(
+            actuation.thermal_template(self.cycle_time, self.c.t_sys, self.c.t_cycle, self.c.tau_h, self.c.tau_c)
+        )
 
     @property
     def z(self) -> float:
@@ -244,8 +247,9 @@ class RigidVentricle:
         return (self.k1 * s + a.F_ext) / (a.phi_M * (m.F_M0_N - m.k_t * s))
 
     def _schedule(self, k0: int, k1: int) -> list[float]:
-        """Muscle activation at the start of each step k0..k1-1 of one phase segment; also
-        advances the thermal state to the end of the segment.
+        """Muscle activation at the start of each step k0..k1-1 of one phase segment.
+
+        Also advances the thermal state to the end of the segment (it is open loop).
         """
         c = self.c
         k = np.arange(k0, k1, dtype=float)
@@ -271,7 +275,7 @@ class RigidVentricle:
         """SEA motor commands at the phase boundaries (advance, hold, retract)."""
         if self.params.kind != "sea":
             return
-        m, d = self.model, self.data
+        d = self.data
         if k == 0:
             d.eq_active[self.brake_id] = 0
             d.ctrl[self.motor_act] = self.duty * self.c.v_free
@@ -405,8 +409,10 @@ class RigidVentricle:
     # ------------------------------------------------------------------ cycles
 
     def run_cycle(self, record: bool = False) -> list | None:
-        """One whole cycle from a cycle boundary; with ``record`` the samples (see step),
-        closed by the end state at k = n_cycle.
+        """One whole cycle from a cycle boundary.
+
+        With ``record`` returns the samples (see :meth:`step`), closed by the end state at
+        k = n_cycle.
 
         Raises:
             RuntimeError: if the simulator is not at a cycle boundary or diverges.
@@ -443,19 +449,7 @@ class RigidVentricle:
         dPdt = np.where(sys, dP_s, dP_d)
         P_act = np.where(sys, Pa_s, Pa_d)
         Q = np.where(sys, Q_s, Q_d)
-        return CycleTrace(
-            t=t,
-            P=P,
-            V=V,
-            Q=Q,
-            P_act=P_act,
-            z=z,
-            dPdt=dPdt,
-            phase=awk3.label_phases(t, Q, c.t_sys),
-            t_sys=c.t_sys,
-            cycles=cycles,
-            periodic_error=periodic_error,
-        )
+        return trace_from_samples(c, t, P, V, z, dPdt, P_act, Q, cycles, periodic_error)
 
 
 def plate_trace(rows: list, dt: float) -> dict[str, np.ndarray]:

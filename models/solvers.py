@@ -260,19 +260,13 @@ def _trace(c: Coefficients, t, Y, cycles: int, err: float) -> CycleTrace:
         dP, _, _, P_act, Q = _eval(tk, (P[k], V[k], z[k]), c, systole, advancing)
         out[0][k], out[1][k], out[2][k] = dP, P_act, Q
     dPdt, P_act, Q = out
-    return CycleTrace(
-        t=t,
-        P=P,
-        V=V,
-        Q=Q,
-        P_act=P_act,
-        z=z,
-        dPdt=dPdt,
-        phase=awk3.label_phases(t, Q, c.t_sys),
-        t_sys=c.t_sys,
-        cycles=cycles,
-        periodic_error=err,
-    )
+    return trace_from_samples(c, t, P, V, z, dPdt, P_act, Q, cycles, err)
+
+
+def trace_from_samples(c: Coefficients, t, P, V, z, dPdt, P_act, Q, cycles: int, err: float) -> CycleTrace:
+    """A :class:`CycleTrace` from sampled arrays, the phases labelled from the flow."""
+    return CycleTrace(t=t, P=P, V=V, Q=Q, P_act=P_act, z=z, dPdt=dPdt, phase=awk3.label_phases(t, Q, c.t_sys),
+                      t_sys=c.t_sys, cycles=cycles, periodic_error=err)
 
 
 # --------------------------------------------------------------------------- batched

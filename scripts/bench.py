@@ -114,10 +114,8 @@ def format_bench(r: dict[str, Any]) -> str:
         f"{r['max_rel_err_SV']:.2e} / {r['max_rel_err_P_max']:.2e}"
         f"   (goal ≤ {r['goal_max_rel_err']:g})",
     ]
-    rigid = [k for k in ("rigid_realtime_factor", "bare_mj_step_per_s", "coupled_step_per_s",
-                         "coupling_overhead", "render_fps") if k in r]
-    if rigid:
-        lines.append("rigid-body MuJoCo model")
-        for k in rigid:
-            lines.append(f"  {k:<38} {r[k]:.4g}")
+    if "rigid_realtime_factor" in r:
+        from scripts.rigid_cli import format_bench as format_rigid
+
+        lines.append(format_rigid(r))
     return "\n".join(lines)

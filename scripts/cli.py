@@ -9,7 +9,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+
+# offscreen rendering by default (EGL works on CPU machines through Mesa); before mujoco loads
+os.environ.setdefault("MUJOCO_GL", "egl")
 from pathlib import Path
 from typing import Any
 
@@ -39,7 +43,7 @@ def _run(params, args: argparse.Namespace) -> CycleResult:
     if getattr(args, "backend", "reduced") == "rigid":
         from models.rigid import simulate_rigid
 
-        return simulate_rigid(params)
+        return simulate_rigid(params, mode=args.coupling)
     return simulate(params, solver=args.solver)
 
 
@@ -165,6 +169,8 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--json", action="store_true", help="print one JSON object to stdout")
         sp.add_argument("--plot", metavar="FILE.png", help="write a PNG")
         sp.add_argument("--backend", default="reduced", choices=BACKENDS, help="reduced-order or rigid-body")
+        sp.add_argument("--coupling", default="two-way", choices=("two-way", "one-way"),
+                        help="rigid-body coupling: fluid load on the plate (two-way) or not (one-way)")
         sp.add_argument("--solver", default="reference", choices=SOLVERS, help="reduced-order solver")
 
     s = sub.add_parser("simulate", help="one periodic cycle and its P–V metrics")

@@ -79,3 +79,11 @@ def test_figures_and_demo(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path / "demo")]) == 0
     out = capsys.readouterr().out
     assert "TCPA baseline" in out and (tmp_path / "demo" / "sea_preload_sweep.png").exists()
+
+
+def test_simulate_rigid_backend_keeps_the_contract(capsys):
+    d = run_json(capsys, ["simulate", "--preset", "tcpa", "--backend", "rigid", "--coupling", "one-way", "--json"])
+    red = run_json(capsys, ["simulate", "--preset", "tcpa", "--json"])
+    assert d["solver"] == "rigid-one-way"
+    assert set(d["metrics"]) == set(red["metrics"])
+    assert d["metrics"]["SV"] == pytest.approx(red["metrics"]["SV"], rel=0.015)
