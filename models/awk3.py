@@ -9,7 +9,7 @@ Systole, Eqs. 6–7::
     R1·C1·dP/dt = P_act − P − R1·Q_sys,          dV/dt = −Q_sys
 
 Diastole, Eqs. 12–13; the inlet valve sees the wall's stress P_act on the chamber side
-(see flow_diastole and docs/model.md, open point 1; with P_act = 0 this is Eq. 12)::
+(see hydraulic_rates_diastole and docs/model.md, open point 1; with P_act = 0 this is Eq. 12)::
 
     Q_dia = max(0, (P_ref − P − P_act)/R4)
     dP/dt = dP_act/dt + (Q_dia − P/R3)/C2,      dV/dt = +Q_dia
@@ -223,14 +223,9 @@ def drive_diastole(tau: float, z, c: Coefficients):
     return x, rate, 0.0 * z
 
 
-def plate_displacement(V, c: Coefficients):
-    """Plate displacement from end-diastolic rest, x_p = (V_rest − V)/A_c (m)."""
-    return (c.V_rest - V) / c.ml_per_m
-
-
 def actuation_pressure(x_drive, V, c: Coefficients):
-    """P_act = (k_c/A_c)·(x_drive − x_p) (mmHg)."""
-    return c.K * (x_drive - plate_displacement(V, c))
+    """P_act = (k_c/A_c)·(x_drive − x_p) (mmHg), x_p = (V_rest − V)/A_c the plate's displacement."""
+    return c.K * (x_drive - (c.V_rest - V) / c.ml_per_m)
 
 
 def hydraulic_rates_systole(P, V, x_drive, c: Coefficients, maximum=np.maximum):
@@ -248,27 +243,18 @@ def hydraulic_rates_systole(P, V, x_drive, c: Coefficients, maximum=np.maximum):
 def hydraulic_rates_diastole(P, V, x_drive, dx_drive, c: Coefficients, maximum=np.maximum):
     """(dP/dt, dV/dt, P_act, Q) in diastole for a given x_drive (m) and its rate (m/s).
 
-    Eqs. 12–13 with the inlet valve seeing the wall's stress (see :func:`flow_diastole`):
+    Eqs. 12–13 with the wall's elastic stress on the chamber side of the inlet valve:
     ``Q = max(0, (P_ref − P − P_act)/R4)``, ``dP/dt = dP_act/dt + (Q − P/R3)/C2`` with
     ``dP_act/dt = (k_c/A_c)·dx_drive/dt + (k_c/A_c²)·Q`` (the plate moving back as fluid
-    enters), dV/dt = +Q.
+    enters), dV/dt = +Q. While the actuator still compresses the chamber (P_act > 0) it
+    holds the inlet shut (IVR); once it has retracted past the plate the stretched wall
+    sucks fluid in (P_act < 0) until the plate is back at rest. With P_act = 0 this is the
+    paper's Eq. 12 (see docs/model.md, open point 1).
     """
     P_act = c.K * (x_drive - (c.V_rest - V) / c.ml_per_m)
     Q = maximum(0.0, (c.P_ref - P - P_act) / c.R4)
     dP_act = c.K * (dx_drive + Q / c.ml_per_m)
     return dP_act + (Q - P / c.R3) / c.C2, Q, P_act, Q
-
-
-def flow_diastole(P, P_act, c: Coefficients):
-    """Inlet flow (mL/s) in diastole: Eq. 12 with the wall's elastic stress on the chamber side.
-
-    ``Q_dia = max(0, (P_ref − P − P_act)/R4)`` with P_act = (k_c/A_c)·(x_drive − x_p).
-    While the actuator still compresses the chamber (P_act > 0) it holds the inlet shut
-    (IVR); once it has retracted past the plate the stretched wall sucks fluid in
-    (P_act < 0) until the plate is back at rest. With P_act = 0 this is the paper's Eq. 12
-    (see docs/model.md, open point 1).
-    """
-    return np.maximum(0.0, (c.P_ref - P - P_act) / c.R4)
 
 
 def rhs_systole(tau: float, P, V, z, c: Coefficients, advancing: bool = False):
@@ -283,17 +269,6 @@ def rhs_diastole(tau: float, P, V, z, c: Coefficients):
     x_drive, dx_drive, dz = drive_diastole(tau, z, c)
     dP, dV, P_act, Q = hydraulic_rates_diastole(P, V, x_drive, dx_drive, c)
     return dP, dV, dz, P_act, Q
-
-
-def rhs(t: float, P, V, z, c: Coefficients):
-    """(dP/dt, dV/dt, dz/dt, P_act, Q) at absolute time t (s).
-
-    Q is the outlet flow in systole and the inlet flow in diastole (both ≥ 0).
-    """
-    tau = t % c.t_cycle
-    if tau < c.t_sys:
-        return rhs_systole(tau, P, V, z, c, advancing=c.kind == "sea" and tau < c.t_adv)
-    return rhs_diastole(tau, P, V, z, c)
 
 
 def initial_state(c: Coefficients):

@@ -477,13 +477,8 @@ def solve_batched(
 
 
 def _batched_trace(c: Coefficients, rows, i: int, cycles: int, err: float) -> CycleTrace:
-    from models.awk3 import Coefficients as _C  # local: slice one set out of the batch
-
-    one = {}
-    for name in _C.__dataclass_fields__:
-        v = getattr(c, name)
-        one[name] = float(v[i]) if isinstance(v, np.ndarray) else v
-    ci = _C(**one)
+    one = Coefficients(**{name: (float(v[i]) if isinstance(v, np.ndarray) else v)
+                          for name, v in vars(c).items()})
     t = np.array([r[0] for r in rows])
     Y = np.array([[r[1][i], r[2][i], r[3][i]] for r in rows]).T
-    return _trace(ci, t, Y, cycles, err)
+    return _trace(one, t, Y, cycles, err)

@@ -203,3 +203,11 @@ def test_batched_solver_is_deterministic_and_batch_order_independent():
 def test_batch_must_share_timing():
     with pytest.raises(ValueError, match="t_sys differs across the batch"):
         stack_coefficients([get_preset("tcpa"), with_overrides(get_preset("tcpa"), {"systole_fraction": 0.4})])
+
+
+def test_simulate_many_matches_simulate():
+    from models.simulate import simulate_many
+    batch = [with_overrides(get_preset("tcpa"), {"phi_M": n}) for n in (3, 5)]
+    many = simulate_many(batch)
+    for k, p in enumerate(batch):
+        assert many["SV"][k] == pytest.approx(simulate(p).metrics["SV"], rel=1e-3)

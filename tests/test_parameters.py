@@ -122,3 +122,12 @@ def test_every_illustrative_value_is_documented():
     text = DOCS.read_text()
     for name in ILLUSTRATIVE:
         assert name in text, f"{name} missing from docs/parameters.md"
+
+
+def test_round_trip_as_plain_data():
+    import json
+
+    from models.parameters import from_dict
+    for preset in ("sea", "tcpa"):
+        p = with_overrides(get_preset(preset), {"R2_scale": 1.5})
+        assert from_dict(json.loads(json.dumps(p.to_dict()))) == p
