@@ -333,14 +333,8 @@ def _build_sea(spec, world, plate, params, config, solref, solimp, top) -> None:
     series.springlength = [0.0, 0.0]
 
     for i in range(a.phi_M):
-        t = spec.add_tendon(name=PARALLEL_SPRING.format(i), rgba=[0.9, 0.75, 0.2, 1], width=0.0015)
-        t.wrap_site(ANCHOR_SITE.format(i))
-        t.wrap_site(PLATE_SITE.format(i))
-        stiff = t.stiffness
-        stiff[0] = a.k_p
-        t.stiffness = stiff
-        length = top - _SITE_GAP
-        t.springlength = [length, length]  # relaxed at ED rest; two-sided (compression spring)
+        # relaxed at ED rest; two-sided (compression spring)
+        _add_spring_tendon(spec, PARALLEL_SPRING.format(i), i, a.k_p, top - _SITE_GAP, [0.9, 0.75, 0.2, 1], 0.0015)
 
     kv = a.F_stall / a.v_free
     act = spec.add_actuator(name=MOTOR_ACTUATOR, target=MOTOR_JOINT, trntype=mujoco.mjtTrn.mjTRN_JOINT)
@@ -366,17 +360,24 @@ def _build_sea(spec, world, plate, params, config, solref, solimp, top) -> None:
     s.objtype, s.objname = mujoco.mjtObj.mjOBJ_JOINT, MOTOR_JOINT
 
 
+def _add_spring_tendon(spec, name: str, i: int, k: float, length: float, rgba: list, width: float):
+    """A spatial tendon anchor i → plate site i with stiffness k (N/m) relaxed at ``length`` (m)."""
+    t = spec.add_tendon(name=name, rgba=rgba, width=width)
+    t.wrap_site(ANCHOR_SITE.format(i))
+    t.wrap_site(PLATE_SITE.format(i))
+    stiff = t.stiffness
+    stiff[0] = k
+    t.stiffness = stiff
+    t.springlength = [length, length]
+    return t
+
+
 def _build_tcpa(spec, params, top) -> None:
     a: TCPAActuator = params.actuator
     m = a.muscle
     for i in range(a.phi_M):
-        t = spec.add_tendon(name=TCPA_TENDON.format(i), rgba=[0.2, 0.4, 0.9, 1], width=0.0012)
-        t.wrap_site(ANCHOR_SITE.format(i))
-        t.wrap_site(PLATE_SITE.format(i))
-        stiff = t.stiffness
-        stiff[0] = m.k_p
-        t.stiffness = stiff
-        t.springlength = [m.length_m, m.length_m]  # free length; two-sided like Eqs. 20-22
+        # passive stiffness at the muscle's free length; two-sided like Eqs. 20-22
+        _add_spring_tendon(spec, TCPA_TENDON.format(i), i, m.k_p, m.length_m, [0.2, 0.4, 0.9, 1], 0.0012)
         act = spec.add_actuator(name=TCPA_ACTUATOR.format(i), target=TCPA_TENDON.format(i))
         act.trntype = mujoco.mjtTrn.mjTRN_TENDON
         act.gaintype = mujoco.mjtGain.mjGAIN_AFFINE
