@@ -104,7 +104,8 @@ def format_bench(r: dict[str, Any]) -> str:
     lines = [
         "reduced-order AWK3 (TCPA, random parameter sets, one core)",
         f"  batched solver, 10,000 periodic cycles  {r['batched_s_10000']:.3f} s   "
-        f"(goal ≤ {r['goal_batched_s_10000']} s)",
+        f"(goal ≤ {r['goal_batched_s_10000']} s)"
+        + ("" if r["n_sets"] == 10_000 else f"  [scaled from {r['n_sets']} sets: small batches cost more per set]"),
         f"  plain RK4, one cycle of the batch, 50 ms {r['plain_rk4_one_cycle_s']:.3f} s   "
         f"(batched/plain {r['batched_vs_plain_one_cycle']:.2f}x)",
         f"  reference solver per cycle              {r['reference_s_per_cycle'] * 1e3:.1f} ms",
