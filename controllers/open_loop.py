@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from models.awk3 import coefficients
-from models.parameters import TCPAActuator, VentricleParams
+from softventricle.models.awk3 import coefficients
+from softventricle.models.parameters import TCPAActuator, VentricleParams
 
 
 class PaperProtocol:
@@ -13,7 +13,7 @@ class PaperProtocol:
     retract at the speed of the Eq. E7 release (a negative motor command). TCPA: the preset
     heating current during systole, none in diastole.
 
-    >>> from models.parameters import get_preset
+    >>> from softventricle.models.parameters import get_preset
     >>> PaperProtocol(get_preset("tcpa"))(1.0), PaperProtocol(get_preset("tcpa"))(20.0)
     (0.45, 0.0)
     """

@@ -6,7 +6,7 @@ Three objects, none of them inside the physics loop:
 
 * :class:`PVPanel` rasterises the P-V axes once with matplotlib (Agg) and then draws the
   loop incrementally into a numpy image (no matplotlib per frame);
-* :class:`VentricleRenderer` turns a :class:`~models.rigid.RigidVentricle` state into an
+* :class:`VentricleRenderer` turns a :class:`~softventricle.models.rigid.RigidVentricle` state into an
   RGB frame (``render_mode="rgb_array"``): MuJoCo's offscreen renderer without shadows or
   reflections (llvmpipe draws shadows about 6x slower), plus decorations added to the scene
   (bellows rings, spring coils, TCPAs coloured by temperature, the end stop);
@@ -27,9 +27,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-
-from models import mjcf  # noqa: E402
-from models.rigid import RigidVentricle, simulate_rigid  # noqa: E402
+from softventricle.models import mjcf  # noqa: E402
+from softventricle.models.rigid import RigidVentricle, simulate_rigid  # noqa: E402
 
 _COLD = np.array([0.20, 0.40, 0.95, 1.0], dtype=np.float32)
 _HOT = np.array([0.95, 0.20, 0.10, 1.0], dtype=np.float32)
@@ -382,7 +381,7 @@ def render_video(
     tr = result.trace
     vr, pr = _limits(tr.V), _limits(tr.P)
     if reference:
-        from models.simulate import simulate
+        from softventricle.models.simulate import simulate
 
         red = simulate(params).trace
         ref = (red.V, red.P)

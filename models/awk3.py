@@ -34,9 +34,8 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
-
-from models import actuation, units
-from models.parameters import SEAActuator, TCPAActuator, VentricleParams
+from softventricle.models import actuation, units
+from softventricle.models.parameters import SEAActuator, TCPAActuator, VentricleParams
 
 PHASES: tuple[str, ...] = ("IVC", "ejection", "IVR", "filling")
 """Phase labels, in cycle order."""

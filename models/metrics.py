@@ -1,14 +1,13 @@
 """P–V loop metrics of one periodic cycle (design.md §5).
 
-All metrics come from a :class:`~models.solvers.CycleTrace`: pressures in mmHg, volumes
+All metrics come from a :class:`~softventricle.models.solvers.CycleTrace`: pressures in mmHg, volumes
 in mL, times in s, stroke work in mmHg·mL (``stroke_work_J`` in J).
 """
 
 from __future__ import annotations
 
 import numpy as np
-
-from models.units import J_PER_MMHG_ML
+from softventricle.models.units import J_PER_MMHG_ML
 
 METRIC_UNITS: dict[str, str] = {
     "EDV": "mL",

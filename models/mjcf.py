@@ -1,7 +1,7 @@
 """MJCF models of the SEA and TCPA set-ups, built with ``mujoco.MjSpec`` from the presets.
 
 One source of truth: every stiffness, load, travel and area comes from a
-:class:`~models.parameters.VentricleParams`; only the few numbers the paper does not give
+:class:`~softventricle.models.parameters.VentricleParams`; only the few numbers the paper does not give
 for a rigid-body model (masses, damping, contact softness) live in :class:`RigidConfig`,
 all marked illustrative in ``docs/rigid.md``.
 
@@ -29,7 +29,7 @@ Geometry (SI, z up; compression of the chamber moves the plate *up*)::
   tendon length): the muscle's total isometric curve scaled by the activation ``ctrl``.
 
 The physics never depends on rendering; the few ``visual`` settings (offscreen buffer,
-no shadows) only matter to :mod:`envs.rendering`.
+no shadows) only matter to :mod:`softventricle.envs.rendering`.
 """
 
 from __future__ import annotations
@@ -38,9 +38,8 @@ import math
 from dataclasses import dataclass
 
 import mujoco
-
-from models import actuation, awk3
-from models.parameters import SEAActuator, TCPAActuator, VentricleParams, validate
+from softventricle.models import actuation, awk3
+from softventricle.models.parameters import SEAActuator, TCPAActuator, VentricleParams, validate
 
 GRAVITY = 9.81
 """Gravitational acceleration of the model (m/s²); the dead weight's mass is F_ext/GRAVITY."""

@@ -16,8 +16,8 @@ import math
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, Literal
 
-from models import units
-from models.tcpa_types import TCPA_TYPES, get_tcpa_type
+from softventricle.models import units
+from softventricle.models.tcpa_types import TCPA_TYPES, get_tcpa_type
 
 # --------------------------------------------------------------------------- groups
 

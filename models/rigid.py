@@ -12,8 +12,8 @@ Coupling scheme (one physics step of length dt, explicit and first order)::
 
 The hot loop runs on plain floats read through memoryviews of MuJoCo's arrays (no numpy
 per step, no callbacks: ``mjcb_control`` is a process-global and is not used). The inlined
-formulas are those of :func:`models.awk3.hydraulic_rates_systole` and
-:func:`~models.awk3.hydraulic_rates_diastole`; a test checks that they agree to rounding.
+formulas are those of :func:`softventricle.models.awk3.hydraulic_rates_systole` and
+:func:`~softventricle.models.awk3.hydraulic_rates_diastole`; a test checks that they agree to rounding.
 
 Modes: ``"two-way"`` applies the fluid load; ``"one-way"`` does not, and in the
 quasi-static limit reduces to the reduced-order model (docs/rigid.md).
@@ -33,12 +33,11 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-
-from models import actuation, awk3, mjcf, units
-from models.metrics import compute_metrics
-from models.parameters import SEAActuator, VentricleParams
-from models.simulate import CycleResult
-from models.solvers import CycleTrace, trace_from_samples
+from softventricle.models import actuation, awk3, mjcf, units
+from softventricle.models.metrics import compute_metrics
+from softventricle.models.parameters import SEAActuator, VentricleParams
+from softventricle.models.simulate import CycleResult
+from softventricle.models.solvers import CycleTrace, trace_from_samples
 
 MODES: tuple[str, ...] = ("two-way", "one-way")
 """Coupling modes: with or without the fluid load on the plate."""
@@ -435,7 +434,7 @@ class RigidVentricle:
         return float(max(self._activation(T), 0.0))
 
     def trace(self, rows: list, cycles: int, periodic_error: float) -> CycleTrace:
-        """A :class:`CycleTrace` from recorded rows; Q, P_act and dP/dt from models.awk3.
+        """A :class:`CycleTrace` from recorded rows; Q, P_act and dP/dt from softventricle.models.awk3.
 
         ``z`` holds the motor position (SEA, m) or the muscle activation (TCPA, 1).
         """
@@ -469,7 +468,7 @@ def simulate_rigid(
     tcpa_force: str = "stroke",
     return_sim: bool = False,
 ):
-    """Periodic cycle of the rigid-body model, in the format of :func:`models.simulate.simulate`.
+    """Periodic cycle of the rigid-body model, in the format of :func:`softventricle.models.simulate.simulate`.
 
     Args:
         params: the ventricle.
@@ -485,7 +484,7 @@ def simulate_rigid(
             recorded rows.
 
     Returns:
-        A :class:`~models.simulate.CycleResult` with ``solver="rigid-<mode>"`` (and with
+        A :class:`~softventricle.models.simulate.CycleResult` with ``solver="rigid-<mode>"`` (and with
         ``return_sim`` a tuple ``(result, sim, rows)``).
 
     Raises:

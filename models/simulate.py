@@ -1,7 +1,7 @@
 """The public entry point: parameters in, one periodic cycle and its metrics out.
 
->>> from models.simulate import simulate
->>> from models.parameters import get_preset
+>>> from softventricle.models.simulate import simulate
+>>> from softventricle.models.parameters import get_preset
 >>> result = simulate(get_preset("tcpa"))
 >>> round(result.metrics["closure_error"], 6)
 0.0
@@ -13,11 +13,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-
-from models.awk3 import coefficients, stack_coefficients
-from models.metrics import METRIC_UNITS, compute_metrics
-from models.parameters import VentricleParams
-from models.solvers import CycleTrace, solve_batched, solve_reference
+from softventricle.models.awk3 import coefficients, stack_coefficients
+from softventricle.models.metrics import METRIC_UNITS, compute_metrics
+from softventricle.models.parameters import VentricleParams
+from softventricle.models.solvers import CycleTrace, solve_batched, solve_reference
 
 
 @dataclass

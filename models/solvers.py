@@ -19,9 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
-
-from models import awk3
-from models.awk3 import Coefficients
+from softventricle.models import awk3
+from softventricle.models.awk3 import Coefficients
 
 
 @dataclass

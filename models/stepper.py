@@ -19,9 +19,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from models.awk3 import Coefficients, coefficients, hydraulic_rates_diastole, hydraulic_rates_systole
-from models.parameters import VentricleParams
-from models.solvers import fastest_rate
+from softventricle.models.awk3 import Coefficients, coefficients, hydraulic_rates_diastole, hydraulic_rates_systole
+from softventricle.models.parameters import VentricleParams
+from softventricle.models.solvers import fastest_rate
 
 
 @dataclass(frozen=True)

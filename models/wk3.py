@@ -14,8 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from models.parameters import Hydraulics
+from softventricle.models.parameters import Hydraulics
 
 
 def wk3_flow(t: np.ndarray, P: np.ndarray, R1: float, R2: float, C1: float, Q0: float = 0.0) -> np.ndarray:

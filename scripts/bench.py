@@ -11,10 +11,9 @@ import time
 from typing import Any
 
 import numpy as np
-
-from models.awk3 import coefficients, initial_state, stack_coefficients
-from models.parameters import VentricleParams, get_preset, with_overrides
-from models.solvers import _cycle_batched, solve_batched, solve_reference
+from softventricle.models.awk3 import coefficients, initial_state, stack_coefficients
+from softventricle.models.parameters import VentricleParams, get_preset, with_overrides
+from softventricle.models.solvers import _cycle_batched, solve_batched, solve_reference
 
 
 def random_tcpa_sets(n: int, seed: int = 0) -> list[VentricleParams]:
@@ -92,7 +91,7 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
     out: dict[str, Any] = run_reduced_bench(n_sets=1000 if quick else 10_000, n_check=5 if quick else 20,
                                             repeats=1 if quick else 3)
     try:
-        from scripts.rigid_cli import run_rigid_bench
+        from softventricle.scripts.rigid_cli import run_rigid_bench
     except ImportError:  # pragma: no cover - the rigid-body model is optional at import time
         return out
     out.update(run_rigid_bench())
@@ -116,7 +115,7 @@ def format_bench(r: dict[str, Any]) -> str:
         f"   (goal ≤ {r['goal_max_rel_err']:g})",
     ]
     if "rigid_realtime_factor" in r:
-        from scripts.rigid_cli import format_bench as format_rigid
+        from softventricle.scripts.rigid_cli import format_bench as format_rigid
 
         lines.append(format_rigid(r))
     return "\n".join(lines)

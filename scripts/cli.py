@@ -17,11 +17,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from pathlib import Path
 from typing import Any
 
+from softventricle.models.metrics import METRIC_UNITS
+from softventricle.models.parameters import PARAMETERS, get_preset, parse_assignments, with_overrides
+from softventricle.models.simulate import SOLVERS, CycleResult, simulate
 from tqdm import tqdm
-
-from models.metrics import METRIC_UNITS
-from models.parameters import PARAMETERS, get_preset, parse_assignments, with_overrides
-from models.simulate import SOLVERS, CycleResult, simulate
 
 BACKENDS = ("reduced", "rigid")
 
@@ -41,7 +40,7 @@ def _params_from_args(args: argparse.Namespace):
 
 def _run(params, args: argparse.Namespace) -> CycleResult:
     if getattr(args, "backend", "reduced") == "rigid":
-        from models.rigid import simulate_rigid
+        from softventricle.models.rigid import simulate_rigid
 
         return simulate_rigid(params, mode=args.coupling)
     return simulate(params, solver=args.solver)
@@ -63,7 +62,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     params = _params_from_args(args)
     result = _run(params, args)
     if args.plot:
-        from scripts import plots
+        from softventricle.scripts import plots
 
         plots.plot_cycle(result.trace, args.plot, f"{params.preset.upper()} ({result.solver})")
     if args.json:
@@ -94,7 +93,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         p = with_overrides(base, {args.param: v})
         results.append((v, _run(p, args)))
     if args.plot:
-        from scripts import plots
+        from softventricle.scripts import plots
 
         plots.plot_loops([(str(v), r.trace) for v, r in results], args.plot,
                          f"{base.preset.upper()} sweep of {args.param}", args.param)
@@ -120,7 +119,7 @@ def _number(v: str) -> Any:
 
 def cmd_figures(args: argparse.Namespace) -> int:
     """``ventricle figures``: the paper's panels as PNGs."""
-    from scripts.figures import make_figures
+    from softventricle.scripts.figures import make_figures
 
     for path in make_figures(args.out, progress=sys.stderr.isatty()):
         print(path)
@@ -129,7 +128,7 @@ def cmd_figures(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """``ventricle bench``: solver speed and accuracy."""
-    from scripts.bench import format_bench, run_bench
+    from softventricle.scripts.bench import format_bench, run_bench
 
     r = run_bench(quick=args.quick)
     print(json.dumps(r) if args.json else format_bench(r))
@@ -138,7 +137,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """The TCPA baseline cycle and the SEA preload sweep: a metrics table and PNGs."""
-    from scripts import plots
+    from softventricle.scripts import plots
 
     out = Path(args.out)
     tcpa = simulate(get_preset("tcpa"))
@@ -199,7 +198,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.set_defaults(func=cmd_demo)
 
     try:
-        from scripts.rigid_cli import add_commands
+        from softventricle.scripts.rigid_cli import add_commands
     except ImportError:
         pass
     else:

@@ -5,12 +5,11 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from softventricle.models.parameters import PARAMETERS, get_preset, with_overrides
+from softventricle.models.simulate import simulate
+from softventricle.models.wk3 import compare_volume
+from softventricle.scripts import plots
 from tqdm import tqdm
-
-from models.parameters import PARAMETERS, get_preset, with_overrides
-from models.simulate import simulate
-from models.wk3 import compare_volume
-from scripts import plots
 
 
 @dataclass(frozen=True)

@@ -17,10 +17,10 @@ import sys
 import time
 from typing import Any
 
-from models.metrics import METRIC_UNITS
-from models.parameters import get_preset, parse_assignments, with_overrides
-from models.rigid import MODES, RigidVentricle, simulate_rigid
-from models.simulate import simulate
+from softventricle.models.metrics import METRIC_UNITS
+from softventricle.models.parameters import get_preset, parse_assignments, with_overrides
+from softventricle.models.rigid import MODES, RigidVentricle, simulate_rigid
+from softventricle.models.simulate import simulate
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
@@ -179,7 +179,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_render(args: argparse.Namespace) -> int:
     """``ventricle render``: writes the video; exit code 0."""
-    from envs.rendering import render_video
+    from softventricle.envs.rendering import render_video
 
     params = _params(args)
     info = render_video(
@@ -217,8 +217,7 @@ def run_rigid_bench(repeats: int = 5, render_frames: int = 120, preset: str = "t
     ``bare_mj_step_nstep_per_s`` (mj_step's own C loop), ``sea_realtime_factor``, ``goals``.
     """
     import mujoco
-
-    from envs.rendering import measure_render_fps
+    from softventricle.envs.rendering import measure_render_fps
 
     params = get_preset(preset)
     sim = RigidVentricle(params, mode="two-way", physics_dt=1e-3)

@@ -4,10 +4,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
-
-from models import actuation
-from models.parameters import get_preset, with_overrides
-from models.tcpa_types import get_tcpa_type
+from softventricle.models import actuation
+from softventricle.models.parameters import get_preset, with_overrides
+from softventricle.models.tcpa_types import get_tcpa_type
 
 
 def test_eq18_arrested_compression_sea():

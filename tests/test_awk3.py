@@ -2,12 +2,11 @@
 
 import numpy as np
 import pytest
-
-from models import actuation
-from models.awk3 import coefficients, stack_coefficients
-from models.parameters import get_preset, with_overrides
-from models.simulate import simulate
-from models.solvers import solve_batched, solve_reference
+from softventricle.models import actuation
+from softventricle.models.awk3 import coefficients, stack_coefficients
+from softventricle.models.parameters import get_preset, with_overrides
+from softventricle.models.simulate import simulate
+from softventricle.models.solvers import solve_batched, solve_reference
 
 
 def run(preset, **overrides):
@@ -206,7 +205,7 @@ def test_batch_must_share_timing():
 
 
 def test_simulate_many_matches_simulate():
-    from models.simulate import simulate_many
+    from softventricle.models.simulate import simulate_many
     batch = [with_overrides(get_preset("tcpa"), {"phi_M": n}) for n in (3, 5)]
     many = simulate_many(batch)
     for k, p in enumerate(batch):

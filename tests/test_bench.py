@@ -1,6 +1,6 @@
 """The benchmark runs and measures what it says (timing goals are checked by `ventricle bench`)."""
 
-from scripts.bench import format_bench, run_reduced_bench
+from softventricle.scripts.bench import format_bench, run_reduced_bench
 
 
 def test_reduced_bench_keys_and_accuracy():

@@ -5,9 +5,8 @@ import subprocess
 import sys
 
 import pytest
-
-from models.metrics import METRIC_UNITS
-from scripts.cli import main
+from softventricle.models.metrics import METRIC_UNITS
+from softventricle.scripts.cli import main
 
 METRICS = ["EDV", "ESV", "SV", "EF", "EDP", "ESP", "P_max", "stroke_work", "dPdt_max", "dPdt_min",
            "t_IVC", "t_ejection", "t_IVR", "t_filling", "closure_error"]
@@ -69,8 +68,8 @@ def test_bad_input_is_one_line_exit_2(capsys, argv, fragment):
 
 
 def test_console_script_exit_code_and_no_traceback():
-    p = subprocess.run([sys.executable, "-m", "scripts.cli", "simulate", "--preset", "sea", "--set", "C1=0"],
-                       capture_output=True, text=True)
+    argv = [sys.executable, "-m", "softventricle.scripts.cli", "simulate", "--preset", "sea", "--set", "C1=0"]
+    p = subprocess.run(argv, capture_output=True, text=True)
     assert p.returncode == 2
     assert p.stderr.startswith("error: C1=0.0 is out of range") and "Traceback" not in p.stderr
 

@@ -3,15 +3,14 @@
 from pathlib import Path
 
 import pytest
-
-from models.parameters import (
+from softventricle.models.parameters import (
     ILLUSTRATIVE,
     PARAMETERS,
     get_preset,
     parse_assignments,
     with_overrides,
 )
-from models.tcpa_types import TCPA_TYPES, get_tcpa_type
+from softventricle.models.tcpa_types import TCPA_TYPES, get_tcpa_type
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
 
@@ -99,7 +98,7 @@ def test_aliases():
 
 
 def test_edv_alias_sets_the_preload():
-    from models.awk3 import v_rest_ml
+    from softventricle.models.awk3 import v_rest_ml
     sea = with_overrides(get_preset("sea"), {"EDV": 40.0})
     assert sea.actuator.x_ED == pytest.approx((60.0 - 40.0) * 1e-6 / 1.2e-3)
     assert v_rest_ml(sea) == pytest.approx(40.0)
@@ -127,7 +126,7 @@ def test_every_illustrative_value_is_documented():
 def test_round_trip_as_plain_data():
     import json
 
-    from models.parameters import from_dict
+    from softventricle.models.parameters import from_dict
     for preset in ("sea", "tcpa"):
         p = with_overrides(get_preset(preset), {"R2_scale": 1.5})
         assert from_dict(json.loads(json.dumps(p.to_dict()))) == p

@@ -12,10 +12,9 @@ import json
 import imageio.v2 as imageio
 import numpy as np
 import pytest
-
-from envs.rendering import PVPanel, VentricleRenderer, VideoWriter, render_video, temperature_rgba
-from models.parameters import get_preset
-from models.rigid import RigidVentricle
+from softventricle.envs.rendering import PVPanel, VentricleRenderer, VideoWriter, render_video, temperature_rgba
+from softventricle.models.parameters import get_preset
+from softventricle.models.rigid import RigidVentricle
 
 SEA = get_preset("sea")
 TCPA = get_preset("tcpa")
@@ -75,7 +74,7 @@ def test_render_video_mp4_reads_back(tmp_path):
 
 
 def test_render_cli_gif(tmp_path, capsys):
-    from scripts.rigid_cli import add_commands
+    from softventricle.scripts.rigid_cli import add_commands
 
     ap = argparse.ArgumentParser()
     add_commands(ap.add_subparsers(dest="cmd"))
@@ -119,7 +118,7 @@ def test_video_writer_rejects_suffix(tmp_path):
 
 def test_bench_keys_and_render_rate():
     """The bench measures what it names; its speed goals are judged by `ventricle bench`, not here."""
-    from scripts.rigid_cli import format_bench, run_rigid_bench
+    from softventricle.scripts.rigid_cli import format_bench, run_rigid_bench
 
     r = run_rigid_bench(repeats=1, render_frames=30)
     for key in ("rigid_realtime_factor", "bare_mj_step_per_s", "coupled_step_per_s", "coupling_overhead", "render_fps"):

@@ -10,13 +10,12 @@ from dataclasses import replace
 import mujoco
 import numpy as np
 import pytest
-
-from models import actuation, awk3, mjcf, units
-from models.metrics import METRIC_UNITS
-from models.parameters import get_preset, with_overrides
-from models.rigid import RigidVentricle, plate_trace, simulate_rigid
-from models.simulate import simulate
-from models.solvers import solve_reference
+from softventricle.models import actuation, awk3, mjcf, units
+from softventricle.models.metrics import METRIC_UNITS
+from softventricle.models.parameters import get_preset, with_overrides
+from softventricle.models.rigid import RigidVentricle, plate_trace, simulate_rigid
+from softventricle.models.simulate import simulate
+from softventricle.models.solvers import solve_reference
 
 SEA = get_preset("sea")
 TCPA = get_preset("tcpa")
@@ -329,7 +328,7 @@ def test_result_contract():
 
 
 def test_compare_cli_json(capsys):
-    from scripts.rigid_cli import add_commands
+    from softventricle.scripts.rigid_cli import add_commands
 
     ap = argparse.ArgumentParser()
     add_commands(ap.add_subparsers(dest="cmd"))
@@ -346,7 +345,7 @@ def test_compare_cli_json(capsys):
 
 
 def test_compare_rejects_param_without_values():
-    from scripts.rigid_cli import compare_scenarios
+    from softventricle.scripts.rigid_cli import compare_scenarios
 
     with pytest.raises(ValueError, match="--values"):
         compare_scenarios(TCPA, "I", None)

@@ -2,12 +2,11 @@
 
 import numpy as np
 import pytest
-
-from controllers.open_loop import PaperProtocol
-from models.awk3 import coefficients
-from models.parameters import get_preset, with_overrides
-from models.simulate import simulate
-from models.stepper import AWK3Stepper, State
+from softventricle.controllers.open_loop import PaperProtocol
+from softventricle.models.awk3 import coefficients
+from softventricle.models.parameters import get_preset, with_overrides
+from softventricle.models.simulate import simulate
+from softventricle.models.stepper import AWK3Stepper, State
 
 
 def run_protocol(params, cycles=6, control_dt=0.05):

@@ -2,10 +2,9 @@
 
 import numpy as np
 import pytest
-
-from models.parameters import get_preset
-from models.simulate import simulate
-from models.wk3 import compare_volume, wk3_flow
+from softventricle.models.parameters import get_preset
+from softventricle.models.simulate import simulate
+from softventricle.models.wk3 import compare_volume, wk3_flow
 
 
 def test_steady_state_flow_is_pressure_over_total_resistance():

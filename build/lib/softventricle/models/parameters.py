@@ -1,0 +1,518 @@
+"""Parameters of the soft robotic ventricle: one source of truth for the paper's tables.
+
+Frozen dataclasses, one unit system each: hydraulics in mmHg, mL, s (as the paper);
+mechanics in SI (N, m, N/m, m²). Derived quantities are properties. Presets ``sea`` and
+``tcpa`` hold Table 2 of the paper and the protocol of §2 (30 s cycle, 30 % systole,
+0.45 A); every number the paper does not give is in :data:`ILLUSTRATIVE` with its reason.
+
+Parameters are addressed by flat names (``R2``, ``x_ED``, ``phi_M``, ...) through
+:data:`PARAMETERS`; :func:`with_overrides` applies ``NAME=VALUE`` settings and
+:meth:`VentricleParams.describe` lists every resolved value with its unit.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any, Literal
+
+from softventricle.models import units
+from softventricle.models.tcpa_types import TCPA_TYPES, get_tcpa_type
+
+# --------------------------------------------------------------------------- groups
+
+
+@dataclass(frozen=True)
+class Hydraulics:
+    """Lumped hydraulic elements of the AWK3 model (Table 2).
+
+    Attributes:
+        R1: systolic proximal resistance (mmHg·s/mL).
+        R2: systolic distal resistance, the afterload (mmHg·s/mL).
+        R3: diastolic refilling resistance (mmHg·s/mL).
+        R4: diastolic viscous damping resistance of the inlet path (mmHg·s/mL).
+        C1: systolic compliance (mL/mmHg).
+        C2: diastolic compliance (mL/mmHg).
+        P_th: outlet-valve threshold pressure (mmHg).
+        P_ref: filling reference pressure of Eq. 12, tied to the reservoir head (mmHg);
+            illustrative, see ``docs/model.md``.
+    """
+
+    R1: float
+    R2: float
+    R3: float
+    R4: float
+    C1: float
+    C2: float
+    P_th: float
+    P_ref: float
+
+
+@dataclass(frozen=True)
+class Chamber:
+    """The bellows chamber and its plate.
+
+    Attributes:
+        k_c: intrinsic chamber stiffness (N/m), Table 2.
+        A_c: cross-sectional area of the chamber (m²), Table 2.
+        V_free: chamber volume at the free length of the assembly (mL); illustrative.
+    """
+
+    k_c: float
+    A_c: float
+    V_free: float
+
+    @property
+    def elastance(self) -> float:
+        """Wall elastance k_c/A_c² seen by the fluid (mmHg/mL)."""
+        return units.elastance_mmhg_per_ml(self.k_c, self.A_c)
+
+    @property
+    def pressure_per_m(self) -> float:
+        """Pressure per metre of wall compression, k_c/A_c (mmHg/m)."""
+        return units.force_to_mmhg(self.k_c, self.A_c)
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """Cycle timing.
+
+    Attributes:
+        t_cycle: cycle period (s); the paper uses 30 s.
+        systole_fraction: fraction of the cycle in systole (dimensionless, 0–1); 0.3.
+    """
+
+    t_cycle: float = 30.0
+    systole_fraction: float = 0.3
+
+    @property
+    def t_sys(self) -> float:
+        """Duration of systole (s)."""
+        return self.t_cycle * self.systole_fraction
+
+    @property
+    def t_dia(self) -> float:
+        """Duration of diastole (s)."""
+        return self.t_cycle - self.t_sys
+
+
+@dataclass(frozen=True)
+class SEAActuator:
+    """Series-elastic actuator: linear motor, series spring, parallel springs (§3.2, App. E).
+
+    Attributes:
+        k_s: series spring stiffness (N/m), Table 2.
+        k_p: stiffness of one parallel spring (N/m), Table 2.
+        phi_M: number of parallel springs (count).
+        F_ext: external load opposing the advance (N).
+        L_max: actuator travel (m); 30 mm.
+        x_ED: end-diastolic pre-displacement (m); 15, 17.5 or 20 mm in Fig. 4b.
+        duty: PWM duty cycle (0–1); PWM 255 = 1.0, PWM 232 = 0.91.
+        stroke_free: zero-load advance at full duty in ``t_advance`` (m); 17.16 mm (App. E).
+        t_advance: duration of the motor's advance (s); 1.5 s (App. E).
+        F_stall: motor stall force at full duty (N); illustrative.
+        S_release: diastolic release rate of the actuation pressure, Eq. E7 (mmHg/s);
+            illustrative.
+    """
+
+    k_s: float = 2.5e3
+    k_p: float = 1.4e2
+    phi_M: int = 0
+    F_ext: float = 0.0
+    L_max: float = 30e-3
+    x_ED: float = 15e-3
+    duty: float = 1.0
+    stroke_free: float = 17.16e-3
+    t_advance: float = 1.5
+    F_stall: float = 200.0
+    S_release: float = 100.0
+
+    kind: Literal["sea"] = field(default="sea", init=False, repr=False)
+
+    @property
+    def v_free(self) -> float:
+        """Zero-load motor speed at full duty (m/s)."""
+        return self.stroke_free / self.t_advance
+
+    @property
+    def x_stop(self) -> float:
+        """Travel left before the end stop, L_max − x_ED (m) (Eq. 15)."""
+        return self.L_max - self.x_ED
+
+
+@dataclass(frozen=True)
+class TCPAActuator:
+    """Twisted-and-coiled polymer actuators in parallel with the chamber (§3.4, App. F).
+
+    Attributes:
+        tcpa_type: Table 1 name of the muscle.
+        phi_M: number of muscles in parallel (count).
+        F_ext: external diastolic load, a dead weight (N).
+        I: Joule heating current during systole (A).
+        I_ref: current at which the muscles were characterised (A); 0.45 A.
+        tau_h: heating time constant (s); 5.19 s (App. F).
+        tau_c: cooling time constant (s); 7.62 s (App. F).
+        drive: ``"template"`` uses Eq. F8 and F9 as the paper does; ``"thermal"`` drives a
+            first-order thermal state with the current (reproduces Eq. F8 at I_ref).
+    """
+
+    tcpa_type: str = "S-0.47-0.75"
+    phi_M: int = 4
+    F_ext: float = 5.0
+    I: float = 0.45
+    I_ref: float = 0.45
+    tau_h: float = 5.19
+    tau_c: float = 7.62
+    drive: Literal["template", "thermal"] = "template"
+
+    kind: Literal["tcpa"] = field(default="tcpa", init=False, repr=False)
+
+    @property
+    def muscle(self):  # -> TCPAType
+        """The Table 1 row of this muscle."""
+        return get_tcpa_type(self.tcpa_type)
+
+    @property
+    def gamma_I(self) -> float:
+        """Current scaling γ_I = (I/I_ref)² of Eq. F9 (dimensionless)."""
+        return (self.I / self.I_ref) ** 2
+
+
+Actuator = SEAActuator | TCPAActuator
+
+
+@dataclass(frozen=True)
+class VentricleParams:
+    """Everything one simulation needs.
+
+    Attributes:
+        preset: name of the preset the parameters started from.
+        hydraulics: the AWK3 circuit.
+        chamber: the bellows chamber.
+        protocol: cycle timing.
+        actuator: the SEA or the TCPA set-up.
+    """
+
+    preset: str
+    hydraulics: Hydraulics
+    chamber: Chamber
+    protocol: Protocol
+    actuator: Actuator
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    @property
+    def kind(self) -> str:
+        """``"sea"`` or ``"tcpa"``."""
+        return self.actuator.kind
+
+    def get(self, name: str) -> Any:
+        """Value of a parameter by its flat name (see :data:`PARAMETERS`)."""
+        spec = _spec(name, self.kind)
+        if spec.group is None:
+            return spec.getter(self)
+        return getattr(getattr(self, spec.group), spec.attr)
+
+    def describe(self) -> dict[str, dict[str, Any]]:
+        """Every resolved parameter: ``{name: {"value", "unit", "description"}}``."""
+        out: dict[str, dict[str, Any]] = {}
+        for name, spec in PARAMETERS.items():
+            if spec.kinds and self.kind not in spec.kinds:
+                continue
+            out[name] = {"value": self.get(name), "unit": spec.unit, "description": spec.doc}
+        return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """Nested plain-data form (for files and for rebuilding with :func:`from_dict`)."""
+        d = asdict(self)
+        d["actuator"].pop("kind", None)
+        d["kind"] = self.kind
+        return d
+
+
+def from_dict(d: dict[str, Any]) -> VentricleParams:
+    """Inverse of :meth:`VentricleParams.to_dict`."""
+    act_cls = SEAActuator if d["kind"] == "sea" else TCPAActuator
+    return VentricleParams(
+        preset=d["preset"],
+        hydraulics=Hydraulics(**d["hydraulics"]),
+        chamber=Chamber(**d["chamber"]),
+        protocol=Protocol(**d["protocol"]),
+        actuator=act_cls(**d["actuator"]),
+    )
+
+
+# --------------------------------------------------------------------------- presets
+
+TABLE2_SEA = Hydraulics(R1=11.0, R2=2.4, R3=6.0e1, R4=0.80, C1=0.25, C2=0.11, P_th=4.0e1, P_ref=5.0)
+TABLE2_TCPA = Hydraulics(R1=22.0, R2=1.8, R3=1.8, R4=14.0, C1=0.55, C2=0.45, P_th=3.0e1, P_ref=5.0)
+"""Table 2 hydraulics. ``P_ref`` is not in Table 2: illustrative (see ILLUSTRATIVE)."""
+
+CHAMBER_SEA = Chamber(k_c=2.9e3, A_c=1.2e-3, V_free=60.0)
+CHAMBER_TCPA = Chamber(k_c=7.1e2, A_c=1.2e-3, V_free=60.0)
+
+PRESETS: dict[str, VentricleParams] = {}
+
+
+def _register_presets() -> None:
+    PRESETS["sea"] = VentricleParams("sea", TABLE2_SEA, CHAMBER_SEA, Protocol(), SEAActuator())
+    PRESETS["tcpa"] = VentricleParams("tcpa", TABLE2_TCPA, CHAMBER_TCPA, Protocol(), TCPAActuator())
+
+
+ILLUSTRATIVE: dict[str, tuple[str, str]] = {
+    "P_ref": (
+        "5 mmHg (both)",
+        "reservoir head that sets the filling threshold of Eq. 12; the paper's "
+        "P_ref = P_dia(t_cycle) iterated on its own decays to 0 mmHg (see docs/model.md).",
+    ),
+    "V_free": (
+        "60 mL (both)",
+        "chamber volume at the assembly's free length; a 12 cm² bellows about "
+        "5 cm tall. It shifts EDV and ESV equally and changes only EF.",
+    ),
+    "F_stall": (
+        "200 N",
+        "SEA motor stall force at full duty. Appendix E says the 1.5 s advance is "
+        "limited by time, not force: at 200 N the load of the spring chain (≤ 40 N) slows "
+        "the motor by at most a few per cent and every Fig. 4b pre-displacement reaches "
+        "the end stop, as the paper states.",
+    ),
+    "S_release": (
+        "100 mmHg/s",
+        "slope of Eq. E7: the release 'completes quickly' (App. E); "
+        "100 mmHg/s releases a 50 mmHg end-systolic pressure in 0.5 s.",
+    ),
+    "phi_M (SEA)": ("0", "baseline without parallel springs; Fig. 4d adds them."),
+    "F_ext": (
+        "0 N SEA, 5 N TCPA",
+        "no load on the SEA baseline; a 0.5 kg dead weight on the TCPA baseline so that δ_ED > 0 (Eq. 20).",
+    ),
+    "phi_M (TCPA)": ("4", "the four muscles wired in series in §2 (Methods)."),
+    "TCPA isometric data": (
+        "see models/tcpa_types.py",
+        "F_M0, muscle length and all slopes other than S-0.47-0.75's (Appendix C) are read from the trends of Fig. 5.",
+    ),
+}
+"""Every value the paper does not give: (value, reason). Mirrored in docs/parameters.md."""
+
+
+# --------------------------------------------------------------------------- flat names
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """How a flat parameter name maps onto the nested dataclasses."""
+
+    group: str | None
+    attr: str
+    unit: str
+    doc: str
+    kinds: tuple[str, ...] = ()
+    kind_of_value: type = float
+    getter: Any = None
+
+
+def _h(attr: str, unit: str, doc: str) -> ParamSpec:
+    return ParamSpec("hydraulics", attr, unit, doc)
+
+
+PARAMETERS: dict[str, ParamSpec] = {
+    "R1": _h("R1", "mmHg·s/mL", "systolic proximal resistance"),
+    "R2": _h("R2", "mmHg·s/mL", "systolic distal resistance (afterload)"),
+    "R3": _h("R3", "mmHg·s/mL", "diastolic refilling resistance"),
+    "R4": _h("R4", "mmHg·s/mL", "diastolic viscous damping resistance"),
+    "C1": _h("C1", "mL/mmHg", "systolic compliance"),
+    "C2": _h("C2", "mL/mmHg", "diastolic compliance"),
+    "P_th": _h("P_th", "mmHg", "outlet valve threshold pressure"),
+    "P_ref": _h("P_ref", "mmHg", "filling reference pressure (reservoir head)"),
+    "k_c": ParamSpec("chamber", "k_c", "N/m", "intrinsic chamber stiffness"),
+    "A_c": ParamSpec("chamber", "A_c", "m^2", "chamber cross-sectional area"),
+    "V_free": ParamSpec("chamber", "V_free", "mL", "chamber volume at the free length"),
+    "t_cycle": ParamSpec("protocol", "t_cycle", "s", "cycle period"),
+    "systole_fraction": ParamSpec("protocol", "systole_fraction", "1", "fraction of the cycle in systole"),
+    "k_s": ParamSpec("actuator", "k_s", "N/m", "series spring stiffness", ("sea",)),
+    "k_p": ParamSpec("actuator", "k_p", "N/m", "unit parallel spring stiffness", ("sea",)),
+    "phi_M": ParamSpec("actuator", "phi_M", "count", "number of parallel springs / muscles", kind_of_value=int),
+    "F_ext": ParamSpec("actuator", "F_ext", "N", "external load"),
+    "L_max": ParamSpec("actuator", "L_max", "m", "actuator travel", ("sea",)),
+    "x_ED": ParamSpec("actuator", "x_ED", "m", "end-diastolic pre-displacement", ("sea",)),
+    "duty": ParamSpec("actuator", "duty", "1", "PWM duty cycle (PWM/255)", ("sea",)),
+    "stroke_free": ParamSpec("actuator", "stroke_free", "m", "zero-load advance at full duty", ("sea",)),
+    "t_advance": ParamSpec("actuator", "t_advance", "s", "duration of the motor advance", ("sea",)),
+    "F_stall": ParamSpec("actuator", "F_stall", "N", "motor stall force at full duty", ("sea",)),
+    "S_release": ParamSpec("actuator", "S_release", "mmHg/s", "diastolic release rate (Eq. E7)", ("sea",)),
+    "tcpa_type": ParamSpec("actuator", "tcpa_type", "", "Table 1 muscle type", ("tcpa",), str),
+    "I": ParamSpec("actuator", "I", "A", "Joule heating current in systole", ("tcpa",)),
+    "I_ref": ParamSpec("actuator", "I_ref", "A", "characterisation current", ("tcpa",)),
+    "tau_h": ParamSpec("actuator", "tau_h", "s", "heating time constant", ("tcpa",)),
+    "tau_c": ParamSpec("actuator", "tau_c", "s", "cooling time constant", ("tcpa",)),
+    "drive": ParamSpec("actuator", "drive", "", "TCPA drive model: template or thermal", ("tcpa",), str),
+}
+
+ALIASES: dict[str, str] = {
+    "R2_scale": "scale of R2 relative to the preset's Table 2 value (1)",
+    "PWM": "PWM command 0–255 (sets duty = PWM/255)",
+    "EDV": "end-diastolic rest volume in mL, the preload (sets x_ED for the SEA, F_ext for TCPAs)",
+}
+"""Names accepted by :func:`with_overrides` that set another parameter."""
+
+
+def _spec(name: str, kind: str) -> ParamSpec:
+    spec = PARAMETERS.get(name)
+    if spec is None or (spec.kinds and kind not in spec.kinds):
+        valid = [n for n, s in PARAMETERS.items() if not s.kinds or kind in s.kinds] + list(ALIASES)
+        raise ValueError(f"unknown parameter {name!r} for a {kind.upper()} preset; valid: {', '.join(valid)}")
+    return spec
+
+
+def get_preset(name: str) -> VentricleParams:
+    """A preset by name (``sea`` or ``tcpa``).
+
+    Raises:
+        ValueError: for an unknown preset.
+    """
+    if not PRESETS:
+        _register_presets()
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ValueError(f"preset={name!r} is unknown; valid: {', '.join(PRESETS)}") from None
+
+
+def _coerce(name: str, value: Any, target: type) -> Any:
+    if target is str:
+        return str(value)
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}={value!r} is not a number") from None
+    if target is int:
+        if not number.is_integer():
+            raise ValueError(f"{name}={value!r} must be a whole number")
+        return int(number)
+    return number
+
+
+def with_overrides(params: VentricleParams, overrides: dict[str, Any]) -> VentricleParams:
+    """Apply flat ``{NAME: VALUE}`` settings; values may be strings (from the CLI).
+
+    ``R2_scale`` multiplies the preset's Table 2 R2; ``PWM`` sets ``duty = PWM/255``.
+
+    Raises:
+        ValueError: naming the parameter for an unknown name, a malformed value or a value
+            out of its valid range.
+    """
+    groups: dict[str, dict[str, Any]] = {"hydraulics": {}, "chamber": {}, "protocol": {}, "actuator": {}}
+    for name, raw in overrides.items():
+        if name == "R2_scale":
+            scale = _coerce(name, raw, float)
+            if not scale > 0:
+                raise ValueError(f"R2_scale={raw} is out of range: must be > 0")
+            groups["hydraulics"]["R2"] = get_preset(params.preset).hydraulics.R2 * scale
+            continue
+        if name == "EDV":
+            name, raw = _preload_setting(params, _coerce(name, raw, float), groups)
+        if name == "PWM":
+            pwm = _coerce(name, raw, float)
+            if not 0 <= pwm <= 255:
+                raise ValueError(f"PWM={raw} is out of range: must be in [0, 255]")
+            name, raw = "duty", pwm / 255.0
+        spec = _spec(name, params.kind)
+        groups[spec.group][spec.attr] = _coerce(name, raw, spec.kind_of_value)
+    return VentricleParams(
+        preset=params.preset,
+        hydraulics=replace(params.hydraulics, **groups["hydraulics"]),
+        chamber=replace(params.chamber, **groups["chamber"]),
+        protocol=replace(params.protocol, **groups["protocol"]),
+        actuator=replace(params.actuator, **groups["actuator"]),
+    )
+
+
+def _preload_setting(params: VentricleParams, edv_ml: float, groups: dict) -> tuple[str, float]:
+    """The x_ED (SEA) or F_ext (TCPA) that puts the chamber's rest volume at ``edv_ml``.
+
+    SEA: V_rest = V_free − A_c·x_ED; TCPA: V_rest = V_free + A_c·F_ext/(k_c + φ_M·k_p) (Eq. 20).
+    """
+    c = replace(params.chamber, **groups["chamber"])
+    a = replace(params.actuator, **groups["actuator"])
+    dx = units.ml_to_m3(edv_ml - c.V_free) / c.A_c
+    if isinstance(a, SEAActuator):
+        return "x_ED", -dx
+    return "F_ext", dx * (c.k_c + a.phi_M * a.muscle.k_p)
+
+
+def parse_assignments(items: list[str]) -> dict[str, str]:
+    """``["R2=3", "x_ED=0.02"]`` -> ``{"R2": "3", "x_ED": "0.02"}``.
+
+    Raises:
+        ValueError: for an item that is not ``NAME=VALUE``.
+    """
+    out: dict[str, str] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise ValueError(f"--set {item!r} is malformed: expected NAME=VALUE, e.g. R2=3.0")
+        out[name.strip()] = value.strip()
+    return out
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _positive(name: str, value: float, unit: str) -> None:
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name}={value} is out of range: must be > 0 {unit}".rstrip())
+
+
+def _within(
+    name: str, value: float, lo: float, hi: float, unit: str = "", lo_open: bool = False, hi_open: bool = False
+) -> None:
+    ok = math.isfinite(value) and (value > lo if lo_open else value >= lo) and (value < hi if hi_open else value <= hi)
+    if not ok:
+        left, right = ("(" if lo_open else "["), (")" if hi_open else "]")
+        raise ValueError(f"{name}={value} is out of range: must be in {left}{lo}, {hi}{right} {unit}".rstrip())
+
+
+def validate(p: VentricleParams) -> None:
+    """Check every parameter; raise ``ValueError`` naming the first bad one and its range."""
+    h, c, pr, a = p.hydraulics, p.chamber, p.protocol, p.actuator
+    for f in fields(h):
+        if f.name not in ("P_th", "P_ref"):
+            _positive(f.name, getattr(h, f.name), PARAMETERS[f.name].unit)
+    _positive("P_th", h.P_th, "mmHg")
+    _within("P_ref", h.P_ref, 0.0, h.P_th, "mmHg (0 ≤ P_ref < P_th)", hi_open=True)
+    _positive("k_c", c.k_c, "N/m")
+    _positive("A_c", c.A_c, "m^2")
+    _positive("V_free", c.V_free, "mL")
+    _positive("t_cycle", pr.t_cycle, "s")
+    _within("systole_fraction", pr.systole_fraction, 0.0, 1.0, "", lo_open=True, hi_open=True)
+    if isinstance(a, SEAActuator):
+        for name in ("k_s", "k_p", "L_max", "stroke_free", "t_advance", "F_stall", "S_release"):
+            _positive(name, getattr(a, name), PARAMETERS[name].unit)
+        _within("duty", a.duty, 0.0, 1.0)
+        _within("x_ED", a.x_ED, 0.0, a.L_max, f"m (0 ≤ x_ED < L_max = {a.L_max})", hi_open=True)
+        _within("phi_M", a.phi_M, 0, 1000, "springs")
+        _within("F_ext", a.F_ext, 0.0, math.inf, "N", hi_open=True)
+        if a.t_advance > pr.t_sys:
+            raise ValueError(f"t_advance={a.t_advance} is out of range: must be ≤ t_sys = {pr.t_sys} s")
+    elif isinstance(a, TCPAActuator):
+        if a.tcpa_type not in TCPA_TYPES:
+            get_tcpa_type(a.tcpa_type)
+        _within("phi_M", a.phi_M, 1, 1000, "muscles")
+        for name in ("I", "I_ref", "tau_h", "tau_c"):
+            _positive(name, getattr(a, name), PARAMETERS[name].unit)
+        _within("F_ext", a.F_ext, 0.0, math.inf, "N", hi_open=True)
+        if a.drive not in ("template", "thermal"):
+            raise ValueError(f"drive={a.drive!r} is not valid; valid: template, thermal")
+        limit = a.phi_M * a.gamma_I * a.muscle.F_M0_N
+        if not a.F_ext < limit:
+            raise ValueError(
+                f"F_ext={a.F_ext} is out of range: the TCPAs contract only if F_ext < phi_M·γ_I·F_M0 "
+                f"= {limit:.4g} N (Eq. 22)"
+            )
+    else:  # pragma: no cover - the type union is closed
+        raise ValueError(f"actuator={a!r} is not an SEA or TCPA actuator")
+
+
+_register_presets()

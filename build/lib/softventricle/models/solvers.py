@@ -1,0 +1,484 @@
+"""Two solvers for one model: an event-aware reference and a fast batched integrator.
+
+* :func:`solve_reference` integrates one parameter set with scipy's ``solve_ivp``
+  (DOP853), stopping at every switch of the piecewise right-hand side — valve opening and
+  closing, the SEA end stop, the end of the SEA release, the plate starting to move against
+  F_ext, the TCPA activation onset — so that no step straddles a kink, and iterates whole
+  cycles to the periodic steady state.
+* :func:`solve_batched` advances N parameter sets at once with a fixed-step classical
+  Runge–Kutta (RK4) scheme on numpy arrays, segment by segment (advance, hold, diastole),
+  and iterates to the periodic steady state by the same criterion.
+
+Both return :class:`CycleTrace` objects over one periodic cycle (0 ≤ t ≤ t_cycle).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from softventricle.models import awk3
+from softventricle.models.awk3 import Coefficients
+
+
+@dataclass
+class CycleTrace:
+    """One periodic cycle as arrays (plain data).
+
+    Attributes:
+        t: time within the cycle (s).
+        P: chamber pressure (mmHg).
+        V: chamber volume (mL).
+        Q: valve flow (mL/s): outlet flow in systole, inlet flow in diastole (≥ 0).
+        P_act: actuation pressure (mmHg).
+        z: actuator state, SEA motor position (m) or TCPA thermal state (1).
+        dPdt: dP/dt from the model's right-hand side (mmHg/s).
+        phase: label per sample, one of IVC, ejection, IVR, filling.
+        t_sys: systole duration (s).
+        cycles: cycles integrated to reach the periodic state.
+        periodic_error: largest change of (P mmHg, V mL) over the last cycle.
+    """
+
+    t: np.ndarray
+    P: np.ndarray
+    V: np.ndarray
+    Q: np.ndarray
+    P_act: np.ndarray
+    z: np.ndarray
+    dPdt: np.ndarray
+    phase: np.ndarray
+    t_sys: float
+    cycles: int
+    periodic_error: float
+
+
+def segments(c: Coefficients) -> list[tuple[float, float, bool, bool]]:
+    """Integration segments of one cycle: (t0, t1, systole, motor advancing)."""
+    if c.kind == "sea" and 0 < c.t_adv < c.t_sys:
+        return [(0.0, c.t_adv, True, True), (c.t_adv, c.t_sys, True, False), (c.t_sys, c.t_cycle, False, False)]
+    advancing = c.kind == "sea"
+    return [(0.0, c.t_sys, True, advancing), (c.t_sys, c.t_cycle, False, False)]
+
+
+def _eval(tau: float, y, c: Coefficients, systole: bool, advancing: bool):
+    P, V, z = y
+    if systole:
+        return awk3.rhs_systole(tau, P, V, z, c, advancing)
+    return awk3.rhs_diastole(tau, P, V, z, c)
+
+
+# --------------------------------------------------------------------------- reference
+
+
+def _switches(c: Coefficients, systole: bool, advancing: bool):
+    """Event functions g(t, y) whose zero marks a kink of the right-hand side.
+
+    Each comes with the state component to clamp onto the switching surface, or None.
+    """
+    ev = []
+    if systole:
+        ev.append((lambda t, y: y[0] - c.P_th, None))
+    else:
+
+        def inlet(t, y):
+            x_drive = awk3.drive_diastole(t, y[2], c)[0]
+            return c.P_ref - y[0] - awk3.actuation_pressure(x_drive, y[1], c)
+
+        ev.append((inlet, None))
+    if c.kind == "sea":
+        ev.append((lambda t, y: c.k_s * y[2] - c.F_ext, None))
+        if systole and advancing:
+            ev.append((lambda t, y: y[2] - c.x_stop, ("z", float(c.x_stop))))
+
+            def stall(t, y):
+                x_c = max(0.0, (c.k_s * y[2] - c.F_ext) / (c.k_s + c.k_par))
+                return c.duty - c.k_s * (y[2] - x_c) / c.F_stall
+
+            ev.append((stall, None))
+        if not systole:
+            ev.append((lambda t, y: y[2], ("z", 0.0)))
+    elif c.thermal:
+        ev.append((lambda t, y: y[2] - c.theta_on, None))
+    return ev
+
+
+def _integrate_segment(c, y0, t0, t1, systole, advancing, rtol, atol, t_eval):
+    """Integrate one segment, restarting at every switch; returns (t, Y) samples and y1."""
+
+    def f(t, y):
+        dP, dV, dz, _, _ = _eval(t, y, c, systole, advancing)
+        return [float(dP), float(dV), float(dz)]
+
+    switches = _switches(c, systole, advancing)
+    ts, ys = [np.array([t0])], [np.asarray(y0, dtype=float)[:, None]]
+    t, y = t0, np.asarray(y0, dtype=float)
+    last = None  # (index, direction) of the switch we stand on
+    held: set[int] = set()  # clamped switches (end stop, end of release): final in this segment
+    for _ in range(10_000):
+        events, index = [], []
+        for i, (g, _clamp) in enumerate(switches):
+            if i in held:
+                continue
+            g0 = g(t, y)
+            if last is not None and last[0] == i:
+                direction = -last[1]
+            elif abs(g0) < 1e-12:
+                # standing on this switch: arm it only for coming back across it
+                delta = 1e-9 * max(1.0, t1 - t0)
+                ahead = g(t + delta, y + delta * np.asarray(f(t, y)))
+                if abs(ahead) < 1e-15:
+                    continue  # not moving off it: it cannot fire from here
+                direction = -1.0 if ahead > 0 else 1.0
+            else:
+                direction = 0.0
+
+            def ev(tt, yy, g=g):
+                return g(tt, yy)
+
+            ev.terminal = True
+            ev.direction = direction
+            events.append(ev)
+            index.append(i)
+        sol = solve_ivp(
+            f, (t, t1), y, method="DOP853", rtol=rtol, atol=atol, events=events, dense_output=t_eval.size > 0
+        )
+        if sol.status == -1:
+            raise RuntimeError(f"reference solver failed: {sol.message}")
+        t_end = float(sol.t[-1])
+        if t_eval.size:
+            grid = t_eval[(t_eval > t) & (t_eval < t_end)]
+            if grid.size:
+                ts.append(grid)
+                ys.append(sol.sol(grid))
+        if sol.status == 0:
+            y = sol.y[:, -1]
+            ts.append(np.array([t1]))
+            ys.append(np.asarray(y)[:, None])
+            return np.concatenate(ts), np.concatenate(ys, axis=1), np.asarray(y)
+        # a switch fired
+        k = next(j for j, te in enumerate(sol.t_events) if te.size)
+        hit = index[k]
+        t_hit, y_hit = float(sol.t_events[k][0]), np.array(sol.y_events[k][0], dtype=float)
+        g = switches[hit][0]
+        direction = 1.0 if g(t, y) < 0 else -1.0
+        clamp = switches[hit][1]
+        if clamp is not None:
+            y_hit[2] = clamp[1]
+            held.add(hit)
+        ts.append(np.array([t_hit]))
+        ys.append(y_hit[:, None])
+        t, y, last = t_hit, y_hit, (hit, direction)
+        if t1 - t < 1e-12:
+            return np.concatenate(ts), np.concatenate(ys, axis=1), y
+    raise RuntimeError("reference solver: too many switches in one segment (chattering)")
+
+
+def _cycle_reference(c, y0, rtol, atol, t_eval):
+    ts, ys = [], []
+    y = np.asarray(y0, dtype=float)
+    for t0, t1, systole, advancing in segments(c):
+        t, Y, y = _integrate_segment(c, y, t0, t1, systole, advancing, rtol, atol, t_eval)
+        ts.append(t)
+        ys.append(Y)
+    return np.concatenate(ts), np.concatenate(ys, axis=1), y
+
+
+def aitken(y0, y1, y2):
+    """Aitken Δ² extrapolation of a linearly converging sequence y0, y1, y2 (elementwise).
+
+    The periodic-state iteration converges linearly, at a rate set by the slowest mode of
+    the cycle map (down to a few per cent per cycle near the valve-opening threshold); where
+    the last two steps shrink by a steady ratio 0 < r < 1 the limit is y2 − r/(1 − r)·Δy2.
+    Elements without such a ratio are returned as y2.
+    """
+    d1, d2 = y1 - y0, y2 - y1
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(d1 != 0, d2 / d1, 0.0)
+    ok = (r > 0.0) & (r < 0.999)
+    return np.where(ok, y2 + np.where(ok, r / (1.0 - r), 0.0) * d2, y2)
+
+
+def _periodic_error(y0, y1) -> float:
+    return float(max(abs(y1[0] - y0[0]), abs(y1[1] - y0[1])))
+
+
+def solve_reference(
+    c: Coefficients,
+    samples: int = 3001,
+    tol: float = 1e-6,
+    max_cycles: int = 200,
+    rtol: float = 1e-10,
+    atol: float = 1e-10,
+) -> CycleTrace:
+    """Periodic cycle of one parameter set with the event-aware reference solver.
+
+    Cycles are integrated from :func:`awk3.initial_state` until pressure (mmHg) and
+    volume (mL) at the end of a cycle match its start within ``tol``.
+
+    Raises:
+        ValueError: if ``c`` is a batch.
+
+    Warns:
+        RuntimeWarning: if no periodic state is reached within ``max_cycles``.
+    """
+    if c.size is not None:
+        raise ValueError("solve_reference takes one parameter set; use solve_batched for a batch")
+    y = np.array([float(v) for v in awk3.initial_state(c)])
+    t_eval = np.linspace(0.0, c.t_cycle, samples)
+    err = np.inf
+    history = [y]
+    n = 0
+    for n in range(1, max_cycles + 1):  # noqa: B007 - n is reported after the loop
+        y_end = _cycle_reference(c, y, rtol, atol, np.array([]))[2]
+        err = _periodic_error(y, y_end)
+        y = y_end
+        if err < tol:
+            break
+        history.append(y)
+        if len(history) == 3:
+            if err > 10.0 * tol:  # near the noise floor of the integration, plain iteration is safer
+                y = aitken(*history)
+            history = [y]
+    else:
+        warnings.warn(f"no periodic state after {max_cycles} cycles (last change {err:.3g} mmHg/mL); "
+                      "the cycle reported is the last one", RuntimeWarning, stacklevel=2)
+    t, Y, _ = _cycle_reference(c, y, rtol, atol, t_eval)
+    order = np.argsort(t, kind="stable")
+    t, Y = t[order], Y[:, order]
+    return _trace(c, t, Y, n, err)
+
+
+def _trace(c: Coefficients, t, Y, cycles: int, err: float) -> CycleTrace:
+    P, V, z = Y
+    out = [np.empty_like(t) for _ in range(3)]
+    for k, tk in enumerate(t):
+        systole = tk < c.t_sys
+        advancing = c.kind == "sea" and tk < c.t_adv
+        dP, _, _, P_act, Q = _eval(tk, (P[k], V[k], z[k]), c, systole, advancing)
+        out[0][k], out[1][k], out[2][k] = dP, P_act, Q
+    dPdt, P_act, Q = out
+    return trace_from_samples(c, t, P, V, z, dPdt, P_act, Q, cycles, err)
+
+
+def trace_from_samples(c: Coefficients, t, P, V, z, dPdt, P_act, Q, cycles: int, err: float) -> CycleTrace:
+    """A :class:`CycleTrace` from sampled arrays, the phases labelled from the flow."""
+    return CycleTrace(t=t, P=P, V=V, Q=Q, P_act=P_act, z=z, dPdt=dPdt, phase=awk3.label_phases(t, Q, c.t_sys),
+                      t_sys=c.t_sys, cycles=cycles, periodic_error=err)
+
+
+# --------------------------------------------------------------------------- batched
+
+
+@dataclass
+class BatchResult:
+    """Per-set results of :func:`solve_batched` (arrays of shape (N,))."""
+
+    EDV: np.ndarray
+    ESV: np.ndarray
+    SV: np.ndarray
+    P_max: np.ndarray
+    EDP: np.ndarray
+    cycles: int
+    periodic_error: np.ndarray
+    traces: list[CycleTrace] | None = None
+
+
+def _steps(t0: float, t1: float, dt: float) -> int:
+    return max(1, int(np.ceil((t1 - t0) / dt - 1e-9)))
+
+
+def _take(c: Coefficients, idx: np.ndarray) -> Coefficients:
+    """The sub-batch ``idx`` of a batch of coefficients."""
+    out = {}
+    for name in Coefficients.__dataclass_fields__:
+        v = getattr(c, name)
+        out[name] = v[idx] if isinstance(v, np.ndarray) else v
+    return Coefficients(**out)
+
+
+def _rk4_segment(rate, state: list, t0: float, h: float, n: int, clamp, on_step) -> list:
+    """``n`` classical RK4 steps of size h for a list of state arrays.
+
+    ``rate(tau, state)`` returns the list of their rates, ``clamp`` projects a state back
+    onto its bounds and ``on_step(t, state)`` sees every step.
+    """
+    half, sixth = 0.5 * h, h / 6.0
+    for k in range(n):
+        tau = t0 + k * h
+        k1 = rate(tau, state)
+        k2 = rate(tau + half, [y + half * d for y, d in zip(state, k1, strict=True)])
+        k3 = rate(tau + half, [y + half * d for y, d in zip(state, k2, strict=True)])
+        k4 = rate(tau + h, [y + h * d for y, d in zip(state, k3, strict=True)])
+        state = [y + sixth * (a + 2.0 * (b + cc) + d) for y, a, b, cc, d in zip(state, k1, k2, k3, k4, strict=True)]
+        state = clamp(state)
+        on_step(tau + h, state)
+    return state
+
+
+def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
+    """One cycle of RK4 for a batch; returns the end state, EDV, P_max, V_min and samples."""
+    V0 = V.copy()
+    P_max = P.copy()
+    V_min = V.copy()
+    rows = [(0.0, P.copy(), V.copy(), z.copy())] if record else None
+    z_static = c.kind == "tcpa" and not c.thermal  # the Eq. F8 template: z plays no part
+
+    for t0, t1, systole, advancing in segments(c):
+        n = _steps(t0, t1, dt)
+
+        if z_static:
+
+            def rate(tau, y, systole=systole, advancing=advancing, z=z):
+                r = _eval(tau, (y[0], y[1], z), c, systole, advancing)
+                return [r[0], r[1]]
+
+            state = [P, V]
+        else:
+
+            def rate(tau, y, systole=systole, advancing=advancing):
+                r = _eval(tau, y, c, systole, advancing)
+                return [r[0], r[1], r[2]]
+
+            state = [P, V, z]
+
+        if c.kind == "sea":
+
+            def clamp(y, systole=systole):
+                y[2] = np.minimum(y[2], c.x_stop) if systole else np.maximum(y[2], 0.0)
+                return y
+        else:
+
+            def clamp(y):
+                return y
+
+        def on_step(t, y, z=z):
+            np.maximum(P_max, y[0], out=P_max)
+            np.minimum(V_min, y[1], out=V_min)
+            if record:
+                rows.append((t, y[0].copy(), y[1].copy(), (y[2] if len(y) > 2 else z).copy()))
+
+        state = _rk4_segment(rate, state, t0, (t1 - t0) / n, n, clamp, on_step)
+        P, V = state[0], state[1]
+        if not z_static:
+            z = state[2]
+    return P, V, z, V0, P_max, V_min, rows
+
+
+def fastest_rate(c: Coefficients) -> float:
+    """An upper bound of the model's fastest rate (1/s) over the batch.
+
+    The pressure–volume dynamics are linear between switches, with 2×2 Jacobians whose
+    eigenvalues are bounded by max(|trace|, √det). Systole (E = k_c/A_c², P_act falling as
+    fluid leaves): trace = −(1 + R1/R2)/(R1·C1), det = E/(R1·C1·R2). Diastole: trace =
+    −((2E + 1/C2)/R4 + 1/(R3·C2)), det = E/(R4·R3·C2). RK4 is stable for rate·dt < 2.78.
+    """
+    E = c.K / c.ml_per_m
+    systole = np.maximum((1.0 + c.R1 / c.R2) / (c.R1 * c.C1), np.sqrt(E / (c.R1 * c.C1 * c.R2)))
+    diastole = np.maximum((2.0 * E + 1.0 / c.C2) / c.R4 + 1.0 / (c.R3 * c.C2), np.sqrt(E / (c.R4 * c.R3 * c.C2)))
+    return float(np.max(np.maximum(systole, diastole)))
+
+
+def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycles: int):
+    """Iterate whole cycles of a batch (in place on P, V, z) until each set is periodic.
+
+    Converged sets drop out, and every two cycles the slow sets are extrapolated with
+    :func:`aitken` (Steffensen's method). P, V, z are left at the start of each set's last
+    cycle. Returns the cycles each set used, the change over its last cycle, and that
+    cycle's EDV, P_max, V_min (mL, mmHg, mL).
+    """
+    n_sets = P.shape[0]
+    cycles = np.zeros(n_sets, dtype=int)
+    last_err = np.zeros(n_sets)
+    summary = np.zeros((3, n_sets))
+    active = np.arange(n_sets)
+    history: list[tuple[np.ndarray, np.ndarray]] = []
+    for _ in range(max_cycles):
+        ca = _take(c, active)
+        P0, V0 = P[active], V[active]
+        P1, V1, z1, EDV, P_max, V_min, _ = _cycle_batched(ca, P0, V0, z[active], dt, False)
+        err = np.maximum(np.abs(P1 - P0), np.abs(V1 - V0))
+        keep = err >= tol
+        done = active[~keep]
+        summary[:, done] = np.array([EDV, P_max, V_min])[:, ~keep]
+        last_err[active] = err
+        if not history:
+            history.append((P0, V0))
+        history = [(hp[keep], hv[keep]) for hp, hv in history]
+        history.append((P1[keep], V1[keep]))
+        # converged sets keep the start of their last cycle; the others move on
+        idx = active[keep]
+        P[idx], V[idx], z[idx] = P1[keep], V1[keep], z1[keep]
+        cycles[active] += 1
+        active = idx
+        if active.size == 0:
+            return cycles, last_err, summary
+        if len(history) == 3:
+            P[active] = aitken(*(hp for hp, _ in history))
+            V[active] = aitken(*(hv for _, hv in history))
+            history = []
+    warnings.warn(f"{active.size} parameter sets have no periodic state after {max_cycles} cycles; "
+                  "their periodic_error says by how much", RuntimeWarning, stacklevel=3)
+    summary[:, active] = np.array([EDV, P_max, V_min])[:, keep]
+    return cycles, last_err, summary
+
+
+def solve_batched(
+    c: Coefficients,
+    dt: float = 0.1,
+    tol: float = 1e-4,
+    max_cycles: int = 100,
+    record: bool = False,
+    warm_dt: float = 0.5,
+) -> BatchResult:
+    """Periodic cycles of a batch of parameter sets with fixed-step RK4 (step ``dt`` in s).
+
+    Each set iterates whole cycles from :func:`awk3.initial_state` until its end-of-cycle
+    pressure (mmHg) and volume (mL) match its start within ``tol`` (:func:`_iterate_periodic`);
+    a first pass at the coarse step ``warm_dt`` brings every set close to its periodic
+    state cheaply. Both steps are capped by the stiffness bound :func:`fastest_rate`.
+    The reported metrics are those of the converged (last) cycle; with ``record`` that
+    cycle is integrated once more and kept as one :class:`CycleTrace` per set, sampled at
+    the step points.
+
+    Raises:
+        ValueError: if ``c`` is a single parameter set.
+
+    Warns:
+        RuntimeWarning: if some set has no periodic state after ``max_cycles``.
+    """
+    if c.size is None:
+        raise ValueError("solve_batched takes a batch; build one with stack_coefficients")
+    P, V, z = (np.array(a, dtype=float) for a in awk3.initial_state(c))
+    cycles = np.zeros(P.shape[0], dtype=int)
+    rate = fastest_rate(c)
+    dt = min(dt, 1.5 / rate)
+    warm_dt = min(warm_dt, 2.5 / rate) if warm_dt else 0.0
+    if warm_dt and warm_dt > dt:
+        cycles += _iterate_periodic(c, P, V, z, warm_dt, 100 * tol, max_cycles)[0]
+    fine, err, (EDV, P_max, V_min) = _iterate_periodic(c, P, V, z, dt, tol, max_cycles)
+    cycles += fine
+    traces = None
+    if record:
+        rows = _cycle_batched(c, P, V, z, dt, True)[-1]
+        traces = [_batched_trace(c, rows, i, int(cycles[i]), float(err[i])) for i in range(P.shape[0])]
+    return BatchResult(
+        EDV=EDV,
+        ESV=V_min,
+        SV=EDV - V_min,
+        P_max=P_max,
+        EDP=P.copy(),
+        cycles=int(cycles.max()),
+        periodic_error=err,
+        traces=traces,
+    )
+
+
+def _batched_trace(c: Coefficients, rows, i: int, cycles: int, err: float) -> CycleTrace:
+    one = Coefficients(**{name: (float(v[i]) if isinstance(v, np.ndarray) else v)
+                          for name, v in vars(c).items()})
+    t = np.array([r[0] for r in rows])
+    Y = np.array([[r[1][i], r[2][i], r[3][i]] for r in rows]).T
+    return _trace(one, t, Y, cycles, err)

@@ -1,0 +1,142 @@
+"""Table 1 of the paper (the ten TCPA types) with their isometric characteristics.
+
+Geometry and heating columns are the paper's Table 1. The isometric characteristics
+(passive slope, total slope, blocked force ``F_M0`` and muscle length) appear in the paper
+only as curves (Fig. 5d–f), except the passive and total slopes of S-0.47-0.75
+(Appendix C: 15.66 and 18.38 N per unit strain). Every other isometric number here is
+*illustrative*: chosen to follow the trends the paper states, with the reason recorded in
+``ILLUSTRATIVE_NOTES`` and in ``docs/parameters.md``.
+
+Slopes are given per unit strain (N, as the paper reports them: N/(mm/mm)); the
+stiffness in N/m is the slope divided by the muscle length.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class TCPAType:
+    """One row of Table 1 plus its isometric characteristics.
+
+    Attributes:
+        name: the paper's name, coil type–fiber diameter–mandrel diameter.
+        fiber_mm: fiber diameter (mm).
+        structure: Monocoil, Supercoil or Hypercoil.
+        mandrel_mm: mandrel diameter (mm).
+        spring_index: spring index S = D/d (dimensionless).
+        heating: heating method.
+        wire_mm: heating wire diameter (mm), ``None`` for heat-gun actuation.
+        T_act_C: actuation temperature (°C).
+        k_p_per_strain_N: passive force–strain slope (N per unit strain).
+        k_t_per_strain_N: total (post-activation) force–strain slope (N per unit strain).
+        F_M0_N: total force at zero strain when fully actuated, the blocked force (N).
+        length_m: free length of one muscle (m).
+        source: ``"paper"`` where the isometric slopes are the paper's numbers,
+            ``"illustrative"`` otherwise (``F_M0_N`` and ``length_m`` are always
+            illustrative).
+    """
+
+    name: str
+    fiber_mm: float
+    structure: str
+    mandrel_mm: float
+    spring_index: float
+    heating: str
+    wire_mm: float | None
+    T_act_C: float
+    k_p_per_strain_N: float
+    k_t_per_strain_N: float
+    F_M0_N: float
+    length_m: float
+    source: str
+
+    @property
+    def k_p(self) -> float:
+        """Passive stiffness of one muscle (N/m)."""
+        return self.k_p_per_strain_N / self.length_m
+
+    @property
+    def k_t(self) -> float:
+        """Post-activation (total) stiffness of one muscle (N/m)."""
+        return self.k_t_per_strain_N / self.length_m
+
+    def antagonistic_stroke_m(self) -> float:
+        """Stroke of two identical muscles in series, one actuated (Appendix D), in m.
+
+        The actuated muscle's total curve F_M0 − k_t·d meets the idle muscle's passive
+        curve k_p·d at d = F_M0 / (k_p + k_t).
+        """
+        return self.F_M0_N / (self.k_p + self.k_t)
+
+
+MUSCLE_LENGTH_M = 0.10
+"""Illustrative free length of every muscle (m): the paper gives none."""
+
+
+def _row(
+    name: str,
+    fiber: float,
+    structure: str,
+    mandrel: float,
+    index: float,
+    heating: str,
+    wire: float | None,
+    temp: float,
+    kp: float,
+    kt: float,
+    fm0: float,
+    source: str,
+) -> TCPAType:
+    return TCPAType(name, fiber, structure, mandrel, index, heating, wire, temp, kp, kt, fm0, MUSCLE_LENGTH_M, source)
+
+
+TCPA_TYPES: dict[str, TCPAType] = {
+    t.name: t
+    for t in (
+        _row("M-1-0.75", 1.0, "Monocoil", 0.75, 1.75, "Heat gun", None, 100, 74.6, 82.1, 4.0, "illustrative"),
+        _row("M-1-1.15", 1.0, "Monocoil", 1.15, 2.15, "Heat gun", None, 100, 40.0, 44.0, 2.5, "illustrative"),
+        _row("M-1-2.33", 1.0, "Monocoil", 2.33, 3.33, "Heat gun", None, 100, 10.8, 11.9, 0.8, "illustrative"),
+        _row("M-1.3-0.75", 1.3, "Monocoil", 0.75, 1.58, "Heat gun", None, 100, 131.0, 144.1, 6.0, "illustrative"),
+        _row("M-1.3-1.15", 1.3, "Monocoil", 1.15, 1.88, "Heat gun", None, 100, 77.8, 85.6, 4.0, "illustrative"),
+        _row("M-1.3-2.33", 1.3, "Monocoil", 2.33, 2.79, "Heat gun", None, 100, 23.8, 26.2, 1.5, "illustrative"),
+        _row("S-0.47-0.75", 0.47, "Supercoil", 0.75, 1.63, "Joule heating", 0.1, 150, 15.66, 18.38, 16.0, "paper"),
+        _row("S-0.47-1.5", 0.47, "Supercoil", 1.50, 2.26, "Joule heating", 0.1, 150, 5.9, 6.9, 8.0, "illustrative"),
+        _row("S-0.15-0.25", 0.15, "Supercoil", 0.25, 1.37, "Joule heating", 0.075, 100, 4.0, 4.3, 1.0, "illustrative"),
+        _row("H-0.47-0.32", 0.47, "Hypercoil", 0.32, 1.16, "Joule heating", 0.1, 160, 3.0, 3.6, 5.0, "illustrative"),
+    )
+}
+
+ILLUSTRATIVE_NOTES: dict[str, str] = {
+    "length_m": "0.10 m for every type: the paper gives no muscle length; 0.10 m turns the "
+    "Appendix C slopes of S-0.47-0.75 into k_p = 156.6 N/m and k_t = 183.8 N/m.",
+    "k_p_per_strain_N (monocoils)": "scaled as d/S³ from M-1-1.15 = 40 N: Appendix B states the "
+    "monocoil slopes go as the inverse cube of the spring index, and stiffness grows with fiber "
+    "diameter; passive force falls as the mandrel grows (Fig. 5d).",
+    "k_p_per_strain_N (S-0.47-1.5)": "S-0.47-0.75 scaled by (1.63/2.26)³: larger mandrel, lower "
+    "passive force (Fig. 5d).",
+    "k_p_per_strain_N (S-0.15-0.25, H-0.47-0.32)": "low, so that their active-to-passive ratio "
+    "orders as the paper says: S-0.15-0.25 passive-dominated, H-0.47-0.32 the highest ratio "
+    "(Fig. S1f).",
+    "k_t_per_strain_N": "1.1 × k_p for monocoils (passive-dominated, Appendix B); the supercoil and "
+    "hypercoil ratios follow S-0.47-0.75's 18.38/15.66 = 1.17.",
+    "F_M0_N": "S-0.47-0.75 = 16 N at 150 °C, the highest of all (Fig. 5e), chosen so the TCPA preset "
+    "ejects: with Table 2's R1·C1 = 12.1 s the systolic pressure reaches only about 37 % of P_act "
+    "in a 9 s systole, so P_act must exceed about 81 mmHg to open the valve at P_th = 30 mmHg. "
+    "The Appendix D antagonistic stroke (5.64 mm, measured at 80 °C) would give F_M0 = 1.9 N for "
+    "a 0.10 m muscle and no ejection at all. Other types scale down with mandrel size and are "
+    "below their passive force at 10 % strain for monocoils and S-0.15-0.25 (Appendix B).",
+}
+
+
+def get_tcpa_type(name: str) -> TCPAType:
+    """Look up a TCPA type by its Table 1 name.
+
+    Raises:
+        ValueError: for an unknown name, listing the valid ones.
+    """
+    try:
+        return TCPA_TYPES[name]
+    except KeyError:
+        raise ValueError(f"tcpa_type={name!r} is not a Table 1 TCPA type; valid: {', '.join(TCPA_TYPES)}") from None

@@ -1,0 +1,109 @@
+"""Plots of P–V loops, traces and sweeps (matplotlib, Agg backend, PNG files)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+PHASE_COLOURS = {"IVC": "#fde0dd", "ejection": "#fa9fb5", "IVR": "#c6dbef", "filling": "#e5f5e0"}
+
+
+def _save(fig, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def plot_loops(loops: Sequence[tuple[str, object]], path: str | Path, title: str = "",
+               legend_title: str | None = None) -> Path:
+    """Overlay P–V loops; ``loops`` is a list of (label, CycleTrace)."""
+    fig, ax = plt.subplots(figsize=(5.5, 4.5))
+    colours = plt.cm.viridis(np.linspace(0.0, 0.85, max(len(loops), 1)))
+    for (label, tr), col in zip(loops, colours, strict=False):
+        ax.plot(tr.V, tr.P, color=col, lw=1.8, label=label)
+        ax.plot(tr.V[0], tr.P[0], "o", color=col, ms=4)
+    ax.set_xlabel("Volume V (mL)")
+    ax.set_ylabel("Pressure P (mmHg)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    if loops:
+        ax.legend(title=legend_title, fontsize=8, title_fontsize=8)
+    return _save(fig, path)
+
+
+def plot_cycle(trace, path: str | Path, title: str = "") -> Path:
+    """P–V loop beside P, P_act, V and Q against time, phases shaded."""
+    fig = plt.figure(figsize=(11, 4.8))
+    ax_pv = fig.add_subplot(1, 2, 1)
+    ax_p = fig.add_subplot(3, 2, 2)
+    ax_v = fig.add_subplot(3, 2, 4, sharex=ax_p)
+    ax_q = fig.add_subplot(3, 2, 6, sharex=ax_p)
+    phase = np.asarray(trace.phase)
+    for name, colour in PHASE_COLOURS.items():
+        mask = phase == name
+        ax_pv.plot(trace.V[mask], trace.P[mask], ".", ms=2.5, color=colour, label=name)
+    ax_pv.plot(trace.V, trace.P, "k-", lw=1.2)
+    ax_pv.set_xlabel("Volume V (mL)")
+    ax_pv.set_ylabel("Pressure P (mmHg)")
+    ax_pv.legend(fontsize=8, markerscale=4)
+    ax_pv.grid(alpha=0.3)
+    ax_pv.set_title(title)
+    t = trace.t
+    for ax in (ax_p, ax_v, ax_q):
+        start = 0
+        for k in range(1, len(t) + 1):
+            if k == len(t) or phase[k] != phase[start]:
+                ax.axvspan(t[start], t[min(k, len(t) - 1)], color=PHASE_COLOURS.get(str(phase[start]), "w"), lw=0)
+                start = k
+        ax.grid(alpha=0.3)
+    ax_p.plot(t, trace.P, "k", lw=1.2, label="P")
+    ax_p.plot(t, trace.P_act, "r--", lw=1.0, label="P_act")
+    ax_p.set_ylabel("mmHg")
+    ax_p.legend(fontsize=7, loc="upper right")
+    ax_v.plot(t, trace.V, "b", lw=1.2)
+    ax_v.set_ylabel("V (mL)")
+    ax_q.plot(t, trace.Q, "g", lw=1.2)
+    ax_q.set_ylabel("Q (mL/s)")
+    ax_q.set_xlabel("time in cycle t (s)")
+    return _save(fig, path)
+
+
+def plot_wk3(comparison, path: str | Path, title: str = "") -> Path:
+    """Fig. 3c: the WK3's volume from the AWK3 pressure (clean and noisy) against the AWK3."""
+    c = comparison
+    fig, (ax_p, ax_v) = plt.subplots(2, 1, figsize=(6, 5.5), sharex=True)
+    label = f"P + noise ({c.noise_mmHg} mmHg RMS, {c.sample_rate_Hz:g} Hz)"
+    ax_p.plot(c.t, c.P_noisy, color="0.6", lw=0.8, label=label)
+    ax_p.set_ylabel("P (mmHg)")
+    ax_p.legend(fontsize=8)
+    ax_p.grid(alpha=0.3)
+    ax_p.set_title(title)
+    ax_v.plot(c.t, c.V_awk3, "k", lw=2, label="AWK3 (actuator force in)")
+    ax_v.plot(c.t, c.V_wk3_clean, "b--", lw=1.4, label="WK3, clean pressure in")
+    ax_v.plot(c.t, c.V_wk3_noisy, "r:", lw=1.4, label="WK3, noisy pressure in")
+    ax_v.set_xlabel("time in systole t (s)")
+    ax_v.set_ylabel("V (mL)")
+    ax_v.legend(fontsize=8)
+    ax_v.grid(alpha=0.3)
+    return _save(fig, path)
+
+
+def plot_sweep_metrics(param: str, values: Sequence[float], metrics: Sequence[dict], path: str | Path,
+                       unit: str = "") -> Path:
+    """SV, P_max and stroke work against the swept parameter."""
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
+    for ax, (key, label) in zip(axes, (("SV", "SV (mL)"), ("P_max", "P_max (mmHg)"),
+                                       ("stroke_work", "stroke work (mmHg·mL)")), strict=True):
+        ax.plot(values, [m[key] for m in metrics], "o-")
+        ax.set_xlabel(f"{param} ({unit})" if unit else param)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    return _save(fig, path)

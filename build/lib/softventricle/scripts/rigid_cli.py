@@ -1,0 +1,291 @@
+"""CLI adapter for the rigid-body model.
+
+``ventricle compare``, ``ventricle render`` and the rigid-body half of ``ventricle bench``.
+
+``scripts/cli.py`` calls :func:`add_commands` on its subparsers; each handler takes the
+parsed arguments and returns an exit code. Library ``ValueError``s propagate (the main CLI
+prints them as one line on stderr and exits with 2). With ``--json`` the handlers print one
+JSON document on stdout and nothing else there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from typing import Any
+
+from softventricle.models.metrics import METRIC_UNITS
+from softventricle.models.parameters import get_preset, parse_assignments, with_overrides
+from softventricle.models.rigid import MODES, RigidVentricle, simulate_rigid
+from softventricle.models.simulate import simulate
+
+
+def add_commands(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``compare`` and ``render`` on the main parser's subparsers."""
+    p = subparsers.add_parser(
+        "compare",
+        help="reduced-order vs rigid-body model on the same scenarios",
+        description="Run the same scenarios in the reduced-order and the rigid-body model; "
+        "print the metric differences (or --json) and optionally plot the P-V loops overlaid.",
+    )
+    p.add_argument("--preset", default="tcpa", help="sea or tcpa")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE")
+    p.add_argument("--param", help="parameter to vary (flat name, e.g. I, x_ED, R2_scale)")
+    p.add_argument("--values", default=None, help="comma-separated values of --param, e.g. 1,2,4")
+    p.add_argument("--mode", choices=MODES, default="two-way", help="rigid-body coupling")
+    p.add_argument("--physics-dt", type=float, default=1e-3, help="rigid-body physics step (s)")
+    p.add_argument("--json", action="store_true", help="print JSON on stdout")
+    p.add_argument("--plot", metavar="FILE.png", help="write the overlaid P-V loops")
+    p.set_defaults(func=cmd_compare, handler=cmd_compare)
+
+    r = subparsers.add_parser(
+        "render",
+        help="offscreen video of the rigid-body model with its P-V loop",
+        description="Render the chamber, springs / TCPAs (coloured by temperature) and the end "
+        "stop offscreen (MUJOCO_GL=egl by default), with the P-V loop drawn as it is traced.",
+    )
+    r.add_argument("--preset", default="tcpa", help="sea or tcpa")
+    r.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE")
+    r.add_argument("--cycles", type=int, default=1, help="cycles to render")
+    r.add_argument("--out", required=True, help="output file, .mp4 or .gif")
+    r.add_argument("--mode", choices=MODES, default="two-way", help="rigid-body coupling")
+    r.add_argument("--width", type=int, default=480, help="3-D view width (pixels)")
+    r.add_argument("--height", type=int, default=480, help="3-D view and panel height (pixels)")
+    r.add_argument("--fps", type=float, default=30.0, help="video frames per second")
+    r.add_argument("--speed", type=float, default=5.0, help="simulated seconds per video second")
+    r.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    r.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    r.set_defaults(func=cmd_render, handler=cmd_render)
+
+
+def _params(args: argparse.Namespace):
+    params = get_preset(args.preset)
+    if args.overrides:
+        params = with_overrides(params, parse_assignments(args.overrides))
+    return params
+
+
+def compare_scenarios(
+    params, param: str | None = None, values: list | None = None, mode: str = "two-way", physics_dt: float = 1e-3
+) -> tuple[dict[str, Any], list]:
+    """The ``compare --json`` document (reduced vs rigid metrics per scenario) and the loops.
+
+    Returns:
+        ``(doc, loops)`` with ``doc = {"preset", "mode", "physics_dt", "scenarios": [{"param",
+        "value", "reduced", "rigid", "difference"}], "metric_units"}`` and ``loops`` a list of
+        ``(param, value, reduced_trace, rigid_trace)``.
+
+    Raises:
+        ValueError: for --param without --values (or the reverse) or invalid values.
+    """
+    if (param is None) != (values is None):
+        raise ValueError("--param and --values go together: give both or neither")
+    scenarios = []
+    settings = [(None, None)] if param is None else [(param, v) for v in values]
+    loops = []
+    for name, raw in settings:
+        p = params if name is None else with_overrides(params, {name: raw})
+        red = simulate(p)
+        rig = simulate_rigid(p, mode=mode, physics_dt=physics_dt)
+        value = None if name is None else (p.get(name) if name not in ("R2_scale", "PWM") else float(raw))
+        scenarios.append(
+            {
+                "param": name,
+                "value": value,
+                "reduced": red.metrics,
+                "rigid": rig.metrics,
+                "difference": {k: rig.metrics[k] - red.metrics[k] for k in red.metrics},
+            }
+        )
+        loops.append((name, value, red.trace, rig.trace))
+    doc = {
+        "preset": params.preset,
+        "mode": mode,
+        "physics_dt": physics_dt,
+        "scenarios": scenarios,
+        "metric_units": METRIC_UNITS,
+    }
+    return doc, loops
+
+
+def _plot(loops: list, path: str, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=120)
+    for i, (name, value, red, rig) in enumerate(loops):
+        color = f"C{i}"
+        label = "preset" if name is None else f"{name}={value:g}" if isinstance(value, float) else f"{name}={value}"
+        ax.plot(red.V, red.P, color=color, lw=1.5, label=f"{label} reduced")
+        ax.plot(rig.V, rig.P, color=color, lw=1.5, ls="--", label=f"{label} rigid")
+    ax.set_xlabel("V (mL)")
+    ax.set_ylabel("P (mmHg)")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+_TABLE = (
+    "EDV",
+    "ESV",
+    "SV",
+    "EF",
+    "EDP",
+    "ESP",
+    "P_max",
+    "stroke_work",
+    "dPdt_max",
+    "dPdt_min",
+    "t_IVC",
+    "t_ejection",
+    "t_IVR",
+    "t_filling",
+)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """``ventricle compare``: prints a table (or --json); exit code 0."""
+    params = _params(args)
+    values = None if args.values is None else [v for v in args.values.replace(" ", ",").split(",") if v]
+    if args.values is not None and not values:
+        raise ValueError(f"--values {args.values!r} is malformed: expected a comma-separated list, e.g. 1,2,4")
+    doc, loops = compare_scenarios(params, args.param, values, args.mode, args.physics_dt)
+    if args.plot:
+        _plot(loops, args.plot, f"{params.preset.upper()}: reduced-order (solid) vs rigid-body {args.mode} (dashed)")
+    if args.json:
+        json.dump(doc, sys.stdout)
+        sys.stdout.write("\n")
+        return 0
+    for sc in doc["scenarios"]:
+        head = "preset" if sc["param"] is None else f"{sc['param']} = {sc['value']}"
+        print(f"{params.preset.upper()} {head}: reduced-order vs rigid-body ({args.mode})")
+        print(f"  {'metric':12s} {'unit':8s} {'reduced':>11s} {'rigid':>11s} {'rigid-red':>11s} {'rel':>8s}")
+        for k in _TABLE:
+            a, b = sc["reduced"][k], sc["rigid"][k]
+            rel = f"{(b - a) / abs(a) * 100:+7.2f}%" if abs(a) > 1e-12 else "     n/a"
+            print(f"  {k:12s} {METRIC_UNITS[k]:8s} {a:11.4g} {b:11.4g} {b - a:+11.4g} {rel}")
+    if args.plot:
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    """``ventricle render``: writes the video; exit code 0."""
+    from softventricle.envs.rendering import render_video
+
+    params = _params(args)
+    info = render_video(
+        params,
+        args.out,
+        cycles=args.cycles,
+        mode=args.mode,
+        width=args.width,
+        height=args.height,
+        fps=args.fps,
+        speed=args.speed,
+        progress=not args.no_progress and not args.json,
+    )
+    if args.json:
+        json.dump(info, sys.stdout)
+        sys.stdout.write("\n")
+    else:
+        h, w = info["size"]
+        print(
+            f"wrote {info['path']}: {info['frames']} frames of {w}x{h} at {info['fps']:g} fps in {info['wall_s']:.1f} s"
+        )
+    return 0
+
+
+# --------------------------------------------------------------------------- bench
+
+
+def run_rigid_bench(repeats: int = 5, render_frames: int = 120, preset: str = "tcpa") -> dict[str, Any]:
+    """Rigid-body benchmark, measured side by side in one process (medians of ``repeats``).
+
+    Keys: ``rigid_realtime_factor`` (simulated s per wall s, one two-way TCPA cycle at 1 ms),
+    ``bare_mj_step_per_s`` (the same model's mj_step called from a Python loop, no coupling),
+    ``coupled_step_per_s``, ``coupling_overhead`` (coupled / bare time per step),
+    ``render_fps`` (480x480 view plus 480x480 P-V panel), and ``cycle_wall_s``,
+    ``bare_mj_step_nstep_per_s`` (mj_step's own C loop), ``sea_realtime_factor``, ``goals``.
+    """
+    import mujoco
+
+    from softventricle.envs.rendering import measure_render_fps
+
+    params = get_preset(preset)
+    sim = RigidVentricle(params, mode="two-way", physics_dt=1e-3)
+    m = sim.model
+    n = sim.n_cycle
+    bare, bare_c, coupled = [], [], []
+    step = mujoco.mj_step
+    sim.run_cycle()  # warm-up
+    for _ in range(repeats):
+        d = mujoco.MjData(m)
+        t0 = time.perf_counter()
+        for _ in range(n):
+            step(m, d)
+        bare.append(time.perf_counter() - t0)
+        d = mujoco.MjData(m)
+        t0 = time.perf_counter()
+        mujoco.mj_step(m, d, nstep=n)
+        bare_c.append(time.perf_counter() - t0)
+        sim.reset()
+        t0 = time.perf_counter()
+        sim.run_cycle()
+        coupled.append(time.perf_counter() - t0)
+    sea = RigidVentricle(get_preset("sea"), mode="two-way")
+    sea_t = []
+    for _ in range(max(1, repeats // 2)):
+        sea.reset()
+        t0 = time.perf_counter()
+        sea.run_cycle()
+        sea_t.append(time.perf_counter() - t0)
+    med = statistics.median
+    t_cyc = med(coupled)
+    out = {
+        "preset": preset,
+        "physics_dt": sim.dt,
+        "steps_per_cycle": n,
+        "repeats": repeats,
+        "rigid_realtime_factor": sim.c.t_cycle / t_cyc,
+        "cycle_wall_s": t_cyc,
+        "bare_mj_step_per_s": n / med(bare),
+        "bare_mj_step_nstep_per_s": n / med(bare_c),
+        "coupled_step_per_s": n / t_cyc,
+        "coupling_overhead": t_cyc / med(bare),
+        "sea_realtime_factor": sea.c.t_cycle / med(sea_t),
+        "render_fps": measure_render_fps(params, 480, 480, frames=render_frames, repeats=max(1, min(3, repeats))),
+        "render_size": [480, 960],
+    }
+    out["goals"] = {
+        "coupling_overhead<=2": out["coupling_overhead"] <= 2.0,
+        "cycle_wall_s<0.1": out["cycle_wall_s"] < 0.1,
+        "render_fps>=60": out["render_fps"] >= 60.0,
+    }
+    return out
+
+
+def format_bench(result: dict[str, Any]) -> str:
+    """Human-readable lines for the rigid-body bench keys."""
+    r = result
+    return "\n".join(
+        [
+            f"rigid-body ({r['preset']}, two-way, dt={r['physics_dt'] * 1e3:g} ms, median of {r['repeats']}):",
+            f"  one {r['steps_per_cycle'] * r['physics_dt']:g} s cycle in {r['cycle_wall_s'] * 1e3:.1f} ms wall: "
+            f"real-time factor {r['rigid_realtime_factor']:.0f}",
+            f"  bare mj_step {r['bare_mj_step_per_s'] / 1e3:.0f} k/s "
+            f"(C loop {r['bare_mj_step_nstep_per_s'] / 1e3:.0f} k/s), "
+            f"coupled {r['coupled_step_per_s'] / 1e3:.0f} k/s: coupling overhead {r['coupling_overhead']:.2f}x",
+            f"  SEA real-time factor {r['sea_realtime_factor']:.0f}",
+            f"  render {r['render_size'][1]}x{r['render_size'][0]} (480x480 view + P-V panel): "
+            f"{r['render_fps']:.0f} frames/s",
+        ]
+    )

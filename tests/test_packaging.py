@@ -1,0 +1,27 @@
+"""One namespaced distribution, and a reduced-order model that knows nothing of MuJoCo or RL."""
+
+import subprocess
+import sys
+
+
+def _run_outside(tmp_path, code: str) -> str:
+    """Run Python code from a folder outside the repository (no repo folders on sys.path)."""
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=True)
+    return p.stdout.strip()
+
+
+def test_only_softventricle_is_importable_from_outside_the_repo(tmp_path):
+    out = _run_outside(tmp_path, "import importlib.util as u; "
+                                 "print([u.find_spec(n) for n in ('models', 'scripts', 'envs', 'controllers')])")
+    assert out == "[None, None, None, None]"
+    assert _run_outside(tmp_path, "import softventricle.models.simulate as s; print(s.simulate.__name__)") == "simulate"
+
+
+def test_reduced_order_physics_imports_no_mujoco_gymnasium_torch_or_rendering(tmp_path):
+    modules = ["parameters", "tcpa_types", "actuation", "awk3", "solvers", "metrics", "wk3", "units", "simulate",
+               "stepper"]
+    code = ("import sys\n"
+            + "".join(f"import softventricle.models.{m}\n" for m in modules)
+            + "print(sorted(n for n in ('mujoco', 'gymnasium', 'torch', 'stable_baselines3', 'matplotlib', "
+              "'imageio') if n in sys.modules))")
+    assert _run_outside(tmp_path, code) == "[]"
