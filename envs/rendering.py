@@ -27,6 +27,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
+
+from softventricle.controllers.open_loop import PaperProtocol  # noqa: E402
 from softventricle.models import mjcf  # noqa: E402
 from softventricle.models.rigid import RigidVentricle, simulate_rigid  # noqa: E402
 
@@ -388,8 +390,10 @@ def render_video(
         vr, pr = _limits(np.concatenate([tr.V, red.V])), _limits(np.concatenate([tr.P, red.P]))
     panel = PVPanel(height, height, vr, pr, reference=ref, title=f"{params.preset.upper()} rigid-body ({mode})")
     view = VentricleRenderer(sim, width=width, height=height, panel=panel)
+    protocol = PaperProtocol(params, sim.control_dt)
+    n_cycle = protocol.steps_per_cycle
     per_cycle = max(1, round(sim.c.t_cycle * fps / speed))
-    marks = [round(i * sim.n_cycle / per_cycle) for i in range(per_cycle + 1)]
+    marks = [round(i * n_cycle / per_cycle) for i in range(per_cycle + 1)]
     t0 = time.perf_counter()
     total = cycles * per_cycle
     with VideoWriter(out, fps=fps) as writer:
@@ -399,11 +403,13 @@ def render_video(
             panel.add(sim.V, sim.P)
             for i in range(per_cycle):
                 writer.write(view.render())
-                rows: list = []
-                sim.step(marks[i + 1] - marks[i], rows)
-                if rows:
-                    panel.add([r[2] for r in rows], [r[1] for r in rows])
-                panel.add(sim.V, sim.P)
+                Vs, Ps = [], []
+                for _ in range(marks[i + 1] - marks[i]):
+                    sim.step(protocol(sim.readouts()))
+                    Vs.append(sim.V)
+                    Ps.append(sim.P)
+                if Vs:
+                    panel.add(Vs, Ps)
                 bar.update(1)
         bar.close()
     view.close()
@@ -424,6 +430,7 @@ def measure_render_fps(params, width: int = 480, height: int = 480, frames: int 
     Median of ``repeats``, physics excluded; the model is stepped between frames as in a video.
     """
     sim = RigidVentricle(params)
+    protocol = PaperProtocol(params, sim.control_dt)
     panel = PVPanel(height, height, (0.0, 80.0), (0.0, 60.0))
     view = VentricleRenderer(sim, width=width, height=height, panel=panel)
     view.render()  # warm up the GL context
@@ -431,10 +438,13 @@ def measure_render_fps(params, width: int = 480, height: int = 480, frames: int 
     for _ in range(repeats):
         wall = 0.0
         for _ in range(frames):
-            rows: list = []
-            sim.step(167, rows)
+            Vs, Ps = [], []
+            for _ in range(17):  # 0.17 s of simulated time per frame, as a 30 fps video at 5x
+                sim.step(protocol(sim.readouts()))
+                Vs.append(sim.V)
+                Ps.append(sim.P)
             t0 = time.perf_counter()
-            panel.add([r[2] for r in rows], [r[1] for r in rows])
+            panel.add(Vs, Ps)
             view.render()
             wall += time.perf_counter() - t0
         rates.append(frames / wall)

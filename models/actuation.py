@@ -64,14 +64,18 @@ def sea_motor_speed(F_motor: ArrayLike, duty: ArrayLike, v_free: ArrayLike, F_st
     return v_free * np.maximum(0.0, duty - F_motor / F_stall)
 
 
-def sea_release_speed(
-    S_release: ArrayLike, A_c: ArrayLike, k_c: ArrayLike, k_s: ArrayLike, k_par: ArrayLike, pa_per_mmhg: float
-) -> ArrayLike:
-    """Motor retraction speed (m/s) that makes the free actuation pressure fall at S (Eq. E7).
+def sea_release_speed(x_act_es: ArrayLike, P_sys_es: ArrayLike, S_release: ArrayLike, v_max: ArrayLike) -> ArrayLike:
+    """Motor retraction speed (m/s) of the diastolic release, Eq. E7.
 
-    ``dP_act/dt = (k_c/A_c)·(k_s/(k_s + k_par))·dx_act/dt = −S``.
+    The release lasts t_release = P_sys,ES/S (App. E: it scales with the end-systolic
+    pressure and extrapolates through the origin): the motor returns from x_act,ES to its
+    end-diastolic position at the constant speed x_act,ES·S/P_sys,ES, capped at the motor's
+    no-load speed ``v_max`` (with P_sys,ES ≤ 0 the motor retracts at ``v_max``).
     """
-    return S_release * pa_per_mmhg * A_c * (k_s + k_par) / (k_c * k_s)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v = np.where(P_sys_es > 0.0, x_act_es * S_release / P_sys_es, v_max)
+    v = np.minimum(v, v_max)
+    return v if np.ndim(v) else float(v)
 
 
 # --------------------------------------------------------------------------- TCPA

@@ -3,27 +3,34 @@
 State ``y = (P, V, z)``: chamber pressure P (mmHg), chamber volume V (mL) and the actuator
 state z — the SEA motor position x_act (m) or the TCPA thermal state θ (dimensionless).
 
-Systole, Eqs. 6–7::
+Both valves are passive check valves at all times, each with its paper resistance::
 
-    Q_sys = max(0, (P − P_th)/R2)
-    R1·C1·dP/dt = P_act − P − R1·Q_sys,          dV/dt = −Q_sys
+    Q_out = max(0, (P − P_th)/R2)      (Eq. 6: outflow only while P > P_th)
+    Q_in  = max(0, (P_ref − P)/R4)     (Eq. 12: inflow only while P < P_ref)
+    dV/dt = Q_in − Q_out
 
-Diastole, Eqs. 12–13; the inlet valve sees the wall's stress P_act on the chamber side
-(see hydraulic_rates_diastole and docs/model.md, open point 1; with P_act = 0 this is Eq. 12)::
+Wall stress (the actuation pressure of Eqs. 19 and 24, with the plate)::
 
-    Q_dia = max(0, (P_ref − P − P_act)/R4)
-    dP/dt = dP_act/dt + (Q_dia − P/R3)/C2,      dV/dt = +Q_dia
-
-Actuation pressure (Eqs. 19 and 24) with the plate's volume taken into account::
-
-    P_act = (k_c/A_c)·(x_drive − x_p),   x_p = (V_rest − V)/A_c
+    P_wall = (k_c/A_c)·(x_drive − x_p),   x_p = (V_rest − V)/A_c
 
 x_drive is the compression the actuator imposes (Eq. 18 for the SEA, Δx·T(t) of Eqs. 23–24
-for TCPAs) and x_p the plate's own displacement from its end-diastolic rest, fixed by
-the fluid that has left. During IVC x_p = 0 and P_act is exactly the paper's; as fluid is
-ejected the wall decompresses and P_act falls, which bounds the ejected volume by the
-hardware; in diastole the actuator's retraction pulls P_act below zero and the inflow
-refills the chamber to its rest volume. docs/model.md explains this choice (open point 1).
+for TCPAs) and x_p the plate's displacement from its end-diastolic rest, fixed by the fluid
+that has left. While the actuator compresses the chamber (P_wall ≥ 0) this is the paper's
+actuation pressure P_act, exactly so during IVC (x_p = 0); once the actuator has retracted
+past the plate it is negative: the recoil of the stretched wall, which refills the chamber
+to its rest volume. Traces report the two parts apart, ``P_act = max(0, P_wall)`` and
+``P_recoil = min(0, P_wall)``.
+
+Systole (the actuator drives), Eq. 7 with the node's valve flows::
+
+    R1·C1·dP/dt = P_wall − P − R1·(Q_out − Q_in)
+
+Diastole (the actuator releases), Eq. 13; R3 relaxes the compliance's own pressure
+P − P_wall, which is Eq. 13's P exactly when the wall is at rest (P_wall = 0, Eq. 14)::
+
+    dP/dt = dP_wall/dt + (Q_in − Q_out − (P − P_wall)/R3)/C2
+
+(docs/model.md, open point 1, says why and what was rejected.)
 
 Everything here is plain numpy and works on floats (the reference solver) and on arrays
 of N parameter sets (the batched solver) alike.
@@ -34,6 +41,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
+
 from softventricle.models import actuation, units
 from softventricle.models.parameters import SEAActuator, TCPAActuator, VentricleParams
 
@@ -73,7 +81,7 @@ class Coefficients:
     v_free: np.ndarray | float = 0.0
     duty: np.ndarray | float = 0.0
     F_stall: np.ndarray | float = 1.0
-    v_rel: np.ndarray | float = 0.0
+    S_release: np.ndarray | float = 1.0  # Eq. E7 slope (mmHg/s)
     # TCPA
     thermal: bool = False
     dx: np.ndarray | float = 0.0  # template amplitude Δx(γ_I) (m)
@@ -91,16 +99,28 @@ class Coefficients:
         return None if r.ndim == 0 else int(r.shape[0])
 
 
-def v_rest_ml(params: VentricleParams) -> float:
-    """End-diastolic rest volume (mL) set by the preload.
+def sea_preload_compression(params: VentricleParams) -> float:
+    """Plate compression (m) from the free length that the SEA pre-displacement x_ED imposes.
 
-    SEA: the pre-displacement x_ED moves the plate in with the circuit open (Eq. 15 text),
-    V_rest = V_free − A_c·x_ED. TCPA: the dead weight elongates the assembly by δ_ED
-    (Eq. 20), V_rest = V_free + A_c·δ_ED.
+    The pre-displacement reaches the plate through the same series spring as the stroke
+    does (Eq. 17): x_pre = k_s·x_ED/(k_s + k_c + φ_M·k_p). The chamber then relaxes there
+    with the circuit open (§3.2), so x_pre sets the rest volume, and at end-systole the plate
+    sits at k_s·L_max/(k_s + k_c + φ_M·k_p) − F_ext/(…) from the free length whatever
+    x_ED is: the loops converge at end-systole.
+    """
+    c, a = params.chamber, params.actuator
+    return float(a.k_s * a.x_ED / (a.k_s + c.k_c + a.phi_M * a.k_p))
+
+
+def v_rest_ml(params: VentricleParams) -> float:
+    """End-diastolic rest volume (mL) set by the preload, with the wall unloaded.
+
+    SEA: V_rest = V_free − A_c·x_pre with x_pre of :func:`sea_preload_compression`.
+    TCPA: the dead weight elongates the assembly by δ_ED (Eq. 20), V_rest = V_free + A_c·δ_ED.
     """
     c, a = params.chamber, params.actuator
     if isinstance(a, SEAActuator):
-        return c.V_free - units.displacement_to_ml(a.x_ED, c.A_c)
+        return c.V_free - units.displacement_to_ml(sea_preload_compression(params), c.A_c)
     m = a.muscle
     return c.V_free + units.displacement_to_ml(actuation.tcpa_delta_ED(a.F_ext, c.k_c, a.phi_M, m.k_p), c.A_c)
 
@@ -136,7 +156,7 @@ def coefficients(params: VentricleParams) -> Coefficients:
             v_free=a.v_free,
             duty=a.duty,
             F_stall=a.F_stall,
-            v_rel=actuation.sea_release_speed(a.S_release, c.A_c, c.k_c, a.k_s, k_par, units.PA_PER_MMHG),
+            S_release=a.S_release,
         )
     assert isinstance(a, TCPAActuator)
     m = a.muscle
@@ -204,14 +224,19 @@ def drive_systole(tau: float, z, c: Coefficients, advancing: bool):
     return c.dx * actuation.thermal_heating(tau, c.t_sys, c.tau_h), 0.0 * z
 
 
-def drive_diastole(tau: float, z, c: Coefficients):
-    """x_drive (m), its rate (m/s) and dz/dt in diastole at cycle time tau."""
+def drive_diastole(tau: float, z, c: Coefficients, release=(0.0, 0.0, 1.0)):
+    """x_drive (m), its rate (m/s) and dz/dt in diastole at cycle time tau.
+
+    ``release`` is the SEA's ``(v_motor, x_offset, t_release)`` for this diastole, from
+    :func:`sea_release` at the end of systole; TCPAs ignore it.
+    """
     if c.kind == "sea":
-        moving = z > 0.0
-        dz = np.where(moving, -c.v_rel, 0.0)
+        v_motor, x_offset, t_release = release
+        dz = np.where(z > 0.0, -v_motor, 0.0)
         x_c = actuation.sea_compression_from_position(z, c.F_ext, c.k_s, c.k_par)
         dx_c = np.where(c.k_s * z > c.F_ext, c.k_s / (c.k_s + c.k_par) * dz, 0.0)
-        return x_c, dx_c, dz
+        off, doff = release_offset(x_offset, t_release, tau - c.t_sys)
+        return x_c - off, dx_c + doff, dz
     if c.thermal:
         dz = -z / c.tau_c
         on = z > c.theta_on
@@ -222,62 +247,114 @@ def drive_diastole(tau: float, z, c: Coefficients):
     return x, rate, 0.0 * z
 
 
-def actuation_pressure(x_drive, V, c: Coefficients):
-    """P_act = (k_c/A_c)·(x_drive − x_p) (mmHg), x_p = (V_rest − V)/A_c the plate's displacement."""
+def release_offset(x_offset, t_release, t_since):
+    """The E7 release's drive offset (m) and its rate (m/s), ``t_since`` s into diastole.
+
+    The offset falls linearly from ``x_offset`` to 0 over ``t_release`` (see :func:`sea_release`).
+    Works on floats and arrays.
+    """
+    left = np.maximum(0.0, 1.0 - t_since / t_release)
+    if np.ndim(left) == 0:
+        return (x_offset * left, x_offset / t_release) if left > 0.0 else (0.0, 0.0)
+    return x_offset * left, np.where(left > 0.0, x_offset / t_release, 0.0)
+
+
+NO_RELEASE = (0.0, 0.0, 1.0)
+"""The ``release`` argument for TCPAs (and for an SEA whose diastole has not started)."""
+
+
+def sea_release(P_sys_es, V_es, z_es, c: Coefficients, v_motor=None):
+    """The SEA's Eq. E7 release for the end-systolic state: ``(v_motor, x_offset, t_release)``.
+
+    The release lasts t_release = P_sys,ES/S (App. E; at least 1 ms). Over it:
+
+    * the actuation pressure starts from the chamber pressure P_sys,ES, as E7 does: the
+      systolic drop across R1 (Eq. 7's actuator-side damping, P_wall − P at end-systole)
+      vanishes with the flow that caused it, linearly over t_release. ``x_offset`` is that
+      drop as a drive compression (m);
+    * the motor returns home at ``v_motor`` = x_act,ES/t_release (m/s), capped at its no-load
+      speed (:func:`~softventricle.models.actuation.sea_release_speed`), unless a controller
+      commands another speed (``v_motor``).
+
+    Works elementwise on arrays. For TCPAs it returns :data:`NO_RELEASE`.
+    """
+    if c.kind != "sea":
+        return NO_RELEASE
+    t_release = np.maximum(np.asarray(P_sys_es, dtype=float) / c.S_release, 1e-3)
+    if v_motor is None:
+        v_motor = actuation.sea_release_speed(z_es, P_sys_es, c.S_release, c.v_free)
+    x_c = actuation.sea_compression_from_position(z_es, c.F_ext, c.k_s, c.k_par)
+    x_offset = (x_c - (c.V_rest - V_es) / c.ml_per_m) - P_sys_es / c.K
+    if np.ndim(t_release) == 0:
+        return float(v_motor), float(x_offset), float(t_release)
+    return v_motor, x_offset, t_release
+
+
+def wall_pressure(x_drive, V, c: Coefficients):
+    """P_wall = (k_c/A_c)·(x_drive − x_p) (mmHg), x_p = (V_rest − V)/A_c the plate's displacement."""
     return c.K * (x_drive - (c.V_rest - V) / c.ml_per_m)
 
 
-def hydraulic_rates_systole(P, V, x_drive, c: Coefficients, maximum=np.maximum):
-    """(dP/dt, dV/dt, P_act, Q) in systole for a given actuator compression x_drive (m).
+def valve_flows(P, c: Coefficients, maximum=np.maximum):
+    """(Q_in, Q_out) in mL/s: the passive inlet (Eq. 12) and outlet (Eq. 6) check valves.
 
-    Eqs. 6–7: ``Q = max(0, (P − P_th)/R2)``, ``R1·C1·dP/dt = P_act − P − R1·Q``, dV/dt = −Q.
-    ``maximum`` is ``np.maximum`` for arrays; pass the builtin ``max`` for a fast scalar
-    path (the rigid-body coupling calls this every physics step with plain floats).
+    ``maximum`` is ``np.maximum`` for arrays; pass the builtin ``max`` for a fast scalar path.
     """
-    P_act = c.K * (x_drive - (c.V_rest - V) / c.ml_per_m)
-    Q = maximum(0.0, (P - c.P_th) / c.R2)
-    return (P_act - P - c.R1 * Q) / (c.R1 * c.C1), -Q, P_act, Q
+    return maximum(0.0, (c.P_ref - P) / c.R4), maximum(0.0, (P - c.P_th) / c.R2)
+
+
+def hydraulic_rates_systole(P, V, x_drive, c: Coefficients, maximum=np.maximum):
+    """(dP/dt, dV/dt, P_wall, Q_in, Q_out) in systole for an actuator compression x_drive (m).
+
+    Eq. 7 at the chamber node with both passive valves:
+    ``R1·C1·dP/dt = P_wall − P − R1·(Q_out − Q_in)``, ``dV/dt = Q_in − Q_out``.
+    """
+    P_wall = c.K * (x_drive - (c.V_rest - V) / c.ml_per_m)
+    Q_in, Q_out = valve_flows(P, c, maximum)
+    return (P_wall - P) / (c.R1 * c.C1) + (Q_in - Q_out) / c.C1, Q_in - Q_out, P_wall, Q_in, Q_out
 
 
 def hydraulic_rates_diastole(P, V, x_drive, dx_drive, c: Coefficients, maximum=np.maximum):
-    """(dP/dt, dV/dt, P_act, Q) in diastole for a given x_drive (m) and its rate (m/s).
+    """(dP/dt, dV/dt, P_wall, Q_in, Q_out) in diastole for x_drive (m) and its rate (m/s).
 
-    Eqs. 12–13 with the wall's elastic stress on the chamber side of the inlet valve:
-    ``Q = max(0, (P_ref − P − P_act)/R4)``, ``dP/dt = dP_act/dt + (Q − P/R3)/C2`` with
-    ``dP_act/dt = (k_c/A_c)·dx_drive/dt + (k_c/A_c²)·Q`` (the plate moving back as fluid
-    enters), dV/dt = +Q. While the actuator still compresses the chamber (P_act > 0) it
-    holds the inlet shut (IVR); once it has retracted past the plate the stretched wall
-    sucks fluid in (P_act < 0) until the plate is back at rest. With P_act = 0 this is the
-    paper's Eq. 12 (see docs/model.md, open point 1).
+    Eq. 13 with both passive valves: ``dP/dt = dP_wall/dt + (Q_in − Q_out − (P − P_wall)/R3)/C2``
+    with ``dP_wall/dt = (k_c/A_c)·dx_drive/dt + (k_c/A_c²)·dV/dt`` (the plate moving back as
+    fluid enters). With the wall at rest (P_wall = 0) this is the paper's Eq. 14.
     """
-    P_act = c.K * (x_drive - (c.V_rest - V) / c.ml_per_m)
-    Q = maximum(0.0, (c.P_ref - P - P_act) / c.R4)
-    dP_act = c.K * (dx_drive + Q / c.ml_per_m)
-    return dP_act + (Q - P / c.R3) / c.C2, Q, P_act, Q
+    P_wall = c.K * (x_drive - (c.V_rest - V) / c.ml_per_m)
+    Q_in, Q_out = valve_flows(P, c, maximum)
+    dV = Q_in - Q_out
+    dP_wall = c.K * (dx_drive + dV / c.ml_per_m)
+    return dP_wall + (dV - (P - P_wall) / c.R3) / c.C2, dV, P_wall, Q_in, Q_out
 
 
 def rhs_systole(tau: float, P, V, z, c: Coefficients, advancing: bool = False):
-    """(dP/dt, dV/dt, dz/dt, P_act, Q) in systole (Eqs. 6–7)."""
+    """(dP/dt, dV/dt, dz/dt, P_wall, Q_in, Q_out) in systole (Eqs. 6–7)."""
     x_drive, dz = drive_systole(tau, z, c, advancing)
-    dP, dV, P_act, Q = hydraulic_rates_systole(P, V, x_drive, c)
-    return dP, dV, dz, P_act, Q
+    dP, dV, P_wall, Q_in, Q_out = hydraulic_rates_systole(P, V, x_drive, c)
+    return dP, dV, dz, P_wall, Q_in, Q_out
 
 
-def rhs_diastole(tau: float, P, V, z, c: Coefficients):
-    """(dP/dt, dV/dt, dz/dt, P_act, Q) in diastole (Eqs. 12–13)."""
-    x_drive, dx_drive, dz = drive_diastole(tau, z, c)
-    dP, dV, P_act, Q = hydraulic_rates_diastole(P, V, x_drive, dx_drive, c)
-    return dP, dV, dz, P_act, Q
+def rhs_diastole(tau: float, P, V, z, c: Coefficients, release=NO_RELEASE):
+    """(dP/dt, dV/dt, dz/dt, P_wall, Q_in, Q_out) in diastole (Eqs. 12–13)."""
+    x_drive, dx_drive, dz = drive_diastole(tau, z, c, release)
+    dP, dV, P_wall, Q_in, Q_out = hydraulic_rates_diastole(P, V, x_drive, dx_drive, c)
+    return dP, dV, dz, P_wall, Q_in, Q_out
+
+
+def rest_pressure(c: Coefficients):
+    """Diastolic equilibrium pressure P_ref·R3/(R3 + R4) of Eq. 14 (mmHg)."""
+    return c.P_ref * c.R3 / (c.R3 + c.R4)
 
 
 def initial_state(c: Coefficients):
     """A start close to the periodic state: rest volume, diastolic pressure, actuator at rest.
 
-    P starts at the diastolic equilibrium P_ref·R3/(R3 + R4) of Eq. 14; the TCPA thermal
-    state at its periodic end-diastolic value for a constant current (exact, since the
-    thermal ODE does not depend on the hydraulics).
+    P starts at :func:`rest_pressure`; the TCPA thermal state at its periodic end-diastolic
+    value for a constant current (exact, since the thermal ODE does not depend on the
+    hydraulics).
     """
-    P = c.P_ref * c.R3 / (c.R3 + c.R4)
+    P = rest_pressure(c)
     V = c.V_rest + 0.0 * P
     if c.kind == "sea":
         z = 0.0 * P
@@ -287,25 +364,29 @@ def initial_state(c: Coefficients):
     return P, V, z
 
 
-def label_phases(t, Q, t_sys: float):
-    """Phase label of every sample of one cycle from its flow trace.
+def label_phases(t, Q_in, Q_out, t_sys: float):
+    """Phase label of every sample of one cycle, the paper's four phases.
 
-    Systole: IVC before the first outlet flow, ejection up to the last, then IVR (the outlet
-    valve has closed and the pressure falls at constant volume). Diastole: IVR until the
-    inlet valve first opens, filling after.
+    IVC until the outlet valve first opens; ejection from then until the end of systole or,
+    if the outlet is still open when the actuator releases, until it closes; IVR — both
+    valves shut while the pressure falls — until the inlet valve first opens in diastole;
+    filling from then on.
     """
     t = np.asarray(t)
-    Q = np.asarray(Q)
-    labels = np.empty(t.shape, dtype=object)
-    sys = t < t_sys
-    ej = np.flatnonzero(sys & (Q > 0))
-    fill = np.flatnonzero(~sys & (Q > 0))
-    labels[sys] = "IVC"
-    if ej.size:
-        labels[ej[0] : ej[-1] + 1] = "ejection"
-        labels[ej[-1] + 1 : np.flatnonzero(sys)[-1] + 1] = "IVR"
-    dia_idx = np.flatnonzero(~sys)
-    labels[dia_idx] = "IVR"
-    if fill.size:
-        labels[fill[0] :] = "filling"
+    Q_in, Q_out = np.asarray(Q_in), np.asarray(Q_out)
+    n = t.size
+    dia = t >= t_sys
+    fill = np.flatnonzero(dia & (Q_in > 0))
+    i_fill = int(fill[0]) if fill.size else n
+    opened = np.flatnonzero(Q_out[:i_fill] > 0)
+    labels = np.full(n, "IVR", dtype=object)
+    if opened.size:
+        i_open = int(opened[0])
+        sys_end = int(np.searchsorted(t, t_sys, side="left"))
+        i_end = max(sys_end, int(opened[-1]) + 1)
+        labels[:i_open] = "IVC"
+        labels[i_open:i_end] = "ejection"
+    else:
+        labels[: int(np.searchsorted(t, t_sys, side="left"))] = "IVC"
+    labels[i_fill:] = "filling"
     return labels

@@ -7,6 +7,7 @@ in mL, times in s, stroke work in mmHg·mL (``stroke_work_J`` in J).
 from __future__ import annotations
 
 import numpy as np
+
 from softventricle.models.units import J_PER_MMHG_ML
 
 METRIC_UNITS: dict[str, str] = {

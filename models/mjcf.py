@@ -38,7 +38,8 @@ import math
 from dataclasses import dataclass
 
 import mujoco
-from softventricle.models import actuation, awk3
+
+from softventricle.models import actuation, awk3, units
 from softventricle.models.parameters import SEAActuator, TCPAActuator, VentricleParams, validate
 
 GRAVITY = 9.81
@@ -74,30 +75,42 @@ class RigidConfig:
             ignores the implicit servo damping) consistent with the integrator.
         damping_ratio: damping of the plate's slide joint as a fraction of critical for its
             end-diastolic stiffness and mass (1).
-        stop_timeconst_steps: time constant of the end stops, brake and limits, in physics
-            steps (MuJoCo's solref; ≥ 2 for stability) (1).
+        stop_timeconst_steps: time constant of the SEA end stop and brake, in physics steps
+            (MuJoCo's solref; ≥ 2 for stability) (1).
+        plate_stop_timeconst_steps: time constant of the plate's limits (its end-diastolic
+            rest, on which F_ext and the reservoir head press it, and the collapse), in
+            physics steps (1). Two steps let the heavily damped plate chatter on its rest
+            against the explicit fluid load, which feeds the energy books; five do not.
         collapse_fraction: compression at which the bellows is fully collapsed, as a
             fraction of its rest height V_rest/A_c (1); the upper limit of the plate joint.
         spring_length: free length of the SEA parallel springs, only geometry (m).
+        chamber_compliance: compliance of the fluid node the plate pushes into in the two-way
+            model (mL/mmHg): the volume the plate sweeps with both valves shut, per mmHg.
+            Table 2's C1 cannot be it (docs/rigid.md): filling C1 = 0.25 mL/mmHg to the SEA's
+            P_th = 40 mmHg would take 10 mL of plate travel, more than the end stop allows.
     """
 
     plate_mass: float = 0.05
     motor_mass: float = 20.0
     damping_ratio: float = 0.2
     stop_timeconst_steps: float = 2.0
+    plate_stop_timeconst_steps: float = 5.0
     collapse_fraction: float = 0.8
     spring_length: float = 0.06
+    chamber_compliance: float = 0.03
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first bad field and its range."""
-        for name in ("plate_mass", "motor_mass", "spring_length"):
+        for name in ("plate_mass", "motor_mass", "spring_length", "chamber_compliance"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}={value} is out of range: must be > 0")
         if not (math.isfinite(self.damping_ratio) and self.damping_ratio >= 0):
             raise ValueError(f"damping_ratio={self.damping_ratio} is out of range: must be ≥ 0")
-        if not (math.isfinite(self.stop_timeconst_steps) and self.stop_timeconst_steps >= 2):
-            raise ValueError(f"stop_timeconst_steps={self.stop_timeconst_steps} is out of range: must be ≥ 2")
+        for name in ("stop_timeconst_steps", "plate_stop_timeconst_steps"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 2):
+                raise ValueError(f"{name}={value} is out of range: must be ≥ 2")
         if not (0 < self.collapse_fraction <= 1):
             raise ValueError(f"collapse_fraction={self.collapse_fraction} is out of range: must be in (0, 1]")
 
@@ -151,12 +164,66 @@ def _geom(body, name: str, gtype, size, pos=(0, 0, 0), rgba=(0.7, 0.7, 0.7, 1), 
     )
 
 
-def build_spec(params: VentricleParams, config: RigidConfig | None = None, physics_dt: float = 1e-3) -> mujoco.MjSpec:
-    """The MJCF of ``params``'s set-up as an editable ``MjSpec`` (validated first).
+def plate_damping(params: VentricleParams, config: RigidConfig, two_way: bool) -> float:
+    """Damping of the plate's slide joint (N·s/m).
+
+    A structural part, ``damping_ratio`` of critical for the plate's end-diastolic stiffness
+    and mass, and in the two-way model the paper's own dashpot c1 = R1·A_c² (Eq. 1, the
+    mechanical analogue of R1): the plate is the actuator's contact with the fluid.
+    """
+    a, c = params.actuator, params.chamber
+    stiff_ed = c.k_c + a.phi_M * (a.k_p if isinstance(a, SEAActuator) else a.muscle.k_p)
+    if isinstance(a, SEAActuator):
+        stiff_ed += a.k_s  # the motor is near-rigid (servo or brake) behind the series spring
+    m_weight = a.F_ext / GRAVITY
+    structural = 2.0 * config.damping_ratio * math.sqrt(stiff_ed * (config.plate_mass + m_weight))
+    c1 = params.hydraulics.R1 * units.PA_PER_MMHG / units.M3_PER_ML * c.A_c**2 if two_way else 0.0
+    return structural + c1
+
+
+def check_stability(params: VentricleParams, config: RigidConfig, physics_dt: float, two_way: bool) -> None:
+    """Refuse a step that cannot resolve the stiffest mass–spring mode (ω·dt ≤ 0.5).
+
+    The plate carries k_c, the parallel springs or muscles (active stiffness included), the
+    series spring and, two-way, the fluid node's stiffness A_c²/C; the SEA carriage carries k_s.
 
     Raises:
-        ValueError: naming the parameter, for invalid parameters, configuration or step;
-            nothing is built then.
+        ValueError: naming the stiffness that is too large for the mass and step.
+    """
+    a, c = params.actuator, params.chamber
+    m_plate = config.plate_mass + a.F_ext / GRAVITY
+    k_plate = c.k_c
+    parts = {"k_c": c.k_c}
+    if isinstance(a, SEAActuator):
+        k_plate += a.phi_M * a.k_p + a.k_s
+        parts.update({"k_s": a.k_s, "phi_M·k_p": a.phi_M * a.k_p})
+    else:
+        m = a.muscle
+        k_plate += a.phi_M * (m.k_p + max(1.0, a.gamma_I) * m.k_t)
+        parts["phi_M·(k_p + k_t)"] = a.phi_M * (m.k_p + max(1.0, a.gamma_I) * m.k_t)
+    if two_way:
+        k_fluid = c.A_c**2 * units.PA_PER_MMHG / (config.chamber_compliance * units.M3_PER_ML)
+        k_plate += k_fluid
+        parts["A_c²/chamber_compliance"] = k_fluid
+    omega = math.sqrt(k_plate / m_plate)
+    if isinstance(a, SEAActuator):
+        omega = max(omega, math.sqrt(a.k_s / config.motor_mass))
+    if omega * physics_dt > 0.5:
+        name, value = max(parts.items(), key=lambda kv: kv[1])
+        raise ValueError(f"{name}={value:.4g} N/m is out of range for physics_dt={physics_dt} s: the plate's "
+                         f"fastest mode ω = {omega:.4g} rad/s needs ω·dt ≤ 0.5 (lower the stiffness or the step)")
+
+
+def build_spec(
+    params: VentricleParams, config: RigidConfig | None = None, physics_dt: float = 1e-3, two_way: bool = True
+) -> mujoco.MjSpec:
+    """The MJCF of ``params``'s set-up as an editable ``MjSpec`` (validated first).
+
+    ``two_way`` adds the paper's dashpot c1 = R1·A_c² to the plate (:func:`plate_damping`).
+
+    Raises:
+        ValueError: naming the parameter, for invalid parameters, configuration, step or a
+            stiffness the step cannot resolve; nothing is built then.
     """
     if not isinstance(params, VentricleParams):
         raise ValueError(f"params={params!r} is not a VentricleParams")
@@ -164,6 +231,7 @@ def build_spec(params: VentricleParams, config: RigidConfig | None = None, physi
     config = config or RigidConfig()
     config.validate()
     check_physics_dt(physics_dt)
+    check_stability(params, config, physics_dt, two_way)
 
     c = awk3.coefficients(params)
     a = params.actuator
@@ -192,9 +260,6 @@ def build_spec(params: VentricleParams, config: RigidConfig | None = None, physi
     rest_height = c.V_rest / c.ml_per_m  # chamber height at ED rest (m)
     x_collapse = config.collapse_fraction * rest_height
     m_weight = a.F_ext / GRAVITY
-    stiff_ed = params.chamber.k_c + a.phi_M * (a.k_p if isinstance(a, SEAActuator) else a.muscle.k_p)
-    if isinstance(a, SEAActuator):
-        stiff_ed += a.k_s  # the motor is near-rigid (servo or brake) behind the series spring
 
     world = spec.worldbody
     world.add_light(name="key", pos=[0.3, -0.4, 0.6], dir=[-0.45, 0.6, -0.65], castshadow=False)
@@ -219,10 +284,10 @@ def build_spec(params: VentricleParams, config: RigidConfig | None = None, physi
         PLATE_JOINT,
         stiffness=params.chamber.k_c,
         springref=d_ed,
-        damping=2.0 * config.damping_ratio * math.sqrt(stiff_ed * (config.plate_mass + m_weight)),
+        damping=plate_damping(params, config, two_way),
         limited=mujoco.mjtLimited.mjLIMITED_TRUE,
         range=[0.0 if isinstance(a, SEAActuator) else -rest_height, x_collapse],
-        solref_limit=solref,
+        solref_limit=[config.plate_stop_timeconst_steps * physics_dt, 1.0],
         solimp_limit=solimp,
     )
     _geom(
@@ -351,7 +416,7 @@ def _build_sea(spec, world, plate, params, config, solref, solimp, top) -> None:
     brake = spec.add_equality(name=BRAKE, type=mujoco.mjtEq.mjEQ_JOINT)
     brake.name1 = MOTOR_JOINT
     brake.objtype = mujoco.mjtObj.mjOBJ_JOINT
-    brake.data = [0.0] * 12
+    brake.data = [0.0] * len(brake.data)
     brake.active = False
     brake.solref = solref
     brake.solimp = solimp
@@ -387,13 +452,15 @@ def _build_tcpa(spec, params, top) -> None:
         act.ctrlrange = [0.0, 10.0]
 
 
-def build_model(params: VentricleParams, config: RigidConfig | None = None, physics_dt: float = 1e-3) -> mujoco.MjModel:
+def build_model(
+    params: VentricleParams, config: RigidConfig | None = None, physics_dt: float = 1e-3, two_way: bool = True
+) -> mujoco.MjModel:
     """Compile the set-up of ``params`` (validated before anything is compiled).
 
     Raises:
         ValueError: for invalid parameters, configuration or physics step.
     """
-    return build_spec(params, config, physics_dt).compile()
+    return build_spec(params, config, physics_dt, two_way).compile()
 
 
 def to_xml(params: VentricleParams, config: RigidConfig | None = None, physics_dt: float = 1e-3) -> str:

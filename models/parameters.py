@@ -125,7 +125,7 @@ class SEAActuator:
     stroke_free: float = 17.16e-3
     t_advance: float = 1.5
     F_stall: float = 200.0
-    S_release: float = 100.0
+    S_release: float = 30.0
 
     kind: Literal["sea"] = field(default="sea", init=False, repr=False)
 
@@ -154,6 +154,8 @@ class TCPAActuator:
         tau_c: cooling time constant (s); 7.62 s (App. F).
         drive: ``"template"`` uses Eq. F8 and F9 as the paper does; ``"thermal"`` drives a
             first-order thermal state with the current (reproduces Eq. F8 at I_ref).
+        R_heater: electrical resistance of one muscle's heating wire (Ω); illustrative. The
+            Joule power of the φ_M muscles wired in series is I²·φ_M·R_heater.
     """
 
     tcpa_type: str = "S-0.47-0.75"
@@ -164,6 +166,7 @@ class TCPAActuator:
     tau_h: float = 5.19
     tau_c: float = 7.62
     drive: Literal["template", "thermal"] = "template"
+    R_heater: float = 20.0
 
     kind: Literal["tcpa"] = field(default="tcpa", init=False, repr=False)
 
@@ -252,11 +255,16 @@ TABLE2_TCPA = Hydraulics(R1=22.0, R2=1.8, R3=1.8, R4=14.0, C1=0.55, C2=0.45, P_t
 CHAMBER_SEA = Chamber(k_c=2.9e3, A_c=1.2e-3, V_free=60.0)
 CHAMBER_TCPA = Chamber(k_c=7.1e2, A_c=1.2e-3, V_free=60.0)
 
+SEA_PROTOCOL = Protocol(t_cycle=30.0, systole_fraction=0.1)
+"""The SEA's 3 s systole: the 1.5 s motor advance of Appendix E plus an equal hold at the end
+stop, in the 30 s cycle of §2.4. Illustrative: the only reading of the paper's timing under
+which Table 2's values show every Fig. 4 trend (see ILLUSTRATIVE and docs/model.md, point 4)."""
+
 PRESETS: dict[str, VentricleParams] = {}
 
 
 def _register_presets() -> None:
-    PRESETS["sea"] = VentricleParams("sea", TABLE2_SEA, CHAMBER_SEA, Protocol(), SEAActuator())
+    PRESETS["sea"] = VentricleParams("sea", TABLE2_SEA, CHAMBER_SEA, SEA_PROTOCOL, SEAActuator())
     PRESETS["tcpa"] = VentricleParams("tcpa", TABLE2_TCPA, CHAMBER_TCPA, Protocol(), TCPAActuator())
 
 
@@ -279,9 +287,18 @@ ILLUSTRATIVE: dict[str, tuple[str, str]] = {
         "the end stop, as the paper states.",
     ),
     "S_release": (
-        "100 mmHg/s",
-        "slope of Eq. E7: the release 'completes quickly' (App. E); "
-        "100 mmHg/s releases a 50 mmHg end-systolic pressure in 0.5 s.",
+        "30 mmHg/s",
+        "slope of Eq. E7: the release lasts P_sys,ES/S and 'completes quickly' (App. E); the "
+        "motor must travel back x_act,ES in that time, and at 30 mmHg/s every Fig. 4 setting "
+        "returns within the motor's no-load speed (17.16 mm per 1.5 s), in about 1.5 s.",
+    ),
+    "systole_fraction (SEA)": (
+        "0.1 (3 s of the 30 s cycle)",
+        "the 1.5 s motor advance of Appendix E plus a 1.5 s hold at the end stop. A 9 s "
+        "systole (30 % of §2.4's cycle) lets every ejection finish, so afterload cannot change "
+        "SV (Fig. 4c); a 1.5 s systole ends before the motor has reached the end stop, so the "
+        "preload loops cannot converge at end-systole (Fig. 4b). With Table 2's values every "
+        "Fig. 4 trend holds for a systole of 3.0 to 3.5 s (docs/model.md, open point 4).",
     ),
     "phi_M (SEA)": ("0", "baseline without parallel springs; Fig. 4d adds them."),
     "F_ext": (
@@ -289,6 +306,12 @@ ILLUSTRATIVE: dict[str, tuple[str, str]] = {
         "no load on the SEA baseline; a 0.5 kg dead weight on the TCPA baseline so that δ_ED > 0 (Eq. 20).",
     ),
     "phi_M (TCPA)": ("4", "the four muscles wired in series in §2 (Methods)."),
+    "R_heater": (
+        "20 Ω per muscle",
+        "heating-wire resistance, for the Joule energy per cycle: 0.1 mm wire (Table 1) twisted "
+        "into a 0.15 m supercoil, about 0.3 m of wire at ~70 Ω/m. At 0.45 A one muscle "
+        "dissipates 4 W. It sets only the energy read-outs, not the mechanics.",
+    ),
     "TCPA isometric data": (
         "see models/tcpa_types.py",
         "F_M0, muscle length and all slopes other than S-0.47-0.75's (Appendix C) are read from the trends of Fig. 5.",
@@ -348,6 +371,7 @@ PARAMETERS: dict[str, ParamSpec] = {
     "tau_h": ParamSpec("actuator", "tau_h", "s", "heating time constant", ("tcpa",)),
     "tau_c": ParamSpec("actuator", "tau_c", "s", "cooling time constant", ("tcpa",)),
     "drive": ParamSpec("actuator", "drive", "", "TCPA drive model: template or thermal", ("tcpa",), str),
+    "R_heater": ParamSpec("actuator", "R_heater", "ohm", "heating-wire resistance of one muscle", ("tcpa",)),
 }
 
 ALIASES: dict[str, str] = {
@@ -432,13 +456,14 @@ def with_overrides(params: VentricleParams, overrides: dict[str, Any]) -> Ventri
 def _preload_setting(params: VentricleParams, edv_ml: float, groups: dict) -> tuple[str, float]:
     """The x_ED (SEA) or F_ext (TCPA) that puts the chamber's rest volume at ``edv_ml``.
 
-    SEA: V_rest = V_free − A_c·x_ED; TCPA: V_rest = V_free + A_c·F_ext/(k_c + φ_M·k_p) (Eq. 20).
+    SEA: V_rest = V_free − A_c·k_s·x_ED/(k_s + k_c + φ_M·k_p) (the pre-displacement reaches the
+    plate through the series spring); TCPA: V_rest = V_free + A_c·F_ext/(k_c + φ_M·k_p) (Eq. 20).
     """
     c = replace(params.chamber, **groups["chamber"])
     a = replace(params.actuator, **groups["actuator"])
     dx = units.ml_to_m3(edv_ml - c.V_free) / c.A_c
     if isinstance(a, SEAActuator):
-        return "x_ED", -dx
+        return "x_ED", -dx * (a.k_s + c.k_c + a.phi_M * a.k_p) / a.k_s
     return "F_ext", dx * (c.k_c + a.phi_M * a.muscle.k_p)
 
 
@@ -500,7 +525,7 @@ def validate(p: VentricleParams) -> None:
         if a.tcpa_type not in TCPA_TYPES:
             get_tcpa_type(a.tcpa_type)
         _within("phi_M", a.phi_M, 1, 1000, "muscles")
-        for name in ("I", "I_ref", "tau_h", "tau_c"):
+        for name in ("I", "I_ref", "tau_h", "tau_c", "R_heater"):
             _positive(name, getattr(a, name), PARAMETERS[name].unit)
         _within("F_ext", a.F_ext, 0.0, math.inf, "N", hi_open=True)
         if a.drive not in ("template", "thermal"):

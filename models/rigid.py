@@ -1,131 +1,167 @@
-"""The rigid-body model: MuJoCo mechanics coupled each physics step to the AWK3 hydraulics.
+"""The rigid-body model: MuJoCo mechanics coupled each physics step to the hydraulics.
 
-Coupling scheme (one physics step of length dt, explicit and first order)::
+:class:`RigidVentricle` implements the physics interface of :mod:`softventricle.models.physics`
+(``reset``, ``step(action)``, ``get_state``/``set_state``, ``readouts``) on a MuJoCo model
+built from the same parameters (:mod:`softventricle.models.mjcf`). Two couplings:
 
-    q, v   = plate compression and its rate            (read from MuJoCo)
-    P_act  = (k_c/A_c)·(q − x_p(V))                     (the reduced model with x_drive = q)
-    Q, dP  = hydraulic_rates_systole/diastole(P, V, q[, v])      (models.awk3, inlined)
-    two-way: qfrc_applied[plate] = −P·A_c                (the fluid pushes the plate back)
-    TCPA:    ctrl[muscles] = activation a(t)             (from the thermal state)
-    mj_step                                             (mechanics to t + dt)
-    P += dt·dP,  V ∓= dt·Q                              (hydraulics to t + dt)
+``"one-way"`` — no fluid load on the plate. The plate's compression q is the reduced model's
+actuator compression x_drive, and the hydraulics are the AWK3 equations
+(:func:`~softventricle.models.awk3.hydraulic_rates_systole` / ``_diastole``) with q in its
+place. In the quasi-static limit this *is* the reduced-order model (tested).
 
-The hot loop runs on plain floats read through memoryviews of MuJoCo's arrays (no numpy
-per step, no callbacks: ``mjcb_control`` is a process-global and is not used). The inlined
-formulas are those of :func:`softventricle.models.awk3.hydraulic_rates_systole` and
-:func:`~softventricle.models.awk3.hydraulic_rates_diastole`; a test checks that they agree to rounding.
+``"two-way"`` — the physical circuit. The plate is the chamber's moving wall: it carries the
+chamber's stiffness k_c once (the joint spring), the paper's dashpot c1 = R1·A_c² (Eq. 1),
+and the fluid load −P·A_c. The fluid is one node of compliance C (``RigidConfig.
+chamber_compliance``) fed by the plate and drained by the two passive valves::
 
-Modes: ``"two-way"`` applies the fluid load; ``"one-way"`` does not, and in the
-quasi-static limit reduces to the reduced-order model (docs/rigid.md).
+    C·dP/dt = A_c·dq/dt + Q_in − Q_out,     dV/dt = Q_in − Q_out
+    Q_out = max(0, (P − P_th)/R2),          Q_in = max(0, (P_ref − P)/R4)
 
-TCPA activation (``tcpa_force``): the muscles' force is ``a·(F_M0 − k_t·s)`` per muscle
-(s its shortening from free length). ``"stroke"`` (default) chooses a(t) each step so that
-the static equilibrium is the reduced model's compression Δx·T(t) exactly (the paper's
-assumption that the stroke follows the thermal response); ``"force"`` takes a = γ_I·T(t)
-(the force follows the thermal state): same end-diastolic and end-systolic states
-(Eqs. 20-22) but a stroke that is not linear in T in between.
+so with both valves shut the plate sweeps exactly the volume the compliance stores, and per
+cycle the actuator's work on the plate equals the stroke work −∮P dV plus what the plate's
+dashpot dissipates (:meth:`RigidVentricle.energy`, tested to 1 %).
+
+One physics step (explicit coupling, first order): read q, v; set the controls (SEA motor or
+brake, TCPA muscle activation from the thermal state); two-way: apply −P·A_c; ``mj_step``;
+advance the hydraulics with the plate's displacement over the step. The hot loop runs on
+plain floats read through memoryviews (no numpy per step, no ``mjcb_control``, which is a
+process-global). Each instance owns its MjModel: the SEA brake target (``eq_data``) is
+per instance and part of the saved state.
+
+Actions as in :mod:`softventricle.models.physics`. The SEA motor: u > 0 is the velocity servo
+of Appendix E's law (kv = F_stall/v_free, so v = v_free·(u − F/F_stall)) up to the end stop
+(the joint range); u = 0 locks the lead screw where it is (a joint equality); u < 0 moves that
+lock home at |u|·v_free (the screw is position-controlled, as in the reduced model).
+
+TCPA activation (``tcpa_force``): each muscle's force is ``a·(F_M0 − k_t·s)`` (s its
+shortening from free length). ``"stroke"`` (default) chooses a each step so that the one-way
+static equilibrium is the reduced model's compression Δx·T (the paper's assumption that the
+stroke follows the thermal response); ``"force"`` takes a = T (the force follows it).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
+
 from softventricle.models import actuation, awk3, mjcf, units
 from softventricle.models.metrics import compute_metrics
-from softventricle.models.parameters import SEAActuator, VentricleParams
+from softventricle.models.parameters import TCPAActuator, VentricleParams
+from softventricle.models.physics import P_LIMIT_MMHG, TCPA_ACTIONS, check_action, check_control_step
 from softventricle.models.simulate import CycleResult
 from softventricle.models.solvers import CycleTrace, trace_from_samples
 
 MODES: tuple[str, ...] = ("two-way", "one-way")
-"""Coupling modes: with or without the fluid load on the plate."""
+"""Couplings: the physical circuit with the fluid load on the plate, or none (reduced limit)."""
 
 TCPA_FORCE_MODELS: tuple[str, ...] = ("stroke", "force")
 """How the TCPA activation follows the thermal state (see the module docstring)."""
 
 SAMPLE_DT = 0.01
-"""Trace sampling interval (s): 3001 samples per 30 s cycle, as the reference solver."""
-
-
-def _whole(name: str, value: float, dt: float) -> int:
-    n = round(value / dt)
-    if n < 1 or abs(n * dt - value) > 1e-9 * max(1.0, value):
-        raise ValueError(f"physics_dt={dt} does not divide {name}={value} s into a whole number of steps")
-    return n
+"""Control step of the whole-cycle runs (s): 3001 samples per 30 s cycle, as the reference solver."""
 
 
 @dataclass
 class RigidState:
-    """A full snapshot: MuJoCo's integration state plus the hydraulics and the clocks."""
+    """A full snapshot: MuJoCo's integration state, the hydraulics, the actuator and clocks."""
 
     mj: np.ndarray
     P: float
     V: float
     theta: float
-    step: int
+    systole: bool
+    action: float
+    x_offset: float
+    t_release: float
+    t_switch: float
+    cycle_start: float
+    n: int
     brake_q: float
-    homed: bool
+    energy: dict = field(default_factory=dict)
 
 
 class RigidVentricle:
-    """The coupled rigid-body simulator of one set-up.
+    """The coupled rigid-body simulator of one set-up, behind the physics interface.
 
     Args:
         params: the ventricle (the MJCF is built from it).
-        mode: ``"two-way"`` (fluid load on the plate) or ``"one-way"``.
-        physics_dt: physics step (s); must divide the cycle, systole and (SEA) advance.
-        config: rigid-body numbers the paper does not give (masses, damping, contact).
+        mode: ``"two-way"`` (physical circuit, fluid load) or ``"one-way"``.
+        control_dt: control step (s), a whole number of physics steps.
+        physics_dt: physics step (s).
+        config: rigid-body numbers the paper does not give (masses, damping, compliance).
         tcpa_force: ``"stroke"`` or ``"force"`` (TCPA only; see the module docstring).
+        tcpa_action: ``"duty"`` or ``"current"`` (as :class:`~softventricle.models.physics.ReducedPhysics`).
+        I_max: largest current (A) with ``tcpa_action="current"``.
 
     Raises:
         ValueError: naming the argument or parameter, before the model compiles.
     """
 
+    backend = "rigid"
+
     def __init__(
         self,
         params: VentricleParams,
         mode: str = "two-way",
+        control_dt: float = SAMPLE_DT,
         physics_dt: float = 1e-3,
         config: mjcf.RigidConfig | None = None,
         tcpa_force: str = "stroke",
+        tcpa_action: str = "duty",
+        I_max: float = 0.6,
     ) -> None:
         if mode not in MODES:
             raise ValueError(f"mode={mode!r} is not valid; valid: {', '.join(MODES)}")
         if tcpa_force not in TCPA_FORCE_MODELS:
             raise ValueError(f"tcpa_force={tcpa_force!r} is not valid; valid: {', '.join(TCPA_FORCE_MODELS)}")
+        if tcpa_action not in TCPA_ACTIONS:
+            raise ValueError(f"tcpa_action={tcpa_action!r} is not valid; valid: {', '.join(TCPA_ACTIONS)}")
+        if not (math.isfinite(I_max) and I_max > 0):
+            raise ValueError(f"I_max={I_max} is out of range: must be > 0 A")
         mjcf.check_physics_dt(physics_dt)
-        self.params = params
-        self.mode = mode
-        self.tcpa_force = tcpa_force
-        self.dt = float(physics_dt)
+        self.n_sub = check_control_step(control_dt, physics_dt)
+        self.params, self.mode, self.tcpa_force, self.tcpa_action = params, mode, tcpa_force, tcpa_action
+        self.control_dt, self.dt = float(control_dt), float(physics_dt)
+        self.config = config or mjcf.RigidConfig()
         c = awk3.coefficients(params)
         self.c = c
-        self.n_cycle = _whole("t_cycle", c.t_cycle, self.dt)
-        self.n_sys = _whole("t_sys", c.t_sys, self.dt)
-        self.n_adv = _whole("t_advance", c.t_adv, self.dt) if params.kind == "sea" else 0
-        self.rec_every = max(1, round(SAMPLE_DT / self.dt))
-        if self.n_cycle % self.rec_every or self.n_sys % self.rec_every:
-            self.rec_every = 1
-        if params.kind == "tcpa":
+        self.kind = params.kind
+        self.two_way = mode == "two-way"
+        if isinstance(params.actuator, TCPAActuator):
+            a = params.actuator
+            self.I_supply, self.I_ref, self.I_max = a.I, a.I_ref, float(I_max)
+            self.action_range = (0.0, 1.0) if tcpa_action == "duty" else (0.0, float(I_max))
+            self.R_heater = a.phi_M * a.R_heater
             self._check_tcpa()
-        self.model = mjcf.build_model(params, config, physics_dt)
+        else:
+            self.action_range = (-1.0, 1.0)
+        self.model = mjcf.build_model(params, self.config, physics_dt, two_way=self.two_way)
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.plate_qadr = int(m.jnt_qposadr[m.joint(mjcf.PLATE_JOINT).id])
         self.plate_dadr = int(m.jnt_dofadr[m.joint(mjcf.PLATE_JOINT).id])
-        if params.kind == "sea":
+        self.k_c = params.chamber.k_c
+        self.k_ref = float(m.qpos_spring[self.plate_qadr])
+        self.c_plate = float(m.dof_damping[self.plate_dadr])
+        self.compliance = self.config.chamber_compliance
+        if self.kind == "sea":
             self.motor_qadr = int(m.jnt_qposadr[m.joint(mjcf.MOTOR_JOINT).id])
+            self.motor_dadr = int(m.jnt_dofadr[m.joint(mjcf.MOTOR_JOINT).id])
             self.motor_act = int(m.actuator(mjcf.MOTOR_ACTUATOR).id)
             self.brake_id = int(m.equality(mjcf.BRAKE).id)
             self.muscle_acts: list[int] = []
         else:
+            self.motor_qadr = -1
             self.muscle_acts = [int(m.actuator(mjcf.TCPA_ACTUATOR.format(i)).id) for i in range(params.actuator.phi_M)]
         self.fluid_area = params.chamber.A_c * units.PA_PER_MMHG  # N per mmHg on the plate
-        self._views()
-        self.heating_input = c.u_on  # (I/I_ref)² while heating, TCPA thermal drive
-        self.duty = c.duty  # SEA PWM duty of the next advance
+        d = self.data
+        self._qpos, self._qvel = memoryview(d.qpos), memoryview(d.qvel)
+        self._qfrc, self._ctrl = memoryview(d.qfrc_applied), memoryview(d.ctrl)
+        self._f_act, self._f_spring = memoryview(d.qfrc_actuator), memoryview(d.qfrc_spring)
+        self._f_bias, self._f_grav = memoryview(d.qfrc_bias), memoryview(d.qfrc_gravcomp)
         self.reset()
 
     # ------------------------------------------------------------------ set-up
@@ -133,42 +169,37 @@ class RigidVentricle:
     def _check_tcpa(self) -> None:
         a = self.params.actuator
         m = a.muscle
-        c = self.c
         self.k1 = self.params.chamber.k_c + a.phi_M * m.k_p
         self.d_ed = float(actuation.tcpa_delta_ED(a.F_ext, self.params.chamber.k_c, a.phi_M, m.k_p))
-        amp = float(c.dx1 if c.thermal else c.dx)
-        s_max = amp * (max(1.0, a.gamma_I) if c.thermal else 1.0) - self.d_ed
+        i_max = self.I_supply if self.tcpa_action == "duty" else self.I_max
+        s_max = float(self.c.dx1) * max(1.0, (i_max / a.I_ref) ** 2) - self.d_ed
         if not m.F_M0_N - m.k_t * s_max > 0:
             raise ValueError(
                 f"F_M0={m.F_M0_N} N is too small for k_t={m.k_t:.4g} N/m: the muscle force vanishes before "
                 f"end-systole (k_t·δ_ES ≥ F_M0)"
             )
 
-    def _views(self) -> None:
-        d = self.data
-        self._qpos = memoryview(d.qpos)
-        self._qvel = memoryview(d.qvel)
-        self._qfrc = memoryview(d.qfrc_applied)
-        self._ctrl = memoryview(d.ctrl)
-
     # ------------------------------------------------------------------ state
 
-    def reset(self) -> None:
-        """Back to the initial state, exactly.
+    def reset(self, seed: int | None = None) -> None:
+        """Back to the rest state, exactly: plate at ED rest, motor home and locked, actuator off.
 
-        Plate at ED rest, motor home, hydraulics at the diastolic equilibrium of
-        awk3.initial_state; every MuJoCo buffer (warm start included) is cleared, so that a
-        reset run repeats exactly.
+        Every MuJoCo buffer (warm start included) is cleared so a reset run repeats bit for
+        bit. The model is deterministic; ``seed`` is accepted for the common interface.
         """
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        P, V, z = awk3.initial_state(self.c)
-        self.P, self.V = float(P), float(V)
-        self.theta = float(z) if self.params.kind == "tcpa" else 0.0
+        c = self.c
+        self.P, self.V = float(awk3.rest_pressure(c)), float(c.V_rest)
+        self.theta = float(c.theta_on * c.u_on) if self.kind == "tcpa" else 0.0
+        self.systole, self.action = False, 0.0
+        self.x_offset, self.t_release, self.t_switch, self.cycle_start = 0.0, 1.0, 0.0, 0.0
         self.n = 0
-        self._homed = True
-        if self.params.kind == "sea":
-            m.eq_data[self.brake_id, 0] = 0.0
+        self._energy = {"actuator": 0.0, "damper": 0.0, "stroke": 0.0}
+        if self.kind == "sea":
+            self._lock(0.0)
+        else:
+            self._set_muscles()
         mujoco.mj_forward(m, d)
 
     def get_state(self) -> RigidState:
@@ -176,14 +207,20 @@ class RigidVentricle:
         spec = mujoco.mjtState.mjSTATE_INTEGRATION
         buf = np.empty(mujoco.mj_stateSize(self.model, spec))
         mujoco.mj_getState(self.model, self.data, buf, spec)
-        brake = float(self.model.eq_data[self.brake_id, 0]) if self.params.kind == "sea" else 0.0
-        return RigidState(buf, self.P, self.V, self.theta, self.n, brake, self._homed)
+        brake = float(self.model.eq_data[self.brake_id, 0]) if self.kind == "sea" else 0.0
+        return RigidState(buf, self.P, self.V, self.theta, self.systole, self.action, self.x_offset, self.t_release,
+                          self.t_switch, self.cycle_start, self.n, brake, dict(self._energy))
 
     def set_state(self, state: RigidState) -> None:
-        """Restore a snapshot from :meth:`get_state` (MuJoCo, hydraulics and clocks)."""
+        """Restore a snapshot from :meth:`get_state` (MuJoCo, hydraulics, actuator and clocks)."""
+        if not isinstance(state, RigidState):
+            raise ValueError(f"state={state!r} is not a RigidState")
         mujoco.mj_setState(self.model, self.data, state.mj, mujoco.mjtState.mjSTATE_INTEGRATION)
-        self.P, self.V, self.theta, self.n, self._homed = state.P, state.V, state.theta, state.step, state.homed
-        if self.params.kind == "sea":
+        self.P, self.V, self.theta = state.P, state.V, state.theta
+        self.systole, self.action = state.systole, state.action
+        self.x_offset, self.t_release, self.t_switch = state.x_offset, state.t_release, state.t_switch
+        self.cycle_start, self.n, self._energy = state.cycle_start, state.n, dict(state.energy)
+        if self.kind == "sea":
             self.model.eq_data[self.brake_id, 0] = state.brake_q
         mujoco.mj_forward(self.model, self.data)
 
@@ -193,13 +230,8 @@ class RigidVentricle:
         return self.n * self.dt
 
     @property
-    def cycle_time(self) -> float:
-        """Time within the current cycle (s)."""
-        return (self.n % self.n_cycle) * self.dt
-
-    @property
     def plate_position(self) -> float:
-        """Plate compression from its end-diastolic rest, x_drive (m)."""
+        """Plate compression from its end-diastolic rest (m)."""
         return float(self.data.qpos[self.plate_qadr])
 
     @property
@@ -209,252 +241,266 @@ class RigidVentricle:
 
     @property
     def motor_position(self) -> float:
-        """SEA motor position x_act from its ED position (m)."""
-        return float(self.data.qpos[self.motor_qadr])
-
-    @property
-    def actuation_pressure(self) -> float:
-        """P_act = (k_c/A_c)·(x_drive − x_p) (mmHg) at the current state."""
-        return float(awk3.actuation_pressure(self.plate_position, self.V, self.c))
+        """SEA motor position x_act from its ED position (m); 0 for TCPAs."""
+        return float(self.data.qpos[self.motor_qadr]) if self.kind == "sea" else 0.0
 
     @property
     def thermal_state(self) -> float:
-        """TCPA thermal state for rendering: T(t) of Eq. F8 (template) or θ (thermal); 0–~1."""
-        if self.params.kind != "tcpa":
-            return 0.0
-        if self.c.thermal:
-            return self.theta
-        return float(
-            actuation.thermal_template(self.cycle_time, self.c.t_sys, self.c.t_cycle, self.c.tau_h, self.c.tau_c)
-        )
+        """TCPA thermal state θ (1); 0 for the SEA."""
+        return self.theta
 
     @property
-    def z(self) -> float:
-        """Actuator state as in CycleTrace.z: motor position (SEA) or thermal state (TCPA)."""
-        return self.motor_position if self.params.kind == "sea" else self.thermal_state
+    def activation(self) -> float:
+        """TCPA muscle activation a (1) now; 0 for the SEA."""
+        return float(self.data.ctrl[self.muscle_acts[0]]) if self.muscle_acts else 0.0
 
-    # ------------------------------------------------------------------ drive
+    def energy(self) -> dict[str, float]:
+        """Work accumulated since the last reset (J), two-way.
 
-    def _activation(self, T):
-        """TCPA muscle activation for a normalised stroke T (array or float)."""
-        c, a = self.c, self.params.actuator
-        if self.tcpa_force == "force":
-            return (a.gamma_I if not c.thermal else 1.0) * T
-        m = a.muscle
-        amp = c.dx1 if c.thermal else c.dx
-        s = amp * T - self.d_ed  # shortening from free length at equilibrium
-        return (self.k1 * s + a.F_ext) / (a.phi_M * (m.F_M0_N - m.k_t * s))
-
-    def _schedule(self, k0: int, k1: int) -> list[float]:
-        """Muscle activation at the start of each step k0..k1-1 of one phase segment.
-
-        Also advances the thermal state to the end of the segment (it is open loop).
+        ``actuator``: done on the plate by the actuator; ``damper``: dissipated by the plate's
+        dashpot; ``stroke``: delivered to the fluid, −∫P dV.
         """
-        c = self.c
-        k = np.arange(k0, k1, dtype=float)
-        systole = k0 < self.n_sys
-        if c.thermal:
-            if systole:
-                f = math.exp(-self.dt / c.tau_h)
-                u = self.heating_input
-                th = u + (self.theta - u) * f ** (k - k0)
-                self.theta = u + (self.theta - u) * f ** (k1 - k0)
-            else:
-                f = math.exp(-self.dt / c.tau_c)
-                th = self.theta * f ** (k - k0)
-                self.theta = self.theta * f ** (k1 - k0)
-            T = actuation.thermal_activation(th, c.theta_on, c.theta_full)
-        else:
-            tau = k * self.dt
-            T = actuation.thermal_template(np.minimum(tau, c.t_cycle), c.t_sys, c.t_cycle, c.tau_h, c.tau_c)
-            T = np.atleast_1d(T)
-        return np.maximum(self._activation(T), 0.0).tolist()
+        return dict(self._energy)
 
-    def _phase_event(self, k: int) -> None:
-        """SEA motor commands at the phase boundaries (advance, hold, retract)."""
-        if self.params.kind != "sea":
-            return
-        d = self.data
-        if k == 0:
-            d.eq_active[self.brake_id] = 0
-            d.ctrl[self.motor_act] = self.duty * self.c.v_free
-            self._homed = False
-        elif k == self.n_adv and self.n_adv < self.n_sys:
-            # the self-locking lead screw holds the motor where it is (at most at the end stop)
-            self._brake(min(float(d.qpos[self.motor_qadr]), float(self.c.x_stop)))
-        elif k == self.n_sys:
-            d.eq_active[self.brake_id] = 0
-            d.ctrl[self.motor_act] = -float(self.c.v_rel)
-            self._homed = False
+    # ------------------------------------------------------------------ actuator
 
-    def _brake(self, q: float) -> None:
-        """Stop the SEA motor and lock it at q (m): PWM off, lead screw self-locking."""
+    def _lock(self, q: float) -> None:
+        """Lock the SEA motor at q (m): PWM off, lead screw self-locking."""
         self.model.eq_data[self.brake_id, 0] = q
         self.data.eq_active[self.brake_id] = 1
         self.data.ctrl[self.motor_act] = 0.0
 
-    def _boundaries(self) -> list[int]:
-        if self.params.kind == "sea" and 0 < self.n_adv < self.n_sys:
-            return [0, self.n_adv, self.n_sys, self.n_cycle]
-        return [0, self.n_sys, self.n_cycle]
+    def _heating_input(self) -> float:
+        if self.tcpa_action == "duty":
+            return self.action * (self.I_supply / self.I_ref) ** 2
+        return (self.action / self.I_ref) ** 2
+
+    def _activation(self, T: float) -> float:
+        """TCPA muscle activation for a normalised stroke T."""
+        if self.tcpa_force == "force":
+            return T
+        a, m = self.params.actuator, self.params.actuator.muscle
+        s = float(self.c.dx1) * T - self.d_ed  # shortening from free length at equilibrium
+        return max(0.0, (self.k1 * s + a.F_ext) / (a.phi_M * (m.F_M0_N - m.k_t * s)))
+
+    def _set_muscles(self) -> None:
+        c = self.c
+        T = max(0.0, self.theta - c.theta_on) / (c.theta_full - c.theta_on)
+        a = self._activation(T)
+        for j in self.muscle_acts:
+            self._ctrl[j] = a
+
+    def _switch(self, action: float) -> None:
+        """Hold the new action; switch the circuit and the SEA motor mode as the actuator says."""
+        if self.kind == "sea":
+            systole = True if action > 0.0 else False if action < 0.0 else self.systole
+            d = self.data
+            if action > 0.0:
+                d.eq_active[self.brake_id] = 0
+                d.ctrl[self.motor_act] = action * float(self.c.v_free)
+            elif action != self.action or d.eq_active[self.brake_id] == 0:
+                self._lock(min(max(self.motor_position, 0.0), float(self.c.x_stop)))
+        else:
+            systole = action > 0.0
+        if systole != self.systole:
+            t = self.time
+            if systole:
+                self.cycle_start = t
+            elif self.kind == "sea":
+                _, self.x_offset, self.t_release = awk3.sea_release(self.P, self.V, self.motor_position, self.c)
+                self.t_switch = t
+            self.systole = systole
+        self.action = action
 
     # ------------------------------------------------------------------ stepping
 
-    def step(self, n: int = 1, record: list | None = None) -> None:
-        """Advance ``n`` coupled physics steps.
-
-        With ``record`` (a list), every sample point (cycle step a multiple of
-        ``rec_every``) passed appends ``(k, P, V, q, v, z)`` with k the step within the cycle.
+    def step(self, action: float) -> None:
+        """Hold ``action`` for one control step (``n_sub`` coupled physics steps).
 
         Raises:
-            RuntimeError: if the state is no longer finite (the step is then unusable).
+            ValueError: for a non-finite or out-of-range action, or when the state leaves its
+                physical range (non-finite, V < 0, |P| > 1e4 mmHg, MuJoCo's instability
+                warnings); the simulator must then be reset.
         """
-        if n < 0:
-            raise ValueError(f"n={n} is out of range: must be ≥ 0")
-        bounds = self._boundaries()
-        while n > 0:
-            k = self.n % self.n_cycle
-            if k in bounds:
-                self._phase_event(k)
-            k1 = next(b for b in bounds if b > k)
-            todo = min(n, k1 - k)
-            done = self._segment(k, k + todo, record)
-            self.n += done
-            n -= done
-            if done < todo:  # the SEA motor reached home during its retraction (Eq. E7 ends)
-                self._homed = True
-                self._brake(0.0)
-        if not (math.isfinite(self.P) and math.isfinite(self.V) and np.all(np.isfinite(self.data.qpos))):
-            raise RuntimeError(f"rigid-body simulation diverged (non-finite state) at t={self.time:.4f} s")
-
-    def _segment(self, k0: int, k1: int, record: list | None) -> int:
-        """Run steps k0..k1-1 of one phase segment (the hot loop; plain floats only).
-
-        Returns the number of steps run: fewer than k1 - k0 only when the retracting SEA
-        motor reaches home (the caller then stops it, as the reduced model's release ends).
-        """
-        c = self.c
-        systole = k0 < self.n_sys
-        sched = self._schedule(k0, k1) if self.params.kind == "tcpa" else None
-        acts = self.muscle_acts
-        qpos, qvel, qfrc, ctrl = self._qpos, self._qvel, self._qfrc, self._ctrl
-        iq, iv = self.plate_qadr, self.plate_dadr
-        two_way = self.mode == "two-way"
-        area = self.fluid_area
-        m, d = self.model, self.data
-        step = mujoco.mj_step
-        dt = self.dt
-        K = float(c.K)
-        inv_mlpm = 1.0 / float(c.ml_per_m)
-        V_rest = float(c.V_rest)
-        P, V = self.P, self.V
-        rec = self.rec_every
-        nxt = -1
-        if record is not None:
-            nxt = k0 + (-k0) % rec
-        zq = self.motor_qadr if self.params.kind == "sea" else -1
-        if systole:
-            R1, inv_R2, P_th = float(c.R1), 1.0 / float(c.R2), float(c.P_th)
-            inv_RC = 1.0 / (float(c.R1) * float(c.C1))
-            for k in range(k0, k1):
-                q = qpos[iq]
-                if k == nxt:
-                    record.append((k, P, V, q, qvel[iv], qpos[zq] if zq >= 0 else sched[k - k0]))
-                    nxt += rec
-                P_act = K * (q - (V_rest - V) * inv_mlpm)
-                Q = (P - P_th) * inv_R2
-                if Q < 0.0:
-                    Q = 0.0
-                dP = (P_act - P - R1 * Q) * inv_RC
-                if two_way:
-                    qfrc[iv] = -area * P
-                if sched is not None:
-                    a = sched[k - k0]
-                    for j in acts:
-                        ctrl[j] = a
-                step(m, d)
-                P += dt * dP
-                V -= dt * Q
+        lo, hi = self.action_range
+        action = check_action(action, lo, hi)
+        self._switch(action)
+        nwarn = int(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+        if self.two_way:
+            self._run_two_way(self.n_sub)
         else:
-            P_ref, inv_R4 = float(c.P_ref), 1.0 / float(c.R4)
-            inv_R3, inv_C2 = 1.0 / float(c.R3), 1.0 / float(c.C2)
-            homing = zq >= 0 and not self._homed
-            for k in range(k0, k1):
-                q = qpos[iq]
-                v = qvel[iv]
-                if homing and qpos[zq] <= 0.0:
-                    self.P, self.V = P, V
-                    return k - k0
-                if k == nxt:
-                    record.append((k, P, V, q, v, qpos[zq] if zq >= 0 else sched[k - k0]))
-                    nxt += rec
-                P_act = K * (q - (V_rest - V) * inv_mlpm)
-                Q = (P_ref - P - P_act) * inv_R4
-                if Q < 0.0:
-                    Q = 0.0
-                dP = K * (v + Q * inv_mlpm) + (Q - P * inv_R3) * inv_C2
-                if two_way:
-                    qfrc[iv] = -area * P
-                if sched is not None:
-                    a = sched[k - k0]
-                    for j in acts:
-                        ctrl[j] = a
-                step(m, d)
-                P += dt * dP
-                V += dt * Q
-        self.P, self.V = P, V
-        return k1 - k0
+            self._run_one_way(self.n_sub)
+        self.n += self.n_sub
+        bad = int(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number) > nwarn
+        P, V = self.P, self.V
+        if bad or not (math.isfinite(P) and math.isfinite(V) and V >= 0.0 and abs(P) <= P_LIMIT_MMHG
+                       and all(math.isfinite(x) for x in self._qpos)):
+            raise ValueError(f"rigid-body state left its physical range at t={self.time:.4g} s (P={P:.4g} mmHg, "
+                             f"V={V:.4g} mL{', MuJoCo: bad acceleration' if bad else ''}): check the stiffnesses, "
+                             "masses and physics_dt")
 
-    # ------------------------------------------------------------------ cycles
-
-    def run_cycle(self, record: bool = False) -> list | None:
-        """One whole cycle from a cycle boundary.
-
-        With ``record`` returns the samples (see :meth:`step`), closed by the end state at
-        k = n_cycle.
-
-        Raises:
-            RuntimeError: if the simulator is not at a cycle boundary or diverges.
-        """
-        if self.n % self.n_cycle:
-            raise RuntimeError(f"run_cycle needs a cycle boundary; at t={self.time} s")
-        rows: list | None = [] if record else None
-        self.step(self.n_cycle, rows)
-        if rows is not None:
-            rows.append((self.n_cycle, self.P, self.V, self.plate_position, self.plate_velocity, self._z_at_end()))
-        return rows
-
-    def _z_at_end(self) -> float:
-        if self.params.kind == "sea":
-            return self.motor_position
-        return float(self._schedule(0, 1)[0]) if not self.c.thermal else self._activation_now()
-
-    def _activation_now(self) -> float:
-        T = actuation.thermal_activation(self.theta, self.c.theta_on, self.c.theta_full)
-        return float(max(self._activation(T), 0.0))
-
-    def trace(self, rows: list, cycles: int, periodic_error: float) -> CycleTrace:
-        """A :class:`CycleTrace` from recorded rows; Q, P_act and dP/dt from softventricle.models.awk3.
-
-        ``z`` holds the motor position (SEA, m) or the muscle activation (TCPA, 1).
-        """
-        arr = np.array([r[:6] for r in rows], dtype=float)
-        k, P, V, q, v, z = arr.T
-        t = k * self.dt
+    def _thermal_factors(self) -> tuple[float, float]:
+        """Exact per-step update θ ← u + (θ − u)·f of the thermal state (TCPA)."""
         c = self.c
-        sys = t < c.t_sys
-        dP_s, _, Pa_s, Q_s = awk3.hydraulic_rates_systole(P, V, q, c)
-        dP_d, _, Pa_d, Q_d = awk3.hydraulic_rates_diastole(P, V, q, v, c)
-        dPdt = np.where(sys, dP_s, dP_d)
-        P_act = np.where(sys, Pa_s, Pa_d)
-        Q = np.where(sys, Q_s, Q_d)
-        return trace_from_samples(c, t, P, V, z, dPdt, P_act, Q, cycles, periodic_error)
+        if self.action > 0.0:
+            return self._heating_input(), math.exp(-self.dt / float(c.tau_h))
+        return 0.0, math.exp(-self.dt / float(c.tau_c))
+
+    def _run_one_way(self, n: int) -> None:
+        """N physics steps without fluid load: the AWK3 hydraulics with x_drive = q."""
+        c, m, d, dt = self.c, self.model, self.data, self.dt
+        qpos, qvel, iq, iv = self._qpos, self._qvel, self.plate_qadr, self.plate_dadr
+        sea, tcpa = self.kind == "sea", self.kind == "tcpa"
+        retract = sea and self.action < 0.0
+        speed = -self.action * float(c.v_free) * dt
+        u, f = self._thermal_factors() if tcpa else (0.0, 1.0)
+        rates_sys, rates_dia, offset = awk3.hydraulic_rates_systole, awk3.hydraulic_rates_diastole, awk3.release_offset
+        P, V, theta, t = self.P, self.V, self.theta, self.time
+        for _ in range(n):
+            q, v = qpos[iq], qvel[iv]
+            if self.systole:
+                dP, dV = rates_sys(P, V, q, c, maximum=max)[:2]
+            else:
+                off, doff = offset(self.x_offset, self.t_release, t - self.t_switch)
+                dP, dV = rates_dia(P, V, q - off, v + doff, c, maximum=max)[:2]
+            if tcpa:
+                self.theta = theta
+                self._set_muscles()
+                theta = u + (theta - u) * f
+            elif retract:
+                self._retract(speed)
+            mujoco.mj_step(m, d)
+            P += dt * dP
+            V += dt * dV
+            t += dt
+        self.P, self.V, self.theta = P, V, theta
+
+    def _retract(self, speed: float) -> None:
+        """Move the SEA lead-screw lock towards home by ``speed`` (m per physics step)."""
+        eq = self.model.eq_data
+        eq[self.brake_id, 0] = max(0.0, eq[self.brake_id, 0] - speed)
+
+    def _run_two_way(self, n: int) -> None:
+        """N physics steps of the physical circuit (fluid load on the plate)."""
+        c, m, d, dt = self.c, self.model, self.data, self.dt
+        qpos, qvel, qfrc, iq, iv = self._qpos, self._qvel, self._qfrc, self.plate_qadr, self.plate_dadr
+        f_act, f_spring, f_bias, f_grav = self._f_act, self._f_spring, self._f_bias, self._f_grav
+        sea, tcpa = self.kind == "sea", self.kind == "tcpa"
+        retract = sea and self.action < 0.0
+        speed = -self.action * float(c.v_free) * dt
+        u, f = self._thermal_factors() if tcpa else (0.0, 1.0)
+        P_th, inv_R2, P_ref, inv_R4 = float(c.P_th), 1.0 / float(c.R2), float(c.P_ref), 1.0 / float(c.R4)
+        mlpm, inv_C = float(c.ml_per_m), 1.0 / self.compliance
+        area, k_c, k_ref, c_plate = self.fluid_area, self.k_c, self.k_ref, self.c_plate
+        j_per = units.J_PER_MMHG_ML
+        w_act, w_damp, w_stroke = self._energy["actuator"], self._energy["damper"], self._energy["stroke"]
+        P, V, theta = self.P, self.V, self.theta
+        for _ in range(n):
+            q = qpos[iq]
+            Q = (P - P_th) * inv_R2 if P > P_th else (P - P_ref) * inv_R4 if P < P_ref else 0.0  # Q_out − Q_in
+            qfrc[iv] = -area * P
+            if tcpa:
+                self.theta = theta
+                self._set_muscles()
+                theta = u + (theta - u) * f
+            elif retract:
+                self._retract(speed)
+            mujoco.mj_step(m, d)
+            dq = qpos[iq] - q
+            # the actuator's force on the plate at the start of the step: everything but the joint's
+            # own spring (the chamber), its dashpot and the fluid
+            F = f_act[iv] + f_spring[iv] + k_c * (q - k_ref) - f_bias[iv] + f_grav[iv]
+            w_act += F * dq
+            w_damp += c_plate * qvel[iv] * dq
+            w_stroke += P * Q * dt * j_per
+            P += (mlpm * dq - dt * Q) * inv_C
+            V -= dt * Q
+        self.P, self.V, self.theta = P, V, theta
+        self._energy = {"actuator": w_act, "damper": w_damp, "stroke": w_stroke}
+
+    # ------------------------------------------------------------------ read-outs
+
+    def readouts(self) -> dict[str, float]:
+        """Named quantities at the current state (units in physics.READOUT_UNITS)."""
+        c = self.c
+        q, v = self.plate_position, self.plate_velocity
+        Q_in, Q_out = awk3.valve_flows(self.P, c, maximum=max)
+        if self.two_way:
+            d, iv = self.data, self.plate_dadr
+            F = d.qfrc_actuator[iv] + d.qfrc_spring[iv] + self.k_c * (q - self.k_ref) - d.qfrc_bias[iv] \
+                + d.qfrc_gravcomp[iv]
+            P_wall = units.force_to_mmhg(float(F) - self.k_c * q, self.params.chamber.A_c)
+        else:
+            off = 0.0 if self.systole else awk3.release_offset(self.x_offset, self.t_release,
+                                                               self.time - self.t_switch)[0]
+            P_wall = float(awk3.wall_pressure(q - off, self.V, c))
+        if self.kind == "sea":
+            z, dz = self.motor_position, float(self.data.qvel[self.motor_dadr])
+            power = max(0.0, float(self.data.actuator_force[self.motor_act]) * dz)
+        else:
+            current = self.I_supply if self.tcpa_action == "duty" else self.action
+            duty = self.action if self.tcpa_action == "duty" else float(self.action > 0.0)
+            power = duty * current**2 * self.R_heater
+            z = 0.0
+        return {
+            "t": self.time,
+            "P": self.P,
+            "V": self.V,
+            "Q_in": Q_in,
+            "Q_out": Q_out,
+            "P_act": max(P_wall, 0.0),
+            "P_recoil": min(P_wall, 0.0),
+            "plate_position": q,
+            "plate_velocity": v,
+            "motor_position": z,
+            "thermal_state": self.theta,
+            "systole": float(self.systole),
+            "cycle_time": self.time - self.cycle_start,
+            "action": self.action,
+            "power": power,
+        }
 
 
-def plate_trace(rows: list, dt: float) -> dict[str, np.ndarray]:
-    """Mechanical channels of recorded rows: t (s), plate compression q (m), rate v (m/s)."""
-    arr = np.array([r[:6] for r in rows], dtype=float)
-    return {"t": arr[:, 0] * dt, "q": arr[:, 3], "v": arr[:, 4], "z": arr[:, 5]}
+# --------------------------------------------------------------------------- whole cycles
+
+
+def run_cycle(sim, protocol, record: bool = False) -> list[dict[str, float]] | None:
+    """One cycle of ``protocol`` (a controller with ``n_cycle`` control steps) on any physics.
+
+    With ``record`` returns the read-outs before every control step and after the last.
+    """
+    rows: list[dict[str, float]] | None = [] if record else None
+    for _ in range(protocol.steps_per_cycle):
+        r = sim.readouts()
+        if rows is not None:
+            rows.append(r)
+        sim.step(protocol(r))
+    if rows is not None:
+        rows.append(sim.readouts())
+    return rows
+
+
+def trace_from_readouts(rows: list[dict[str, float]], c: awk3.Coefficients, cycles: int, err: float) -> CycleTrace:
+    """A :class:`CycleTrace` of one recorded cycle; dP/dt by finite differences of the samples.
+
+    ``z`` holds the motor position (SEA, m) or the thermal state θ (TCPA, 1).
+    """
+    def col(k: str) -> np.ndarray:
+        return np.array([r[k] for r in rows], dtype=float)
+
+    t = col("t") - rows[0]["t"]
+    P = col("P")
+    z = col("motor_position") if c.kind == "sea" else col("thermal_state")
+    return trace_from_samples(c, t, P, col("V"), z, np.gradient(P, t), col("P_act") + col("P_recoil"),
+                              col("Q_in"), col("Q_out"), cycles, err)
+
+
+def plate_trace(rows: list[dict[str, float]]) -> dict[str, np.ndarray]:
+    """Mechanical channels of recorded read-outs: t (s), plate q (m), v (m/s), z (motor m or θ)."""
+    t0 = rows[0]["t"]
+    z = "motor_position" if any(r["motor_position"] for r in rows) else "thermal_state"
+    return {"t": np.array([r["t"] - t0 for r in rows]), "q": np.array([r["plate_position"] for r in rows]),
+            "v": np.array([r["plate_velocity"] for r in rows]), "z": np.array([r[z] for r in rows])}
 
 
 def simulate_rigid(
@@ -468,7 +514,10 @@ def simulate_rigid(
     tcpa_force: str = "stroke",
     return_sim: bool = False,
 ):
-    """Periodic cycle of the rigid-body model, in the format of :func:`softventricle.models.simulate.simulate`.
+    """Periodic cycle of the rigid-body model under the paper's protocol, like ``simulate``.
+
+    The protocol (:class:`~softventricle.controllers.open_loop.PaperProtocol`) drives the
+    physics interface at a 10 ms control step.
 
     Args:
         params: the ventricle.
@@ -478,51 +527,50 @@ def simulate_rigid(
         physics_dt: physics step (s).
         tol: periodicity tolerance for ``cycles=None``.
         max_cycles: cap for ``cycles=None``.
-        config: rigid-body numbers (masses, damping, contact); illustrative defaults.
+        config: rigid-body numbers (masses, damping, contact, compliance); illustrative defaults.
         tcpa_force: ``"stroke"`` or ``"force"`` (TCPA).
-        return_sim: also return the simulator (at the end of the reported cycle) and the
-            recorded rows.
+        return_sim: also return the simulator (at the end of the reported cycle) and the rows.
 
     Returns:
-        A :class:`~softventricle.models.simulate.CycleResult` with ``solver="rigid-<mode>"`` (and with
-        ``return_sim`` a tuple ``(result, sim, rows)``).
+        A :class:`~softventricle.models.simulate.CycleResult` with ``solver="rigid-<mode>"`` (and
+        with ``return_sim`` a tuple ``(result, sim, rows)``).
 
     Raises:
-        ValueError: naming the argument or parameter, before the model compiles.
-        RuntimeError: if the simulation diverges or no periodic state is reached.
+        ValueError: naming the argument or parameter, before the model compiles; or when no
+            periodic state is reached within ``max_cycles`` or the state leaves its range.
     """
-    if cycles is not None and (isinstance(cycles, bool) or not isinstance(cycles, int) or cycles < 1):
-        raise ValueError(f"cycles={cycles!r} is out of range: must be a whole number ≥ 1 (or None)")
-    if not (isinstance(max_cycles, int) and max_cycles >= 1):
-        raise ValueError(f"max_cycles={max_cycles!r} is out of range: must be a whole number ≥ 1")
+    from softventricle.controllers.open_loop import PaperProtocol
+
+    if cycles is not None and (isinstance(cycles, bool) or not isinstance(cycles, int) or not 1 <= cycles <= 10_000):
+        raise ValueError(f"cycles={cycles!r} is out of range: must be a whole number in [1, 10000] (or None)")
+    if not (isinstance(max_cycles, int) and 1 <= max_cycles <= 10_000):
+        raise ValueError(f"max_cycles={max_cycles!r} is out of range: must be a whole number in [1, 10000]")
     if not (math.isfinite(tol) and tol > 0):
         raise ValueError(f"tol={tol} is out of range: must be > 0")
-    sim = RigidVentricle(params, mode=mode, physics_dt=physics_dt, config=config, tcpa_force=tcpa_force)
+    sim = RigidVentricle(params, mode=mode, control_dt=SAMPLE_DT, physics_dt=physics_dt, config=config,
+                         tcpa_force=tcpa_force)
+    protocol = PaperProtocol(params, SAMPLE_DT)
     n = 0
     if cycles is None:
         err = math.inf
         while n < max_cycles:
             P0, V0 = sim.P, sim.V
-            sim.run_cycle()
+            run_cycle(sim, protocol)
             n += 1
             err = max(abs(sim.P - P0), abs(sim.V - V0))
             if err < tol:
                 break
         else:
-            raise RuntimeError(f"no periodic state after {max_cycles} cycles (last change {err:.3g})")
+            raise ValueError(f"max_cycles={max_cycles} is too few: no periodic state (last change {err:.3g} mmHg/mL)")
     else:
         for _ in range(cycles - 1):
-            sim.run_cycle()
+            run_cycle(sim, protocol)
             n += 1
     P0, V0 = sim.P, sim.V
-    rows = sim.run_cycle(record=True)
+    sim._energy = {k: 0.0 for k in sim._energy}
+    rows = run_cycle(sim, protocol, record=True)
     n += 1
     err = max(abs(sim.P - P0), abs(sim.V - V0))
-    trace = sim.trace(rows, n, err)
+    trace = trace_from_readouts(rows, sim.c, n, err)
     result = CycleResult(params, trace, compute_metrics(trace), f"rigid-{mode}")
     return (result, sim, rows) if return_sim else result
-
-
-def is_sea(params: VentricleParams) -> bool:
-    """True for the SEA set-up."""
-    return isinstance(params.actuator, SEAActuator)

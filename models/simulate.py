@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
 from softventricle.models.awk3 import coefficients, stack_coefficients
 from softventricle.models.metrics import METRIC_UNITS, compute_metrics
 from softventricle.models.parameters import VentricleParams

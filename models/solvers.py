@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
+
 from softventricle.models import awk3
 from softventricle.models.awk3 import Coefficients
 
@@ -31,8 +32,12 @@ class CycleTrace:
         t: time within the cycle (s).
         P: chamber pressure (mmHg).
         V: chamber volume (mL).
-        Q: valve flow (mL/s): outlet flow in systole, inlet flow in diastole (≥ 0).
-        P_act: actuation pressure (mmHg).
+        Q_in: inflow through the inlet valve (mL/s, ≥ 0).
+        Q_out: outflow through the outlet valve (mL/s, ≥ 0).
+        P_act: actuation pressure, the compressive stress the actuator transmits to the
+            chamber, max(0, P_wall) (mmHg, ≥ 0).
+        P_recoil: recoil of the stretched wall once the actuator has retracted past the
+            plate, min(0, P_wall) (mmHg, ≤ 0).
         z: actuator state, SEA motor position (m) or TCPA thermal state (1).
         dPdt: dP/dt from the model's right-hand side (mmHg/s).
         phase: label per sample, one of IVC, ejection, IVR, filling.
@@ -44,14 +49,26 @@ class CycleTrace:
     t: np.ndarray
     P: np.ndarray
     V: np.ndarray
-    Q: np.ndarray
+    Q_in: np.ndarray
+    Q_out: np.ndarray
     P_act: np.ndarray
+    P_recoil: np.ndarray
     z: np.ndarray
     dPdt: np.ndarray
     phase: np.ndarray
     t_sys: float
     cycles: int
     periodic_error: float
+
+    @property
+    def Q(self) -> np.ndarray:
+        """Net flow out of the chamber, Q_out − Q_in (mL/s): −dV/dt."""
+        return self.Q_out - self.Q_in
+
+    @property
+    def P_wall(self) -> np.ndarray:
+        """Wall stress P_act + P_recoil (mmHg), the term that drives the circuit."""
+        return self.P_act + self.P_recoil
 
 
 def segments(c: Coefficients) -> list[tuple[float, float, bool, bool]]:
@@ -62,31 +79,23 @@ def segments(c: Coefficients) -> list[tuple[float, float, bool, bool]]:
     return [(0.0, c.t_sys, True, advancing), (c.t_sys, c.t_cycle, False, False)]
 
 
-def _eval(tau: float, y, c: Coefficients, systole: bool, advancing: bool):
+def _eval(tau: float, y, c: Coefficients, systole: bool, advancing: bool, release=awk3.NO_RELEASE):
     P, V, z = y
     if systole:
         return awk3.rhs_systole(tau, P, V, z, c, advancing)
-    return awk3.rhs_diastole(tau, P, V, z, c)
+    return awk3.rhs_diastole(tau, P, V, z, c, release)
 
 
 # --------------------------------------------------------------------------- reference
 
 
-def _switches(c: Coefficients, systole: bool, advancing: bool):
+def _switches(c: Coefficients, systole: bool, advancing: bool, release=awk3.NO_RELEASE):
     """Event functions g(t, y) whose zero marks a kink of the right-hand side.
 
     Each comes with the state component to clamp onto the switching surface, or None.
+    Both valves open and close in either phase.
     """
-    ev = []
-    if systole:
-        ev.append((lambda t, y: y[0] - c.P_th, None))
-    else:
-
-        def inlet(t, y):
-            x_drive = awk3.drive_diastole(t, y[2], c)[0]
-            return c.P_ref - y[0] - awk3.actuation_pressure(x_drive, y[1], c)
-
-        ev.append((inlet, None))
+    ev = [(lambda t, y: y[0] - c.P_th, None), (lambda t, y: c.P_ref - y[0], None)]
     if c.kind == "sea":
         ev.append((lambda t, y: c.k_s * y[2] - c.F_ext, None))
         if systole and advancing:
@@ -99,6 +108,8 @@ def _switches(c: Coefficients, systole: bool, advancing: bool):
             ev.append((stall, None))
         if not systole:
             ev.append((lambda t, y: y[2], ("z", 0.0)))
+            t_end = c.t_sys + release[2]
+            ev.append((lambda t, y: t - t_end, None))
     elif c.thermal:
         ev.append((lambda t, y: y[2] - c.theta_on, None))
     return ev
@@ -106,20 +117,22 @@ def _switches(c: Coefficients, systole: bool, advancing: bool):
 
 def _integrate_segment(c, y0, t0, t1, systole, advancing, rtol, atol, t_eval):
     """Integrate one segment, restarting at every switch; returns (t, Y) samples and y1."""
+    release = awk3.NO_RELEASE if systole else awk3.sea_release(y0[0], y0[1], y0[2], c)
 
     def f(t, y):
-        dP, dV, dz, _, _ = _eval(t, y, c, systole, advancing)
+        dP, dV, dz = _eval(t, y, c, systole, advancing, release)[:3]
         return [float(dP), float(dV), float(dz)]
 
-    switches = _switches(c, systole, advancing)
+    switches = _switches(c, systole, advancing, release)
     ts, ys = [np.array([t0])], [np.asarray(y0, dtype=float)[:, None]]
     t, y = t0, np.asarray(y0, dtype=float)
     last = None  # (index, direction) of the switch we stand on
     held: set[int] = set()  # clamped switches (end stop, end of release): final in this segment
+    skip: int | None = None  # a switch that just fired again without progress: the state slides along it
     for _ in range(10_000):
         events, index = [], []
         for i, (g, _clamp) in enumerate(switches):
-            if i in held:
+            if i in held or i == skip:
                 continue
             g0 = g(t, y)
             if last is not None and last[0] == i:
@@ -169,6 +182,10 @@ def _integrate_segment(c, y0, t0, t1, systole, advancing, rtol, atol, t_eval):
             held.add(hit)
         ts.append(np.array([t_hit]))
         ys.append(y_hit[:, None])
+        # an equilibrium on a valve's switching surface (P → P_ref at the end of filling) makes
+        # the same switch fire again and again without progress: the flow is continuous there,
+        # so integrate through it once without that event
+        skip = hit if last is not None and last[0] == hit and t_hit - t < 1e-9 * max(1.0, t1 - t0) else None
         t, y, last = t_hit, y_hit, (hit, direction)
         if t1 - t < 1e-12:
             return np.concatenate(ts), np.concatenate(ys, axis=1), y
@@ -185,19 +202,25 @@ def _cycle_reference(c, y0, rtol, atol, t_eval):
     return np.concatenate(ts), np.concatenate(ys, axis=1), y
 
 
-def aitken(y0, y1, y2):
-    """Aitken Δ² extrapolation of a linearly converging sequence y0, y1, y2 (elementwise).
+def aitken(y0, y1, y2, axis: int = 0):
+    """Vector Aitken Δ² extrapolation of a linearly converging sequence y0, y1, y2.
 
-    The periodic-state iteration converges linearly, at a rate set by the slowest mode of
-    the cycle map (down to a few per cent per cycle near the valve-opening threshold); where
-    the last two steps shrink by a steady ratio 0 < r < 1 the limit is y2 − r/(1 − r)·Δy2.
-    Elements without such a ratio are returned as y2.
+    The periodic-state iteration converges linearly, at a rate r set by the slowest mode of
+    the cycle map (it may alternate, r < 0, or creep, r → 1, near the valve-opening
+    threshold). r is estimated along that mode as ⟨Δy2, Δy1⟩/⟨Δy1, Δy1⟩ over ``axis`` (the
+    state components), and the limit is y2 + r/(1 − r)·Δy2. Where |r| ≥ 0.95 or the two steps
+    are not aligned (the map has no single dominant mode yet) y2 is returned unchanged.
     """
     d1, d2 = y1 - y0, y2 - y1
+    n11 = np.sum(d1 * d1, axis=axis)
+    n22 = np.sum(d2 * d2, axis=axis)
+    n12 = np.sum(d1 * d2, axis=axis)
     with np.errstate(divide="ignore", invalid="ignore"):
-        r = np.where(d1 != 0, d2 / d1, 0.0)
-    ok = (r > 0.0) & (r < 0.999)
-    return np.where(ok, y2 + np.where(ok, r / (1.0 - r), 0.0) * d2, y2)
+        r = np.where(n11 > 0, n12 / n11, 0.0)
+        aligned = n12 * n12 >= 0.98 * n11 * n22
+    ok = aligned & (np.abs(r) < 0.95) & (n11 > 0)
+    gain = np.where(ok, r / (1.0 - np.where(ok, r, 0.0)), 0.0)
+    return y2 + np.expand_dims(gain, axis) * d2
 
 
 def _periodic_error(y0, y1) -> float:
@@ -239,7 +262,8 @@ def solve_reference(
         history.append(y)
         if len(history) == 3:
             if err > 10.0 * tol:  # near the noise floor of the integration, plain iteration is safer
-                y = aitken(*history)
+                y = aitken(*(h[:2] for h in history)).tolist() + [y[2]]
+                y = np.array(y)
             history = [y]
     else:
         warnings.warn(f"no periodic state after {max_cycles} cycles (last change {err:.3g} mmHg/mL); "
@@ -252,20 +276,26 @@ def solve_reference(
 
 def _trace(c: Coefficients, t, Y, cycles: int, err: float) -> CycleTrace:
     P, V, z = Y
-    out = [np.empty_like(t) for _ in range(3)]
+    at_es = (np.interp(c.t_sys, t, Y[k]) for k in range(3))
+    release = awk3.sea_release(*at_es, c)
+    out = np.empty((4, t.size))
     for k, tk in enumerate(t):
         systole = tk < c.t_sys
         advancing = c.kind == "sea" and tk < c.t_adv
-        dP, _, _, P_act, Q = _eval(tk, (P[k], V[k], z[k]), c, systole, advancing)
-        out[0][k], out[1][k], out[2][k] = dP, P_act, Q
-    dPdt, P_act, Q = out
-    return trace_from_samples(c, t, P, V, z, dPdt, P_act, Q, cycles, err)
+        dP, _, _, P_wall, Q_in, Q_out = _eval(tk, (P[k], V[k], z[k]), c, systole, advancing, release)
+        out[:, k] = dP, P_wall, Q_in, Q_out
+    dPdt, P_wall, Q_in, Q_out = out
+    return trace_from_samples(c, t, P, V, z, dPdt, P_wall, Q_in, Q_out, cycles, err)
 
 
-def trace_from_samples(c: Coefficients, t, P, V, z, dPdt, P_act, Q, cycles: int, err: float) -> CycleTrace:
-    """A :class:`CycleTrace` from sampled arrays, the phases labelled from the flow."""
-    return CycleTrace(t=t, P=P, V=V, Q=Q, P_act=P_act, z=z, dPdt=dPdt, phase=awk3.label_phases(t, Q, c.t_sys),
-                      t_sys=c.t_sys, cycles=cycles, periodic_error=err)
+def trace_from_samples(c: Coefficients, t, P, V, z, dPdt, P_wall, Q_in, Q_out, cycles: int,
+                       err: float) -> CycleTrace:
+    """A :class:`CycleTrace` from sampled arrays, the phases labelled from the valve flows."""
+    P_wall = np.asarray(P_wall, dtype=float)
+    return CycleTrace(t=t, P=P, V=V, Q_in=np.asarray(Q_in, dtype=float), Q_out=np.asarray(Q_out, dtype=float),
+                      P_act=np.maximum(P_wall, 0.0), P_recoil=np.minimum(P_wall, 0.0), z=z, dPdt=dPdt,
+                      phase=awk3.label_phases(t, Q_in, Q_out, c.t_sys), t_sys=c.t_sys, cycles=cycles,
+                      periodic_error=err)
 
 
 # --------------------------------------------------------------------------- batched
@@ -327,6 +357,7 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
 
     for t0, t1, systole, advancing in segments(c):
         n = _steps(t0, t1, dt)
+        release = awk3.NO_RELEASE if systole else awk3.sea_release(P, V, z, c)
 
         if z_static:
 
@@ -337,8 +368,8 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
             state = [P, V]
         else:
 
-            def rate(tau, y, systole=systole, advancing=advancing):
-                r = _eval(tau, y, c, systole, advancing)
+            def rate(tau, y, systole=systole, advancing=advancing, release=release):
+                r = _eval(tau, y, c, systole, advancing, release)
                 return [r[0], r[1], r[2]]
 
             state = [P, V, z]
@@ -370,14 +401,17 @@ def fastest_rate(c: Coefficients) -> float:
     """An upper bound of the model's fastest rate (1/s) over the batch.
 
     The pressure–volume dynamics are linear between switches, with 2×2 Jacobians whose
-    eigenvalues are bounded by max(|trace|, √det). Systole (E = k_c/A_c², P_act falling as
-    fluid leaves): trace = −(1 + R1/R2)/(R1·C1), det = E/(R1·C1·R2). Diastole: trace =
-    −((2E + 1/C2)/R4 + 1/(R3·C2)), det = E/(R4·R3·C2). RK4 is stable for rate·dt < 2.78.
+    eigenvalues are bounded by max(|trace|, √det); E = k_c/A_c² and R_v is the resistance of
+    the open valve (R2 outlet, R4 inlet; at most one is open). Systole: trace =
+    −(1 + R1/R_v)/(R1·C1), det = E/(R1·C1·R_v). Diastole: trace = −((E + 1/C2)/R_v + 1/(R3·C2)),
+    det = E/(R_v·R3·C2). RK4 is stable for rate·dt < 2.78.
     """
     E = c.K / c.ml_per_m
-    systole = np.maximum((1.0 + c.R1 / c.R2) / (c.R1 * c.C1), np.sqrt(E / (c.R1 * c.C1 * c.R2)))
-    diastole = np.maximum((2.0 * E + 1.0 / c.C2) / c.R4 + 1.0 / (c.R3 * c.C2), np.sqrt(E / (c.R4 * c.R3 * c.C2)))
-    return float(np.max(np.maximum(systole, diastole)))
+    rates = []
+    for R_v in (c.R2, c.R4):
+        rates.append(np.maximum((1.0 + c.R1 / R_v) / (c.R1 * c.C1), np.sqrt(E / (c.R1 * c.C1 * R_v))))
+        rates.append(np.maximum((E + 1.0 / c.C2) / R_v + 1.0 / (c.R3 * c.C2), np.sqrt(E / (R_v * c.R3 * c.C2))))
+    return float(np.max(np.maximum.reduce(rates)))
 
 
 def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycles: int):
@@ -415,8 +449,8 @@ def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycle
         if active.size == 0:
             return cycles, last_err, summary
         if len(history) == 3:
-            P[active] = aitken(*(hp for hp, _ in history))
-            V[active] = aitken(*(hv for _, hv in history))
+            ext = aitken(*(np.stack(h) for h in history))
+            P[active], V[active] = ext[0], ext[1]
             history = []
     warnings.warn(f"{active.size} parameter sets have no periodic state after {max_cycles} cycles; "
                   "their periodic_error says by how much", RuntimeWarning, stacklevel=3)

@@ -71,8 +71,38 @@ class TCPAType:
         return self.F_M0_N / (self.k_p + self.k_t)
 
 
-MUSCLE_LENGTH_M = 0.10
-"""Illustrative free length of every muscle (m): the paper gives none."""
+MUSCLE_LENGTH_M = 0.15
+"""Illustrative free length of every muscle in the ventricle (m): the paper gives none."""
+
+AMBIENT_C = 25.0
+"""Room temperature (°C), the 'RT' of Fig. 1 from which the TCPAs are heated."""
+
+APPENDIX_C = {"k_p_per_strain_N": 15.66, "k_t_per_strain_N": 18.38, "T_C": 80.0}
+"""S-0.47-0.75 passive and total force–strain slopes of the isometric test at 80 °C (App. C)."""
+
+APPENDIX_D_STROKE_M = {"M-1-1.15": 2.02e-3, "S-0.47-0.75": 5.64e-3}
+"""Predicted strokes of the antagonistic structure (App. D), at the App. C temperature."""
+
+
+def thermal_factor(T_C: float, T_ref_C: float) -> float:
+    """Ratio of the temperature rises above ambient, (T − RT)/(T_ref − RT) (dimensionless).
+
+    Appendix F's argument for Eq. F9: the blocked force and the post-activation stiffness
+    both scale with the fraction of polymer through the thermal transition, which grows
+    with the temperature rise above ambient. The same factor carries an isometric
+    characteristic from one actuation temperature to another.
+    """
+    return (T_C - AMBIENT_C) / (T_ref_C - AMBIENT_C)
+
+
+S047_F_M0_N = 10.0
+"""Blocked force of S-0.47-0.75 at its 150 °C actuation temperature (N); illustrative.
+
+Scaled back to 80 °C by :func:`thermal_factor` (÷ 2.27) it is 4.40 N, for which Appendix D's
+antagonistic stroke, F_M0·L/(k_p + k_t) with the App. C slopes, is the paper's 5.64 mm for a
+test muscle 43.6 mm long (the paper does not give that length). It is the smallest round
+value with which the TCPA preset still ejects well against Table 2's circuit; its free
+contraction F_M0/k_t is 24 % of the muscle length (see ILLUSTRATIVE_NOTES)."""
 
 
 def _row(
@@ -101,7 +131,8 @@ TCPA_TYPES: dict[str, TCPAType] = {
         _row("M-1.3-0.75", 1.3, "Monocoil", 0.75, 1.58, "Heat gun", None, 100, 131.0, 144.1, 6.0, "illustrative"),
         _row("M-1.3-1.15", 1.3, "Monocoil", 1.15, 1.88, "Heat gun", None, 100, 77.8, 85.6, 4.0, "illustrative"),
         _row("M-1.3-2.33", 1.3, "Monocoil", 2.33, 2.79, "Heat gun", None, 100, 23.8, 26.2, 1.5, "illustrative"),
-        _row("S-0.47-0.75", 0.47, "Supercoil", 0.75, 1.63, "Joule heating", 0.1, 150, 15.66, 18.38, 16.0, "paper"),
+        _row("S-0.47-0.75", 0.47, "Supercoil", 0.75, 1.63, "Joule heating", 0.1, 150, APPENDIX_C["k_p_per_strain_N"],
+             APPENDIX_C["k_t_per_strain_N"] * thermal_factor(150.0, APPENDIX_C["T_C"]), S047_F_M0_N, "paper"),
         _row("S-0.47-1.5", 0.47, "Supercoil", 1.50, 2.26, "Joule heating", 0.1, 150, 5.9, 6.9, 8.0, "illustrative"),
         _row("S-0.15-0.25", 0.15, "Supercoil", 0.25, 1.37, "Joule heating", 0.075, 100, 4.0, 4.3, 1.0, "illustrative"),
         _row("H-0.47-0.32", 0.47, "Hypercoil", 0.32, 1.16, "Joule heating", 0.1, 160, 3.0, 3.6, 5.0, "illustrative"),
@@ -109,8 +140,13 @@ TCPA_TYPES: dict[str, TCPAType] = {
 }
 
 ILLUSTRATIVE_NOTES: dict[str, str] = {
-    "length_m": "0.10 m for every type: the paper gives no muscle length; 0.10 m turns the "
-    "Appendix C slopes of S-0.47-0.75 into k_p = 156.6 N/m and k_t = 183.8 N/m.",
+    "length_m": "0.15 m for every type: the paper gives no muscle length. With it the App. C "
+    "slopes of S-0.47-0.75 become k_p = 104.4 N/m and, at 150 °C, k_t = 278.5 N/m.",
+    "k_t_per_strain_N (S-0.47-0.75)": "App. C's 18.38 N per unit strain was measured at 80 °C; at "
+    "the 150 °C operating temperature it is scaled by App. F's rule (the post-activation "
+    "stiffness grows with the fraction of polymer through the transition, ∝ the temperature "
+    "rise above 25 °C): × 125/55 = 2.27, 41.77 N per unit strain. The passive slope 15.66 is "
+    "temperature-independent (App. F).",
     "k_p_per_strain_N (monocoils)": "scaled as d/S³ from M-1-1.15 = 40 N: Appendix B states the "
     "monocoil slopes go as the inverse cube of the spring index, and stiffness grows with fiber "
     "diameter; passive force falls as the mandrel grows (Fig. 5d).",
@@ -121,12 +157,16 @@ ILLUSTRATIVE_NOTES: dict[str, str] = {
     "(Fig. S1f).",
     "k_t_per_strain_N": "1.1 × k_p for monocoils (passive-dominated, Appendix B); the supercoil and "
     "hypercoil ratios follow S-0.47-0.75's 18.38/15.66 = 1.17.",
-    "F_M0_N": "S-0.47-0.75 = 16 N at 150 °C, the highest of all (Fig. 5e), chosen so the TCPA preset "
-    "ejects: with Table 2's R1·C1 = 12.1 s the systolic pressure reaches only about 37 % of P_act "
-    "in a 9 s systole, so P_act must exceed about 81 mmHg to open the valve at P_th = 30 mmHg. "
-    "The Appendix D antagonistic stroke (5.64 mm, measured at 80 °C) would give F_M0 = 1.9 N for "
-    "a 0.10 m muscle and no ejection at all. Other types scale down with mandrel size and are "
-    "below their passive force at 10 % strain for monocoils and S-0.15-0.25 (Appendix B).",
+    "F_M0_N": "S-0.47-0.75 = 10 N at 150 °C, the highest of all (Fig. 5e). With Table 2's "
+    "R1·C1 = 12.1 s the systolic pressure reaches only about 40 % of P_act in a 9 s systole, so "
+    "P_act must approach 80 mmHg to eject well against P_th = 30 mmHg: the preset's Eq. 23 stroke "
+    "is 20 mm (P_act = 88 mmHg). Bounds it respects: scaled to 80 °C by App. F's rule it gives "
+    "App. D's 5.64 mm antagonistic stroke for a 43.6 mm test muscle; its free contraction at "
+    "150 °C, F_M0/k_t, is 24 % of the muscle length, below the 34 % tensile stroke reported for "
+    "coiled nylon muscles (Haines et al., Science 2014). App. D's value taken at 80 °C for a "
+    "0.15 m muscle (1.3 N) would give a 7 mm stroke and no ejection at all. Other types scale "
+    "down with mandrel size and are below their passive force at 10 % strain for monocoils and "
+    "S-0.15-0.25 (Appendix B).",
 }
 
 

@@ -11,6 +11,7 @@ import time
 from typing import Any
 
 import numpy as np
+
 from softventricle.models.awk3 import coefficients, initial_state, stack_coefficients
 from softventricle.models.parameters import VentricleParams, get_preset, with_overrides
 from softventricle.models.solvers import _cycle_batched, solve_batched, solve_reference

@@ -17,10 +17,11 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from pathlib import Path
 from typing import Any
 
+from tqdm import tqdm
+
 from softventricle.models.metrics import METRIC_UNITS
 from softventricle.models.parameters import PARAMETERS, get_preset, parse_assignments, with_overrides
 from softventricle.models.simulate import SOLVERS, CycleResult, simulate
-from tqdm import tqdm
 
 BACKENDS = ("reduced", "rigid")
 

@@ -5,11 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from tqdm import tqdm
+
 from softventricle.models.parameters import PARAMETERS, get_preset, with_overrides
 from softventricle.models.simulate import simulate
 from softventricle.models.wk3 import compare_volume
 from softventricle.scripts import plots
-from tqdm import tqdm
 
 
 @dataclass(frozen=True)

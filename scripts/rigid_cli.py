@@ -18,8 +18,9 @@ import time
 from typing import Any
 
 from softventricle.models.metrics import METRIC_UNITS
+from softventricle.models.mjcf import RigidConfig
 from softventricle.models.parameters import get_preset, parse_assignments, with_overrides
-from softventricle.models.rigid import MODES, RigidVentricle, simulate_rigid
+from softventricle.models.rigid import MODES, RigidVentricle, run_cycle, simulate_rigid
 from softventricle.models.simulate import simulate
 
 
@@ -68,29 +69,44 @@ def _params(args: argparse.Namespace):
     return params
 
 
+DAMPING_RATIOS: tuple[float, ...] = (0.2, 0.5, 1.0)
+"""The plate's structural damping ratios the paper cannot pin down; compare reports the spread."""
+
+SPREAD_KEYS: tuple[str, ...] = ("SV", "EDV", "ESV", "P_max", "t_IVC", "t_ejection", "t_IVR", "t_filling")
+
+
 def compare_scenarios(
     params, param: str | None = None, values: list | None = None, mode: str = "two-way", physics_dt: float = 1e-3
 ) -> tuple[dict[str, Any], list]:
     """The ``compare --json`` document (reduced vs rigid metrics per scenario) and the loops.
 
+    Each scenario also runs the rigid model at every damping ratio of :data:`DAMPING_RATIOS`
+    and reports, per metric of :data:`SPREAD_KEYS`, ``{"min", "max", "spread"}``: what the
+    comparison rests on that the paper does not give.
+
     Returns:
-        ``(doc, loops)`` with ``doc = {"preset", "mode", "physics_dt", "scenarios": [{"param",
-        "value", "reduced", "rigid", "difference"}], "metric_units"}`` and ``loops`` a list of
-        ``(param, value, reduced_trace, rigid_trace)``.
+        ``(doc, loops)`` with ``doc = {"preset", "mode", "physics_dt", "damping_ratios",
+        "scenarios": [{"param", "value", "reduced", "rigid", "difference", "damping_spread"}],
+        "metric_units"}`` and ``loops`` a list of ``(param, value, reduced_trace, rigid_trace)``.
 
     Raises:
         ValueError: for --param without --values (or the reverse) or invalid values.
     """
     if (param is None) != (values is None):
         raise ValueError("--param and --values go together: give both or neither")
-    scenarios = []
     settings = [(None, None)] if param is None else [(param, v) for v in values]
-    loops = []
-    for name, raw in settings:
-        p = params if name is None else with_overrides(params, {name: raw})
+    points = [(name, raw, params if name is None else with_overrides(params, {name: raw})) for name, raw in settings]
+    scenarios, loops = [], []
+    for name, raw, p in points:
         red = simulate(p)
-        rig = simulate_rigid(p, mode=mode, physics_dt=physics_dt)
-        value = None if name is None else (p.get(name) if name not in ("R2_scale", "PWM") else float(raw))
+        runs = {z: simulate_rigid(p, mode=mode, physics_dt=physics_dt, config=RigidConfig(damping_ratio=z))
+                for z in DAMPING_RATIOS}
+        rig = runs[RigidConfig().damping_ratio] if RigidConfig().damping_ratio in runs else runs[DAMPING_RATIOS[0]]
+        value = None if name is None else (p.get(name) if name not in ("R2_scale", "PWM", "EDV") else float(raw))
+        spread = {}
+        for k in SPREAD_KEYS:
+            vals = [r.metrics[k] for r in runs.values()]
+            spread[k] = {"min": min(vals), "max": max(vals), "spread": max(vals) - min(vals)}
         scenarios.append(
             {
                 "param": name,
@@ -98,6 +114,7 @@ def compare_scenarios(
                 "reduced": red.metrics,
                 "rigid": rig.metrics,
                 "difference": {k: rig.metrics[k] - red.metrics[k] for k in red.metrics},
+                "damping_spread": spread,
             }
         )
         loops.append((name, value, red.trace, rig.trace))
@@ -105,6 +122,7 @@ def compare_scenarios(
         "preset": params.preset,
         "mode": mode,
         "physics_dt": physics_dt,
+        "damping_ratios": list(DAMPING_RATIOS),
         "scenarios": scenarios,
         "metric_units": METRIC_UNITS,
     }
@@ -171,7 +189,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
         for k in _TABLE:
             a, b = sc["reduced"][k], sc["rigid"][k]
             rel = f"{(b - a) / abs(a) * 100:+7.2f}%" if abs(a) > 1e-12 else "     n/a"
-            print(f"  {k:12s} {METRIC_UNITS[k]:8s} {a:11.4g} {b:11.4g} {b - a:+11.4g} {rel}")
+            sp = sc["damping_spread"].get(k)
+            zeta = f"  [{sp['min']:.4g}, {sp['max']:.4g}]" if sp else ""
+            print(f"  {k:12s} {METRIC_UNITS[k]:8s} {a:11.4g} {b:11.4g} {b - a:+11.4g} {rel}{zeta}")
+        zs = ", ".join(f"{z:g}" for z in doc["damping_ratios"])
+        print(f"  [min, max] of the rigid model over the plate's damping ratio ζ ∈ {{{zs}}} (not in the paper)")
     if args.plot:
         print(f"wrote {args.plot}")
     return 0
@@ -210,22 +232,26 @@ def cmd_render(args: argparse.Namespace) -> int:
 def run_rigid_bench(repeats: int = 5, render_frames: int = 120, preset: str = "tcpa") -> dict[str, Any]:
     """Rigid-body benchmark, measured side by side in one process (medians of ``repeats``).
 
-    Keys: ``rigid_realtime_factor`` (simulated s per wall s, one two-way TCPA cycle at 1 ms),
-    ``bare_mj_step_per_s`` (the same model's mj_step called from a Python loop, no coupling),
-    ``coupled_step_per_s``, ``coupling_overhead`` (coupled / bare time per step),
-    ``render_fps`` (480x480 view plus 480x480 P-V panel), and ``cycle_wall_s``,
-    ``bare_mj_step_nstep_per_s`` (mj_step's own C loop), ``sea_realtime_factor``, ``goals``.
+    Keys: ``rigid_realtime_factor`` (simulated s per wall s, one two-way TCPA cycle under the
+    paper's protocol at 1 ms physics, 10 ms control), ``bare_mj_step_per_s`` (the same
+    model's mj_step called from a Python loop, no coupling), ``coupled_step_per_s``,
+    ``coupling_overhead`` (coupled / bare time per step), ``render_fps`` (480x480 view plus
+    480x480 P-V panel), and ``cycle_wall_s``, ``bare_mj_step_nstep_per_s`` (mj_step's own C
+    loop), ``sea_realtime_factor``, ``goals``.
     """
     import mujoco
+
+    from softventricle.controllers.open_loop import PaperProtocol
     from softventricle.envs.rendering import measure_render_fps
 
     params = get_preset(preset)
     sim = RigidVentricle(params, mode="two-way", physics_dt=1e-3)
+    protocol = PaperProtocol(params, sim.control_dt)
     m = sim.model
-    n = sim.n_cycle
+    n = protocol.steps_per_cycle * sim.n_sub
     bare, bare_c, coupled = [], [], []
     step = mujoco.mj_step
-    sim.run_cycle()  # warm-up
+    run_cycle(sim, protocol)  # warm-up
     for _ in range(repeats):
         d = mujoco.MjData(m)
         t0 = time.perf_counter()
@@ -238,14 +264,16 @@ def run_rigid_bench(repeats: int = 5, render_frames: int = 120, preset: str = "t
         bare_c.append(time.perf_counter() - t0)
         sim.reset()
         t0 = time.perf_counter()
-        sim.run_cycle()
+        run_cycle(sim, protocol)
         coupled.append(time.perf_counter() - t0)
-    sea = RigidVentricle(get_preset("sea"), mode="two-way")
+    sea_params = get_preset("sea")
+    sea = RigidVentricle(sea_params, mode="two-way")
+    sea_protocol = PaperProtocol(sea_params, sea.control_dt)
     sea_t = []
     for _ in range(max(1, repeats // 2)):
         sea.reset()
         t0 = time.perf_counter()
-        sea.run_cycle()
+        run_cycle(sea, sea_protocol)
         sea_t.append(time.perf_counter() - t0)
     med = statistics.median
     t_cyc = med(coupled)

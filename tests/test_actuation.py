@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
+
 from softventricle.models import actuation
 from softventricle.models.parameters import get_preset, with_overrides
 from softventricle.models.tcpa_types import get_tcpa_type

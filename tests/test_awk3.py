@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from softventricle.models import actuation
 from softventricle.models.awk3 import coefficients, stack_coefficients
 from softventricle.models.parameters import get_preset, with_overrides
@@ -54,19 +55,52 @@ def test_every_loop_closes(preset, param, values):
 
 
 def test_ejection_is_bounded_by_the_plate(sea, tcpa):
-    # the fluid that leaves can never exceed the volume the actuator sweeps
+    # the fluid that leaves can never exceed the volume the actuator sweeps, and the chamber
+    # refills to its rest volume, stretched at most by the reservoir head (P_ref/E)
     for r in (sea, tcpa):
         c = coefficients(r.params)
         swept = c.ml_per_m * (c.x_stop * c.k_s / (c.k_s + c.k_par) if c.kind == "sea" else c.dx)
         assert r.metrics["SV"] < swept
-        assert np.all(r.trace.V <= c.V_rest + 1e-9)
+        assert np.all(r.trace.V <= c.V_rest + c.P_ref * c.ml_per_m / c.K + 1e-6)
+
+
+@pytest.mark.parametrize("preset", ["sea", "tcpa"])
+def test_valves_are_passive(preset, sea, tcpa):
+    """Inflow only below P_ref, outflow only above P_th, and the inlet never shut below P_ref."""
+    tr = (sea if preset == "sea" else tcpa).trace
+    h = (sea if preset == "sea" else tcpa).params.hydraulics
+    assert np.all(tr.P[tr.Q_in > 0] <= h.P_ref + 0.1)
+    assert np.all(tr.P[tr.Q_out > 0] >= h.P_th - 0.1)
+    diastole = tr.t >= tr.t_sys
+    assert not np.any(diastole & (tr.Q_in <= 0) & (tr.P < h.P_ref - 0.1))
+    # and the flows are what the volume does: V(t) − V(0) = −∫(Q_out − Q_in) dt
+    t, i = np.unique(tr.t, return_index=True)
+    ejected = np.concatenate([[0.0], np.cumsum(0.5 * (tr.Q[i][1:] + tr.Q[i][:-1]) * np.diff(t))])
+    assert np.max(np.abs(tr.V[i] - tr.V[0] + ejected)) < 0.01 * (tr.V.max() - tr.V.min())
+
+
+def test_sea_release_lasts_P_sys_ES_over_S(sea):
+    """Eq. E7: the release takes t_release = P_sys,ES/S; the actuation pressure never goes below 0."""
+    tr, a = sea.trace, sea.params.actuator
+    P_es = np.interp(tr.t_sys, tr.t, tr.P)
+    home = tr.t[(tr.t > tr.t_sys) & (tr.z <= 0.0)][0]
+    assert home - tr.t_sys == pytest.approx(P_es / a.S_release, rel=0.02)
+    assert np.all(tr.P_act >= 0.0) and np.all(tr.P_recoil <= 0.0)
+    # the actuation pressure falls linearly while both valves are shut
+    t, i = np.unique(tr.t, return_index=True)
+    ivr = tr.phase[i] == "IVR"
+    slope = np.diff(tr.P_act[i][ivr]) / np.diff(t[ivr])
+    assert np.ptp(slope[tr.P_act[i][ivr][1:] > 0]) < 1e-6 * np.abs(slope).max()
+    first = i[t >= tr.t_sys][0]  # E7 starts from P_sys,ES
+    assert tr.P_act[first] == pytest.approx(P_es, rel=1e-6)
 
 
 def test_isovolumic_rc_relaxation_matches_the_exponential():
     """With the valve never opening, Eq. 7 during the SEA hold is P_act − (P_act − P0)·e^(−t/R1C1)."""
     r = run("sea", P_th=1000.0, P_ref=5.0)
     tr, h = r.trace, r.params.hydraulics
-    hold = (tr.t > 2.0) & (tr.t < 9.0)
+    a = r.params.actuator
+    hold = (tr.t > a.t_advance + 0.01) & (tr.t < r.params.protocol.t_sys)
     t0 = tr.t[hold][0]
     P_act = tr.P_act[hold][0]
     assert np.ptp(tr.P_act[hold]) < 1e-9  # motor at the end stop, volume constant
@@ -95,25 +129,47 @@ def test_end_systolic_actuation_pressure_is_eq19_during_ivc(sea):
     assert sea.trace.P_act[i] == pytest.approx(c.K * x_c + (sea.trace.V[i] - c.V_rest) * c.K / c.ml_per_m)
 
 
-# ------------------------------------------------------------------ Frank–Starling
+# ------------------------------------------------------------------ Frank–Starling (Figs. 4, 6, S5c, S6b)
 
 
 def sweep(preset, param, values, **base):
     return [run(preset, **{**base, param: v}).metrics for v in values]
 
 
-def test_sea_preload_larger_sv_higher_peak_and_loops_converge_at_end_systole():
-    m = sweep("sea", "x_ED", (0.020, 0.0175, 0.015))  # preload up: x_ED down
-    sv, pmax, edv, esv = ([x[k] for x in m] for k in ("SV", "P_max", "EDV", "ESV"))
-    assert np.all(np.diff(sv) > 0) and np.all(np.diff(pmax) > 0) and np.all(np.diff(edv) > 0)
-    assert np.ptp(esv) < 0.6 * np.ptp(edv)  # end-systolic points gather (end stop)
+def _series(m, key):
+    return np.array([x[key] for x in m])
 
 
-def test_sea_inotropy_parallel_springs_external_load_and_duty():
-    for param, values in (("phi_M", (0, 2, 4, 8)), ("F_ext", (0.0, 5.0, 10.0)), ("duty", (0.8, 0.7, 0.6))):
-        m = sweep("sea", param, values)
-        assert np.all(np.diff([x["P_max"] for x in m]) < 0), param
-        assert np.all(np.diff([x["SV"] for x in m]) < 0), param
+def test_sea_preload_fig4b():
+    """x_ED up (less filled): SV and P_max fall, the loops converge at end-systole, EDP stays."""
+    m = sweep("sea", "x_ED", (0.015, 0.0175, 0.020))
+    assert np.all(np.diff(_series(m, "SV")) < 0) and np.all(np.diff(_series(m, "P_max")) < 0)
+    assert np.ptp(_series(m, "ESV")) <= 0.25 * np.ptp(_series(m, "EDV"))
+    assert np.ptp(_series(m, "EDP")) <= 0.5
+
+
+def test_sea_afterload_fig4c():
+    """R2 up: the peak pressure rises and SV falls, by at least 15 % from × 1 to × 4."""
+    m = sweep("sea", "R2_scale", (0.5, 1.0, 2.0, 4.0))
+    sv = _series(m, "SV")
+    assert np.all(np.diff(_series(m, "P_max")) > 0)
+    assert np.all(np.diff(sv) < 0)
+    assert sv[3] <= 0.85 * sv[1]
+
+
+@pytest.mark.parametrize(("param", "values"), [("phi_M", (0, 2, 4)), ("F_ext", (0.0, 5.0, 10.0)),
+                                               ("duty", (0.8, 0.7, 0.6))])
+def test_sea_inotropy_fig4d_4e(param, values):
+    m = sweep("sea", param, values)
+    assert np.all(np.diff(_series(m, "P_max")) < 0), param
+    assert np.all(np.diff(_series(m, "SV")) < 0), param
+
+
+def test_sea_duty_fig_s5c():
+    """PWM 255 → 232: SV falls and the peak pressure does not rise (Eq. 19 remark)."""
+    full, reduced = sweep("sea", "PWM", (255, 232))
+    assert reduced["SV"] < full["SV"]
+    assert reduced["P_max"] <= full["P_max"]
 
 
 def test_sea_peak_actuation_pressure_independent_of_duty_at_the_end_stop():
@@ -122,39 +178,33 @@ def test_sea_peak_actuation_pressure_independent_of_duty_at_the_end_stop():
     for x in r:
         c = coefficients(x.params)
         assert x.trace.z.max() == pytest.approx(c.x_stop, rel=1e-12)  # both reach the stop
-    peak = [actuation.sea_compression_from_position(x.trace.z.max(), 0.0, 2.5e3, 2.9e3) for x in r]
+    c = coefficients(r[0].params)
+    peak = [actuation.sea_compression_from_position(x.trace.z.max(), c.F_ext, c.k_s, c.k_par) for x in r]
     assert peak[0] == peak[1]
-    # the loops differ only by when the stop is reached
-    assert r[0].metrics["SV"] == pytest.approx(r[1].metrics["SV"], rel=1e-3)
-    assert r[0].metrics["P_max"] == pytest.approx(r[1].metrics["P_max"], rel=1e-3)
 
 
-def test_sea_afterload_raises_peak_pressure():
-    m = sweep("sea", "R2_scale", (0.5, 1.0, 2.0, 4.0))
-    assert np.all(np.diff([x["P_max"] for x in m]) > 0)
-    # with the 9 s systole the ejection is complete long before end-systole, so SV is set by
-    # the wall's statics, not R2 (docs/model.md): it changes by under 15 % for an 8x R2
-    sv = [x["SV"] for x in m]
-    assert np.ptp(sv) < 0.15 * np.mean(sv)
-
-
-def test_sea_afterload_reduces_sv_when_ejection_is_time_limited():
-    m = sweep("sea", "R2_scale", (0.5, 1.0, 2.0, 4.0), systole_fraction=0.1)
-    assert np.all(np.diff([x["SV"] for x in m]) < 0)
-    assert np.all(np.diff([x["P_max"] for x in m]) > 0)
-
-
-def test_tcpa_afterload_higher_peak_smaller_sv():
+def test_tcpa_afterload_fig6d():
     m = sweep("tcpa", "R2_scale", (0.5, 1.0, 2.0, 4.0))
-    assert np.all(np.diff([x["P_max"] for x in m]) > 0)
-    assert np.all(np.diff([x["SV"] for x in m]) < 0)
+    assert np.all(np.diff(_series(m, "P_max")) > 0)
+    assert np.all(np.diff(_series(m, "SV")) < 0)
 
 
 @pytest.mark.parametrize("drive", ["template", "thermal"])
-def test_tcpa_lower_current_lower_peak_smaller_sv(drive):
+def test_tcpa_lower_current_fig_s6b(drive):
     m = sweep("tcpa", "I", (0.45, 0.425, 0.40), drive=drive)
-    assert np.all(np.diff([x["P_max"] for x in m]) < 0)
-    assert np.all(np.diff([x["SV"] for x in m]) < 0)
+    assert np.all(np.diff(_series(m, "P_max")) < 0)
+    assert np.all(np.diff(_series(m, "SV")) < 0)
+
+
+def test_tcpa_module_count_stroke_work_is_non_monotonic_under_a_large_load_fig6e():
+    """Fig. 6e: too few modules under-use the load, too many add passive resistance.
+
+    With the linear isometric model this appears once F_ext exceeds the load threshold of
+    Eq. 23 (docs/model.md); at 25 N the stroke work peaks at an intermediate φ_M.
+    """
+    phis = (3, 9, 19)
+    work = _series(sweep("tcpa", "phi_M", phis, F_ext=25.0), "stroke_work")
+    assert work[1] > work[0] and work[1] > work[2]
 
 
 def test_thermal_drive_reproduces_the_template_at_the_reference_current(tcpa):

@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import pytest
+
 from softventricle.models.metrics import METRIC_UNITS
 from softventricle.scripts.cli import main
 

@@ -3,6 +3,7 @@
 from pathlib import Path
 
 import pytest
+
 from softventricle.models.parameters import (
     ILLUSTRATIVE,
     PARAMETERS,
@@ -28,7 +29,10 @@ def test_table2_values():
 
 def test_protocol_numbers():
     for p in (get_preset("sea"), get_preset("tcpa")):
-        assert p.protocol.t_cycle == 30.0 and p.protocol.t_sys == pytest.approx(9.0)
+        assert p.protocol.t_cycle == 30.0
+    assert get_preset("tcpa").protocol.t_sys == pytest.approx(9.0)  # §2.4: 30 % systole
+    # the SEA: App. E's 1.5 s advance plus an equal hold (docs/model.md, open point 4)
+    assert get_preset("sea").protocol.t_sys == pytest.approx(2 * get_preset("sea").actuator.t_advance)
     sea, tcpa = get_preset("sea").actuator, get_preset("tcpa").actuator
     assert (sea.L_max, sea.x_ED, sea.stroke_free, sea.t_advance) == (30e-3, 15e-3, 17.16e-3, 1.5)
     assert (tcpa.I_ref, tcpa.tau_h, tcpa.tau_c, tcpa.I) == (0.45, 5.19, 7.62, 0.45)
@@ -37,8 +41,23 @@ def test_protocol_numbers():
 def test_table1_has_ten_types_and_appendix_c_slopes():
     assert len(TCPA_TYPES) == 10
     s = get_tcpa_type("S-0.47-0.75")
-    assert (s.k_p_per_strain_N, s.k_t_per_strain_N) == (15.66, 18.38)
+    # App. C: 15.66 and 18.38 N per unit strain at 80 °C; k_p is temperature-independent and
+    # k_t is carried to the 150 °C operating temperature by App. F's temperature-rise rule
+    assert s.k_p_per_strain_N == 15.66 and s.T_act_C == 150
+    assert s.k_t_per_strain_N == pytest.approx(18.38 * (150 - 25) / (80 - 25))
     assert s.k_p == pytest.approx(15.66 / s.length_m)
+
+
+def test_s047_force_reproduces_appendix_d_at_80C():
+    """The 150 °C blocked force, carried back to 80 °C, gives App. D's 5.64 mm stroke with the
+    App. C slopes for a test muscle of plausible length (the paper gives none)."""
+    from softventricle.models.tcpa_types import APPENDIX_C, APPENDIX_D_STROKE_M, thermal_factor
+    s = get_tcpa_type("S-0.47-0.75")
+    f80 = s.F_M0_N / thermal_factor(150.0, APPENDIX_C["T_C"])
+    slopes = APPENDIX_C["k_p_per_strain_N"] + APPENDIX_C["k_t_per_strain_N"]
+    length_d = APPENDIX_D_STROKE_M["S-0.47-0.75"] * slopes / f80
+    assert 0.02 < length_d < 0.10  # m
+    assert s.F_M0_N / s.k_t < 0.34 * s.length_m  # free contraction below 34 % (bound in the docs)
     assert {t.structure for t in TCPA_TYPES.values()} == {"Monocoil", "Supercoil", "Hypercoil"}
 
 
@@ -99,13 +118,16 @@ def test_aliases():
 
 def test_edv_alias_sets_the_preload():
     from softventricle.models.awk3 import v_rest_ml
-    sea = with_overrides(get_preset("sea"), {"EDV": 40.0})
-    assert sea.actuator.x_ED == pytest.approx((60.0 - 40.0) * 1e-6 / 1.2e-3)
-    assert v_rest_ml(sea) == pytest.approx(40.0)
+    sea = with_overrides(get_preset("sea"), {"EDV": 50.0})
+    # the pre-displacement reaches the plate through the series spring: x_pre = k_s·x_ED/(k_s + k_c)
+    assert sea.actuator.x_ED == pytest.approx((60.0 - 50.0) * 1e-6 / 1.2e-3 * (2.5e3 + 2.9e3) / 2.5e3)
+    assert v_rest_ml(sea) == pytest.approx(50.0)
     tcpa = with_overrides(get_preset("tcpa"), {"EDV": 66.0})
     assert v_rest_ml(tcpa) == pytest.approx(66.0)
     with pytest.raises(ValueError, match="x_ED="):
         with_overrides(get_preset("sea"), {"EDV": 70.0})  # above the free volume: x_ED < 0
+    with pytest.raises(ValueError, match="x_ED="):
+        with_overrides(get_preset("sea"), {"EDV": 40.0})  # beyond the travel: x_ED > L_max
 
 
 def test_describe_lists_every_parameter_with_a_unit():

@@ -12,6 +12,8 @@ import json
 import imageio.v2 as imageio
 import numpy as np
 import pytest
+
+from softventricle.controllers.open_loop import PaperProtocol
 from softventricle.envs.rendering import PVPanel, VentricleRenderer, VideoWriter, render_video, temperature_rgba
 from softventricle.models.parameters import get_preset
 from softventricle.models.rigid import RigidVentricle
@@ -49,7 +51,9 @@ def test_rgb_array_frames(params):
     assert a.shape == (160, 320, 3) and a.dtype == np.uint8
     assert np.array_equal(a, b)  # same state, same frame
     assert a[:, :160].std() > 5  # the scene is not blank
-    sim.step(3000)  # the plate moves: the view changes
+    protocol = PaperProtocol(params, sim.control_dt)
+    for _ in range(300):  # 3 s: the plate moves and the view changes
+        sim.step(protocol(sim.readouts()))
     assert not np.array_equal(view.render()[:, :160], a[:, :160])
     bare = VentricleRenderer(sim, width=160, height=160).render()
     assert bare.shape == (160, 160, 3)
@@ -78,12 +82,12 @@ def test_render_cli_gif(tmp_path, capsys):
 
     ap = argparse.ArgumentParser()
     add_commands(ap.add_subparsers(dest="cmd"))
-    out = tmp_path / "sea.gif"
+    out = tmp_path / "tcpa.gif"
     args = ap.parse_args(
         [
             "render",
             "--preset",
-            "sea",
+            "tcpa",
             "--out",
             str(out),
             "--width",

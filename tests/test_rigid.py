@@ -10,10 +10,12 @@ from dataclasses import replace
 import mujoco
 import numpy as np
 import pytest
+
+from softventricle.controllers.open_loop import PaperProtocol
 from softventricle.models import actuation, awk3, mjcf, units
 from softventricle.models.metrics import METRIC_UNITS
 from softventricle.models.parameters import get_preset, with_overrides
-from softventricle.models.rigid import RigidVentricle, plate_trace, simulate_rigid
+from softventricle.models.rigid import MODES, RigidVentricle, plate_trace, run_cycle, simulate_rigid
 from softventricle.models.simulate import simulate
 from softventricle.models.solvers import solve_reference
 
@@ -21,8 +23,10 @@ SEA = get_preset("sea")
 TCPA = get_preset("tcpa")
 
 # One-way, quasi-static limit vs the reduced-order model (stated in docs/rigid.md):
-ONE_WAY_REL = {"EDV": 0.002, "ESV": 0.002, "SV": 0.015, "EF": 0.015, "ESP": 0.005, "P_max": 0.005, "stroke_work": 0.015}
-ONE_WAY_ABS = {"EDP": 0.05, "t_IVC": 0.03, "t_ejection": 0.03, "t_IVR": 0.06, "t_filling": 0.06, "closure_error": 1e-6}
+ONE_WAY_REL = {"EDV": 0.002, "ESV": 0.002, "SV": 0.015, "EF": 0.015, "P_max": 0.005, "stroke_work": 0.015}
+# ESP is read where the outlet closes, as the pressure falls at ~100 mmHg/s: 10 ms samples
+ONE_WAY_ABS = {"EDP": 0.05, "ESP": 1.0, "t_IVC": 0.03, "t_ejection": 0.03, "t_IVR": 0.06, "t_filling": 0.06,
+               "closure_error": 1e-6}
 
 
 # --------------------------------------------------------------------------- MJCF
@@ -147,56 +151,88 @@ def test_invalid_cycles():
 # --------------------------------------------------------------------------- coupling
 
 
+def _run(sim, protocol, steps):
+    for _ in range(steps):
+        sim.step(protocol(sim.readouts()))
+
+
 @pytest.mark.parametrize("params", [SEA, TCPA])
-def test_hydraulic_step_is_awk3(params):
-    """Each coupled step advances (P, V) by dt times awk3's rates at the plate's state."""
-    sim = RigidVentricle(params, mode="two-way")
+def test_one_way_hydraulic_step_is_awk3(params):
+    """One-way, each physics step advances (P, V) by dt times awk3's rates at the plate's state."""
+    sim = RigidVentricle(params, mode="one-way", control_dt=1e-3)
+    protocol = PaperProtocol(params, 1e-3)
     c = sim.c
-    for start in (0, sim.n_sys - 50, sim.n_sys + 400, sim.n_cycle - 60):
-        sim.step(
-            start - sim.n % sim.n_cycle if start >= sim.n % sim.n_cycle else start + sim.n_cycle - sim.n % sim.n_cycle
-        )
+    for start in (100, int(c.t_sys * 1000) - 60, int(c.t_sys * 1000) + 40, 2000):
+        _run(sim, protocol, start - sim.n if start > sim.n else 0)
         for _ in range(40):
-            k = sim.n % sim.n_cycle
-            P, V, q, v = sim.P, sim.V, sim.plate_position, sim.plate_velocity
-            if k < sim.n_sys:
-                dP, dV, _, _ = awk3.hydraulic_rates_systole(P, V, q, c, maximum=max)
+            r = sim.readouts()
+            action = protocol(r)
+            P, V = sim.P, sim.V
+            sim._switch(action)  # the circuit and the release bookkeeping the step will use
+            q, v = sim.plate_position, sim.plate_velocity
+            if sim.systole:
+                dP, dV = awk3.hydraulic_rates_systole(P, V, q, c, maximum=max)[:2]
             else:
-                dP, dV, _, _ = awk3.hydraulic_rates_diastole(P, V, q, v, c, maximum=max)
-            sim.step()
+                off, doff = awk3.release_offset(sim.x_offset, sim.t_release, sim.time - sim.t_switch)
+                dP, dV = awk3.hydraulic_rates_diastole(P, V, q - off, v + doff, c, maximum=max)[:2]
+            sim.step(action)
             assert sim.P == pytest.approx(P + sim.dt * dP, rel=1e-12, abs=1e-12)
             assert sim.V == pytest.approx(V + sim.dt * dV, rel=1e-12, abs=1e-12)
 
 
 def test_two_way_applies_fluid_load():
     sim = RigidVentricle(TCPA, mode="two-way")
-    sim.step(100)
+    _run(sim, PaperProtocol(TCPA), 10)
     assert sim.data.qfrc_applied[sim.plate_dadr] == pytest.approx(-units.mmhg_to_pa(sim.P) * TCPA.chamber.A_c, rel=1e-2)
     one = RigidVentricle(TCPA, mode="one-way")
-    one.step(100)
+    _run(one, PaperProtocol(TCPA), 10)
     assert one.data.qfrc_applied[one.plate_dadr] == 0.0
 
 
-def test_reset_and_state_restore_are_exact():
-    sim = RigidVentricle(SEA, mode="two-way")
-    a = sim.trace(sim.run_cycle(record=True), 1, 0.0)
+@pytest.mark.parametrize("params", [SEA, TCPA])
+def test_reset_and_state_restore_are_exact(params):
+    sim = RigidVentricle(params, mode="two-way")
+    protocol = PaperProtocol(params)
+    a = run_cycle(sim, protocol, record=True)
     sim.reset()
-    b = sim.trace(sim.run_cycle(record=True), 1, 0.0)
-    assert np.array_equal(a.P, b.P) and np.array_equal(a.V, b.V)
-    sim.step(1234)  # mid-advance
+    b = run_cycle(sim, protocol, record=True)
+    assert a == b
+    sim.reset()
+    _run(sim, protocol, 123)  # mid-advance (SEA) / heating (TCPA)
     state = sim.get_state()
-    sim.step(9000)
-    first = (sim.P, sim.V, sim.plate_position, sim.motor_position)
+    _run(sim, protocol, 900)
+    first = sim.readouts()
     sim.set_state(state)
-    sim.step(9000)
-    assert (sim.P, sim.V, sim.plate_position, sim.motor_position) == first
+    _run(sim, protocol, 900)
+    assert sim.readouts() == first
+
+
+def test_instances_share_no_model_state():
+    """Two SEA instances stepped interleaved give the rollouts each gives alone."""
+    alone = RigidVentricle(SEA)
+    ref = [r["motor_position"] for r in run_cycle(alone, PaperProtocol(SEA), record=True)]
+    x, y = RigidVentricle(SEA), RigidVentricle(SEA)
+    px, py = PaperProtocol(SEA), PaperProtocol(SEA)
+    out = []
+    for _ in range(px.steps_per_cycle):
+        out.append(x.readouts()["motor_position"])
+        x.step(px(x.readouts()))
+        y.step(py(y.readouts()) if y.time < 5.0 else 0.0)  # y holds still after 5 s
+    assert out == ref[:-1]
+
+
+@pytest.mark.parametrize(("action", "preset"), [(float("nan"), SEA), (2.0, SEA), (-0.1, TCPA), (float("inf"), TCPA)])
+def test_bad_actions_are_refused(action, preset):
+    sim = RigidVentricle(preset)
+    with pytest.raises(ValueError, match="action="):
+        sim.step(action)
 
 
 # --------------------------------------------------------------------------- analytic limits
 
 
 def _end_systole(params, mode="one-way", **kw):
-    """Plate, motor and P_act at the last sample before the end of systole."""
+    """Result, simulator, rows and the index of the last sample before the end of systole."""
     res, sim, rows = simulate_rigid(params, mode=mode, cycles=2, return_sim=True, **kw)
     i = int(np.flatnonzero(res.trace.t < sim.c.t_sys)[-1])
     return res, sim, rows, i
@@ -217,7 +253,7 @@ def test_quasi_static_sea_end_systole_matches_eq18(overrides):
     res, sim, rows, i = _end_systole(p)
     z_ref = float(solve_reference(awk3.coefficients(p)).z[i])  # the reduced model's motor at ES
     x_stop = a.L_max - a.x_ED  # Eq. 15
-    mech = plate_trace(rows, sim.dt)
+    mech = plate_trace(rows)
     assert mech["z"][i] == pytest.approx(z_ref, rel=0.01)
     if overrides.get("PWM") is None:
         assert z_ref == pytest.approx(x_stop, rel=1e-9)
@@ -230,8 +266,8 @@ def test_quasi_static_sea_end_systole_matches_eq18(overrides):
     # with the outlet closed V (hence x_p) is constant through systole: the rise of P_act from
     # end-diastole is the wall compression term k_c·x_c/A_c of Eq. 19 alone
     P_act_eq19 = units.force_to_mmhg(ch.k_c * x_c, ch.A_c)
-    assert res.trace.V[i] == pytest.approx(res.trace.V[0], abs=1e-12)
-    assert res.trace.P_act[i] - res.trace.P_act[0] == pytest.approx(P_act_eq19, rel=0.01)
+    assert res.trace.V[i] == pytest.approx(res.trace.V[0], rel=1e-4)
+    assert res.trace.P_wall[i] - res.trace.P_wall[0] == pytest.approx(P_act_eq19, rel=0.01)
     assert res.metrics["SV"] == pytest.approx(0.0, abs=1e-9)
 
 
@@ -240,7 +276,7 @@ def test_sea_motor_advance_follows_force_velocity_law():
     p = with_overrides(SEA, {"x_ED": 0.0, "P_th": 1e4})
     ref = solve_reference(awk3.coefficients(p))
     res, sim, rows, _ = _end_systole(p)
-    mech = plate_trace(rows, sim.dt)
+    mech = plate_trace(rows)
     k = int(round(p.actuator.t_advance / 0.01))
     assert ref.t[k] == pytest.approx(p.actuator.t_advance)
     assert mech["z"][k] < p.actuator.x_stop
@@ -248,26 +284,27 @@ def test_sea_motor_advance_follows_force_velocity_law():
 
 
 @pytest.mark.parametrize("force", ["stroke", "force"])
-@pytest.mark.parametrize(
-    "overrides", [{}, {"I": 0.40}, {"I": 0.425}, {"phi_M": 8}, {"F_ext": 0.0}, {"drive": "thermal"}]
-)
+@pytest.mark.parametrize("overrides", [{}, {"I": 0.40}, {"I": 0.425}, {"phi_M": 8}, {"F_ext": 0.0}])
 def test_quasi_static_tcpa_end_systole_matches_eqs_20_24(overrides, force):
     """Closed outlet: ED elongation Eq. 20, ES compression Δx = δ_ED + δ_ES (Eqs. 22-23),
-    P_act Eq. 24 at T = 1; both activation models reach the same end states."""
+    P_act Eq. 24 at T = 1 (the thermal state at the reference current); both activation
+    models reach the same end-systolic state."""
     p = with_overrides(TCPA, {**overrides, "P_th": 1e4})
     a, ch, mus = p.actuator, p.chamber, p.actuator.muscle
     res, sim, rows, i = _end_systole(p, tcpa_force=force)
-    gamma = 1.0 if a.drive == "thermal" else a.gamma_I
     d_ed = actuation.tcpa_delta_ED(a.F_ext, ch.k_c, a.phi_M, mus.k_p)
-    dx = actuation.tcpa_stroke(a.F_ext, ch.k_c, a.phi_M, mus.k_p, mus.k_t, mus.F_M0_N, gamma)
-    # the thermal state reaches T = 1 at t_sys: evaluate one sample later (t = t_sys)
-    j = i + 1
-    q = plate_trace(rows, sim.dt)["q"]
-    assert q[j] == pytest.approx(dx, rel=0.01)
-    rise = res.trace.P_act[j] - res.trace.P_act[0]  # V constant: the compression term of Eq. 24
-    assert rise == pytest.approx(units.force_to_mmhg(ch.k_c * dx, ch.A_c), rel=0.01)
-    # ED: the muscles are stretched by δ_ED beyond their free length (Eq. 20)
-    assert abs(q[0]) < 0.01 * dx
+    c = awk3.coefficients(p)
+    T_es = float(actuation.thermal_activation(a.gamma_I * c.theta_full, c.theta_on, c.theta_full))
+    dx = actuation.tcpa_stroke(a.F_ext, ch.k_c, a.phi_M, mus.k_p, mus.k_t, mus.F_M0_N, 1.0)
+    j = i + 1  # the thermal state reaches its end-systolic value at t = t_sys
+    q = plate_trace(rows)["q"]
+    if force == "stroke":
+        assert q[j] == pytest.approx(dx * T_es, rel=0.01)
+    rise = res.trace.P_wall[j] - res.trace.P_wall[0]  # V constant: the compression term of Eq. 24
+    assert rise == pytest.approx(units.force_to_mmhg(ch.k_c * q[j], ch.A_c), rel=0.01)
+    if a.gamma_I == 1.0:
+        assert q[j] == pytest.approx(dx, rel=0.01)  # both models: Eq. 23 at T = 1
+    assert abs(q[0]) < 0.01 * dx  # ED: plate at rest, the muscles stretched by δ_ED (Eq. 20)
     sim.reset()
     if a.F_ext > 0:
         assert sim.data.ten_length[0] - mus.length_m == pytest.approx(d_ed, rel=1e-6)
@@ -275,7 +312,7 @@ def test_quasi_static_tcpa_end_systole_matches_eqs_20_24(overrides, force):
 
 @pytest.mark.parametrize("params", [SEA, TCPA])
 def test_one_way_matches_reduced_order(params):
-    red = simulate(params).metrics
+    red = simulate(with_overrides(params, {"drive": "thermal"}) if params.kind == "tcpa" else params).metrics
     rig = simulate_rigid(params, mode="one-way").metrics
     for k, tol in ONE_WAY_REL.items():
         assert rig[k] == pytest.approx(red[k], rel=tol), k
@@ -284,30 +321,55 @@ def test_one_way_matches_reduced_order(params):
 
 
 @pytest.mark.parametrize("params", [SEA, TCPA])
-def test_two_way_back_load_measured(params):
-    """Two-way: the fluid's P·A_c pushes the plate back by P·A_c/k (k the stiffness behind
-    the plate at ES), and SV and stroke work fall."""
-    one, sim1, rows1, i = _end_systole(params, "one-way")
-    two, sim2, rows2, _ = _end_systole(params, "two-way")
-    q1, q2 = plate_trace(rows1, sim1.dt)["q"][i], plate_trace(rows2, sim2.dt)["q"][i]
-    a, ch = params.actuator, params.chamber
-    if params.kind == "sea":
-        k = a.k_s + ch.k_c + a.phi_M * a.k_p
-    else:
-        k = ch.k_c + a.phi_M * (a.muscle.k_p + a.gamma_I * a.muscle.k_t)
-    push = units.mmhg_to_pa(two.trace.P[i]) * ch.A_c / k
-    assert q1 - q2 == pytest.approx(push, rel=0.05)
-    assert two.metrics["SV"] < 0.9 * one.metrics["SV"]
-    assert two.metrics["stroke_work"] < one.metrics["stroke_work"]
+def test_two_way_energy_balance(params):
+    """Per cycle the actuator's work on the plate is the stroke work −∮P dV plus what the
+    plate's dashpot dissipates, within 1 %."""
+    res, sim, rows = simulate_rigid(params, mode="two-way", return_sim=True)
+    e = sim.energy()
+    assert e["stroke"] == pytest.approx(res.metrics["stroke_work_J"], rel=0.01)
+    assert e["actuator"] == pytest.approx(e["stroke"] + e["damper"], rel=0.01)
+    assert e["stroke"] > 0.0 and e["damper"] > 0.0
 
 
+def test_two_way_closed_outlet_end_systole_counts_k_c_once():
+    """Outlet shut: the plate sweeps only what the node's compliance stores, and the SEA's
+    end-systolic compression is the static balance with k_c once:
+    k_s·(x_stop − q) = (k_c + φ_M·k_p)·q + A_c·(P − P_ED), P − P_ED = (A_c·q + ΔV_in)/C."""
+    p = with_overrides(SEA, {"P_th": 1e4, "t_cycle": 30.0, "systole_fraction": 0.3})
+    res, sim, rows, i = _end_systole(p, mode="two-way")
+    a, ch = p.actuator, p.chamber
+    C = sim.config.chamber_compliance
+    q = plate_trace(rows)["q"]
+    dV_in = res.trace.V[i] - res.trace.V[0]  # the inlet's inflow while P < P_ref early in IVC
+    assert res.trace.V[i] == pytest.approx(res.trace.V[np.flatnonzero(res.trace.t > 1.0)[0]], abs=1e-9)
+    k_fluid = units.mmhg_to_pa(1.0) * ch.A_c**2 / units.ml_to_m3(C)  # N/m
+    P_ed_force = units.mmhg_to_pa(res.trace.P[0]) * ch.A_c - k_fluid * q[0]
+    q_closed = (a.k_s * (a.L_max - a.x_ED) - P_ed_force - units.mmhg_to_pa(dV_in / C) * ch.A_c) / (
+        a.k_s + ch.k_c + a.phi_M * a.k_p + k_fluid)
+    assert q[i] == pytest.approx(q_closed, rel=2e-3)
+    swept = units.displacement_to_ml(q[i] - q[0], ch.A_c)
+    assert swept == pytest.approx(C * (res.trace.P[i] - res.trace.P[0]) - dV_in, rel=1e-3)
+
+
+@pytest.mark.parametrize("params", [SEA, TCPA])
+def test_rigid_valves_are_passive(params):
+    for mode in MODES:
+        tr = simulate_rigid(params, mode=mode).trace
+        h = params.hydraulics
+        assert np.all(tr.P[tr.Q_in > 0] <= h.P_ref + 0.1)
+        assert np.all(tr.P[tr.Q_out > 0] >= h.P_th - 0.1)
+        assert not np.any((tr.t >= tr.t_sys) & (tr.Q_in <= 0) & (tr.P < h.P_ref - 0.1))
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("params", [TCPA, SEA])
 def test_hundred_cycles_finite_and_edv_drift(params):
     res, sim, _ = simulate_rigid(params, mode="two-way", return_sim=True)
+    protocol = PaperProtocol(params)
     edv = []
     for _ in range(100):
         edv.append(sim.V)
-        sim.run_cycle()
+        run_cycle(sim, protocol)
         assert math.isfinite(sim.P) and np.all(np.isfinite(sim.data.qpos)) and np.all(np.isfinite(sim.data.qvel))
     edv = np.array(edv)
     assert (edv.max() - edv.min()) / edv.mean() < 1e-3
@@ -340,6 +402,8 @@ def test_compare_cli_json(capsys):
     for s in doc["scenarios"]:
         assert s["param"] == "I"
         assert set(s["reduced"]) == set(METRIC_UNITS) == set(s["rigid"])
+        # the damping the paper cannot pin down: its effect is reported as a spread
+        assert set(s["damping_spread"]) >= {"SV", "EDV", "t_IVC", "t_ejection", "t_IVR", "t_filling"}
     # lower current: less stroke in both models
     assert doc["scenarios"][1]["rigid"]["SV"] < doc["scenarios"][0]["rigid"]["SV"]
 

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+
 from softventricle.models.parameters import get_preset
 from softventricle.models.simulate import simulate
 from softventricle.models.wk3 import compare_volume, wk3_flow
