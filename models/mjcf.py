@@ -351,7 +351,7 @@ def _build_sea(spec, world, plate, params, config, solref, solimp, top) -> None:
     brake = spec.add_equality(name=BRAKE, type=mujoco.mjtEq.mjEQ_JOINT)
     brake.name1 = MOTOR_JOINT
     brake.objtype = mujoco.mjtObj.mjOBJ_JOINT
-    brake.data = [0.0] * 12
+    brake.data = [0.0] * len(brake.data)  # mjNEQDATA is 11 before MuJoCo 3.17, 12 from it
     brake.active = False
     brake.solref = solref
     brake.solimp = solimp
