@@ -212,6 +212,7 @@ def drive_systole(tau: float, z, c: Coefficients, advancing: bool):
     caller decides it per integration segment so that no step straddles t_adv.
     """
     if c.kind == "sea":
+        z = np.minimum(z, c.x_stop)  # an integrator's trial state past the end stop sits on it
         x_c = actuation.sea_compression_from_position(z, c.F_ext, c.k_s, c.k_par)
         if advancing:
             F_m = actuation.sea_motor_force(z, x_c, c.k_s)

@@ -356,7 +356,6 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
     z_static = c.kind == "tcpa" and not c.thermal  # the Eq. F8 template: z plays no part
 
     for t0, t1, systole, advancing in segments(c):
-        n = _steps(t0, t1, dt)
         release = awk3.NO_RELEASE if systole else awk3.sea_release(P, V, z, c)
 
         if z_static:
@@ -390,7 +389,16 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
             if record:
                 rows.append((t, y[0].copy(), y[1].copy(), (y[2] if len(y) > 2 else z).copy()))
 
-        state = _rk4_segment(rate, state, t0, (t1 - t0) / n, n, clamp, on_step)
+        # the SEA's E7 release ends (drive rate jumps) at t_sys + t_release, a time of its own
+        # for each set: a segment boundary per set, with per-set steps on either side of it
+        if c.kind == "sea" and not systole:
+            t_split = t0 + np.clip(release[2], 0.0, t1 - t0)
+            parts = [(t0 + 0.0 * t_split, t_split), (t_split, t1 + 0.0 * t_split)]
+        else:
+            parts = [(t0, t1)]
+        for a, b in parts:
+            n = _steps(0.0, float(np.max(b - a)), dt)
+            state = _rk4_segment(rate, state, a, (b - a) / n, n, clamp, on_step)
         P, V = state[0], state[1]
         if not z_static:
             z = state[2]
@@ -487,7 +495,9 @@ def solve_batched(
     P, V, z = (np.array(a, dtype=float) for a in awk3.initial_state(c))
     cycles = np.zeros(P.shape[0], dtype=int)
     rate = fastest_rate(c)
-    dt = min(dt, 1.5 / rate)
+    # RK4 is stable up to 2.78/rate; the valve kinks need ≤ 0.6/rate for 0.1 % accuracy, and the
+    # SEA's end stop, reached inside a step at a time of each set's own, ≤ 0.3/rate
+    dt = min(dt, (0.3 if c.kind == "sea" else 0.6) / rate)
     warm_dt = min(warm_dt, 2.5 / rate) if warm_dt else 0.0
     if warm_dt and warm_dt > dt:
         cycles += _iterate_periodic(c, P, V, z, warm_dt, 100 * tol, max_cycles)[0]
@@ -512,6 +522,6 @@ def solve_batched(
 def _batched_trace(c: Coefficients, rows, i: int, cycles: int, err: float) -> CycleTrace:
     one = Coefficients(**{name: (float(v[i]) if isinstance(v, np.ndarray) else v)
                           for name, v in vars(c).items()})
-    t = np.array([r[0] for r in rows])
+    t = np.array([r[0][i] if np.ndim(r[0]) else r[0] for r in rows])
     Y = np.array([[r[1][i], r[2][i], r[3][i]] for r in rows]).T
     return _trace(one, t, Y, cycles, err)

@@ -234,10 +234,8 @@ def test_batched_solver_agrees_with_the_reference(preset):
     for k, p in enumerate(batch):
         tr = solve_reference(coefficients(p))
         sv = tr.V[0] - tr.V.min()
-        # TCPA: within the bench's 0.1 %; SEA: the end-stop kink inside a step costs ~0.2 %
-        tol = 1e-3 if preset == "tcpa" else 5e-3
-        assert res.SV[k] == pytest.approx(sv, rel=tol)
-        assert res.P_max[k] == pytest.approx(tr.P.max(), rel=tol)
+        assert res.SV[k] == pytest.approx(sv, rel=1e-3)  # the bench's goal, both presets
+        assert res.P_max[k] == pytest.approx(tr.P.max(), rel=1e-3)
         assert res.periodic_error[k] < 1e-4
 
 
