@@ -125,6 +125,23 @@ def v_rest_ml(params: VentricleParams) -> float:
     return c.V_free + units.displacement_to_ml(actuation.tcpa_delta_ED(a.F_ext, c.k_c, a.phi_M, m.k_p), c.A_c)
 
 
+def actuator_stroke(params: VentricleParams) -> tuple[float, float]:
+    """(stroke in m, strain) of the actuator at the preset's drive.
+
+    TCPA: Eq. 23's Δx = δ_ED + δ_ES (with γ_I of Eq. F9), and the muscles' shortening over a
+    cycle as a fraction of their free length. SEA: the compression the arrested actuator
+    imposes, Eq. 17's arrested branch with F_ext, and that as a fraction of the chamber's
+    rest height V_rest/A_c.
+    """
+    c, a = params.chamber, params.actuator
+    if isinstance(a, SEAActuator):
+        x = float(actuation.sea_compression_from_position(a.x_stop, a.F_ext, a.k_s, c.k_c + a.phi_M * a.k_p))
+        return x, x / (units.ml_to_m3(v_rest_ml(params)) / c.A_c)
+    m = a.muscle
+    x = float(actuation.tcpa_stroke(a.F_ext, c.k_c, a.phi_M, m.k_p, m.k_t, m.F_M0_N, a.gamma_I))
+    return x, x / m.length_m
+
+
 def coefficients(params: VentricleParams) -> Coefficients:
     """Flatten one parameter set into the numbers the right-hand side uses."""
     h, c, pr, a = params.hydraulics, params.chamber, params.protocol, params.actuator

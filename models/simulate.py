@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from softventricle.models.awk3 import coefficients, stack_coefficients
+from softventricle.models.awk3 import actuator_stroke, coefficients, stack_coefficients
 from softventricle.models.metrics import METRIC_UNITS, compute_metrics
 from softventricle.models.parameters import VentricleParams
 from softventricle.models.solvers import CycleTrace, solve_batched, solve_reference
@@ -31,9 +31,13 @@ class CycleResult:
 
     def to_json(self, with_trace: bool = False) -> dict[str, Any]:
         """The ``--json`` contract: ``{"preset", "params", "metrics"[, "trace"]}``."""
+        stroke, strain = actuator_stroke(self.params)
+        params = {k: {"value": v["value"], "unit": v["unit"]} for k, v in self.params.describe().items()}
+        params["stroke"] = {"value": stroke, "unit": "m", "derived": True}
+        params["stroke_strain"] = {"value": strain, "unit": "1", "derived": True}
         out: dict[str, Any] = {
             "preset": self.params.preset,
-            "params": {k: {"value": v["value"], "unit": v["unit"]} for k, v in self.params.describe().items()},
+            "params": params,
             "metrics": self.metrics,
             "metric_units": METRIC_UNITS,
             "solver": self.solver,
@@ -44,10 +48,13 @@ class CycleResult:
                 "t": tr.t.tolist(),
                 "P": tr.P.tolist(),
                 "V": tr.V.tolist(),
-                "Q": tr.Q.tolist(),
+                "Q_in": tr.Q_in.tolist(),
+                "Q_out": tr.Q_out.tolist(),
                 "P_act": tr.P_act.tolist(),
+                "P_recoil": tr.P_recoil.tolist(),
                 "phase": [str(p) for p in tr.phase],
-                "units": {"t": "s", "P": "mmHg", "V": "mL", "Q": "mL/s", "P_act": "mmHg"},
+                "units": {"t": "s", "P": "mmHg", "V": "mL", "Q_in": "mL/s", "Q_out": "mL/s", "P_act": "mmHg",
+                          "P_recoil": "mmHg"},
             }
         return out
 

@@ -71,10 +71,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     else:
         print(_metrics_table([(params.preset, result.metrics)]))
         if args.trace:
-            print("t_s,P_mmHg,V_mL,Q_mL_s,P_act_mmHg,phase")
+            print("t_s,P_mmHg,V_mL,Q_in_mL_s,Q_out_mL_s,P_act_mmHg,P_recoil_mmHg,phase")
             tr = result.trace
             for k in range(len(tr.t)):
-                print(f"{tr.t[k]:.4f},{tr.P[k]:.5f},{tr.V[k]:.5f},{tr.Q[k]:.5f},{tr.P_act[k]:.5f},{tr.phase[k]}")
+                print(f"{tr.t[k]:.4f},{tr.P[k]:.5f},{tr.V[k]:.5f},{tr.Q_in[k]:.5f},{tr.Q_out[k]:.5f},"
+                      f"{tr.P_act[k]:.5f},{tr.P_recoil[k]:.5f},{tr.phase[k]}")
     return 0
 
 

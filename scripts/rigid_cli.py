@@ -15,6 +15,7 @@ import json
 import statistics
 import sys
 import time
+from dataclasses import replace
 from typing import Any
 
 from softventricle.models.metrics import METRIC_UNITS
@@ -72,6 +73,9 @@ def _params(args: argparse.Namespace):
 DAMPING_RATIOS: tuple[float, ...] = (0.2, 0.5, 1.0)
 """The plate's structural damping ratios the paper cannot pin down; compare reports the spread."""
 
+COMPLIANCES: tuple[float, ...] = (0.01, 0.03, 0.1)
+"""Two-way node compliances (mL/mmHg) the paper cannot pin down; compare reports the spread."""
+
 SPREAD_KEYS: tuple[str, ...] = ("SV", "EDV", "ESV", "P_max", "t_IVC", "t_ejection", "t_IVR", "t_filling")
 
 
@@ -81,8 +85,9 @@ def compare_scenarios(
     """The ``compare --json`` document (reduced vs rigid metrics per scenario) and the loops.
 
     Each scenario also runs the rigid model at every damping ratio of :data:`DAMPING_RATIOS`
-    and reports, per metric of :data:`SPREAD_KEYS`, ``{"min", "max", "spread"}``: what the
-    comparison rests on that the paper does not give.
+    and (two-way) every node compliance of :data:`COMPLIANCES`, one at a time, and reports
+    per metric of :data:`SPREAD_KEYS` ``{"min", "max", "spread"}``: what the comparison
+    rests on that the paper does not give.
 
     Returns:
         ``(doc, loops)`` with ``doc = {"preset", "mode", "physics_dt", "damping_ratios",
@@ -96,33 +101,41 @@ def compare_scenarios(
         raise ValueError("--param and --values go together: give both or neither")
     settings = [(None, None)] if param is None else [(param, v) for v in values]
     points = [(name, raw, params if name is None else with_overrides(params, {name: raw})) for name, raw in settings]
+    default = RigidConfig()
     scenarios, loops = [], []
     for name, raw, p in points:
         red = simulate(p)
-        runs = {z: simulate_rigid(p, mode=mode, physics_dt=physics_dt, config=RigidConfig(damping_ratio=z))
-                for z in DAMPING_RATIOS}
-        rig = runs[RigidConfig().damping_ratio] if RigidConfig().damping_ratio in runs else runs[DAMPING_RATIOS[0]]
+        rig = simulate_rigid(p, mode=mode, physics_dt=physics_dt, config=default)
+
+        def spread(configs, p=p, rig=rig):
+            runs = [rig] + [simulate_rigid(p, mode=mode, physics_dt=physics_dt, config=cfg) for cfg in configs]
+            out = {}
+            for k in SPREAD_KEYS:
+                vals = [r.metrics[k] for r in runs]
+                out[k] = {"min": min(vals), "max": max(vals), "spread": max(vals) - min(vals)}
+            return out
+
         value = None if name is None else (p.get(name) if name not in ("R2_scale", "PWM", "EDV") else float(raw))
-        spread = {}
-        for k in SPREAD_KEYS:
-            vals = [r.metrics[k] for r in runs.values()]
-            spread[k] = {"min": min(vals), "max": max(vals), "spread": max(vals) - min(vals)}
-        scenarios.append(
-            {
-                "param": name,
-                "value": value,
-                "reduced": red.metrics,
-                "rigid": rig.metrics,
-                "difference": {k: rig.metrics[k] - red.metrics[k] for k in red.metrics},
-                "damping_spread": spread,
-            }
-        )
+        scenario = {
+            "param": name,
+            "value": value,
+            "reduced": red.metrics,
+            "rigid": rig.metrics,
+            "difference": {k: rig.metrics[k] - red.metrics[k] for k in red.metrics},
+            "damping_spread": spread([replace(default, damping_ratio=z) for z in DAMPING_RATIOS
+                                      if z != default.damping_ratio]),
+        }
+        if mode == "two-way":
+            scenario["compliance_spread"] = spread([replace(default, chamber_compliance=cc) for cc in COMPLIANCES
+                                                    if cc != default.chamber_compliance])
+        scenarios.append(scenario)
         loops.append((name, value, red.trace, rig.trace))
     doc = {
         "preset": params.preset,
         "mode": mode,
         "physics_dt": physics_dt,
         "damping_ratios": list(DAMPING_RATIOS),
+        "chamber_compliances": list(COMPLIANCES),
         "scenarios": scenarios,
         "metric_units": METRIC_UNITS,
     }
@@ -189,11 +202,16 @@ def cmd_compare(args: argparse.Namespace) -> int:
         for k in _TABLE:
             a, b = sc["reduced"][k], sc["rigid"][k]
             rel = f"{(b - a) / abs(a) * 100:+7.2f}%" if abs(a) > 1e-12 else "     n/a"
-            sp = sc["damping_spread"].get(k)
-            zeta = f"  [{sp['min']:.4g}, {sp['max']:.4g}]" if sp else ""
-            print(f"  {k:12s} {METRIC_UNITS[k]:8s} {a:11.4g} {b:11.4g} {b - a:+11.4g} {rel}{zeta}")
+            cols = ""
+            for key in ("damping_spread", "compliance_spread"):
+                sp = sc.get(key, {}).get(k)
+                cols += f"  [{sp['min']:.4g}, {sp['max']:.4g}]" if sp else ""
+            print(f"  {k:12s} {METRIC_UNITS[k]:8s} {a:11.4g} {b:11.4g} {b - a:+11.4g} {rel}{cols}")
         zs = ", ".join(f"{z:g}" for z in doc["damping_ratios"])
-        print(f"  [min, max] of the rigid model over the plate's damping ratio ζ ∈ {{{zs}}} (not in the paper)")
+        cs = ", ".join(f"{z:g}" for z in doc["chamber_compliances"])
+        print(f"  [min, max] of the rigid model over the plate's damping ratio ζ ∈ {{{zs}}}"
+              + (f" and the node compliance C ∈ {{{cs}}} mL/mmHg" if "compliance_spread" in sc else "")
+              + " (neither is in the paper)")
     if args.plot:
         print(f"wrote {args.plot}")
     return 0

@@ -25,7 +25,9 @@ def test_simulate_json_contract(capsys):
     assert d["params"]["R1"] == {"value": 22.0, "unit": "mmHg·s/mL"}
     tr = d["trace"]
     n = len(tr["t"])
-    assert all(len(tr[k]) == n for k in ("P", "V", "Q", "P_act", "phase"))
+    assert all(len(tr[k]) == n for k in ("P", "V", "Q_in", "Q_out", "P_act", "P_recoil", "phase"))
+    # the actuator's stroke, in m and as a strain of the muscle (Eq. 23)
+    assert d["params"]["stroke"]["unit"] == "m" and 0.0 < d["params"]["stroke_strain"]["value"] < 0.34
     assert set(tr["phase"]) == {"IVC", "ejection", "IVR", "filling"}
 
 

@@ -5,7 +5,7 @@ import pytest
 
 from softventricle.models.parameters import get_preset
 from softventricle.models.simulate import simulate
-from softventricle.models.wk3 import compare_volume, wk3_flow
+from softventricle.models.wk3 import compare_volume, wk3_flow, wk3_pressure
 
 
 def test_steady_state_flow_is_pressure_over_total_resistance():
@@ -42,3 +42,67 @@ def test_bad_input():
     r = simulate(get_preset("tcpa"))
     with pytest.raises(ValueError, match="noise_mmHg=-1 is out of range"):
         compare_volume(r.trace, r.params.hydraulics, noise_mmHg=-1)
+
+
+def test_flow_from_pressure_converges_as_h_squared_at_the_valve_kink():
+    r = simulate(get_preset("sea"))
+    tr, h = r.trace, r.params.hydraulics
+    t, i = np.unique(tr.t, return_index=True)
+
+    def flow(dt):
+        ts = np.arange(0.0, tr.t_sys + 1e-9, dt)
+        return ts, wk3_flow(ts, np.interp(ts, t, tr.P[i]), h.R1, h.R2, h.C1)
+
+    tf, qf = flow(0.001)
+    err = []
+    for dt in (0.01, 0.03):
+        ts, qs = flow(dt)
+        err.append(np.abs(qs - np.interp(ts, tf, qf)).max())
+    assert err[1] / err[0] == pytest.approx(9.0, rel=0.25)  # (30/10)² — second order
+
+
+# --------------------------------------------------------------------------- flow in, pressure out
+
+
+def _pulse(T=30.0, t_sys=9.0, n=3001, amp=3.0):
+    """A systolic half-sine outflow (mL/s) over one period, zero in diastole."""
+    t = np.linspace(0.0, T, n)
+    return t, np.where(t < t_sys, amp * np.sin(np.pi * t / t_sys), 0.0)
+
+
+def test_forward_wk3_steady_state_and_inverse():
+    t = np.linspace(0.0, 30.0, 3001)
+    P = wk3_pressure(t, np.full_like(t, 2.0), R1=11.0, R2=2.4, C1=0.25)
+    assert np.allclose(P, 2.0 * (11.0 + 2.4), rtol=1e-12)  # P = Q·(R1 + R2)
+    # flow in, pressure out, pressure back in: the flow returns (the two are one circuit)
+    t, Q = _pulse()
+    P = wk3_pressure(t, Q, 22.0, 1.8, 0.55)
+    assert P[-1] == pytest.approx(P[0], rel=1e-9)  # periodic
+    back = wk3_flow(t, P, 22.0, 1.8, 0.55, Q0=Q[0])
+    assert np.max(np.abs(back - Q)) < 0.01 * Q.max()
+
+
+@pytest.mark.parametrize("preset", ["sea", "tcpa"])
+def test_forward_wk3_matches_svzerodsolver_rcr(preset):
+    """svZeroDSolver's RCR block (Rp = R1, Rd = R2, C = C1, Pd = 0) fed the same inflow."""
+    svzerod = pytest.importorskip("svzerod")
+    h = get_preset(preset).hydraulics
+    t, Q = _pulse()
+    config = {
+        "boundary_conditions": [
+            {"bc_name": "INFLOW", "bc_type": "FLOW", "bc_values": {"t": t.tolist(), "Q": Q.tolist()}},
+            {"bc_name": "OUT", "bc_type": "RCR", "bc_values": {"Rp": h.R1, "C": h.C1, "Rd": h.R2, "Pd": 0.0}},
+        ],
+        "junctions": [],
+        "simulation_parameters": {"number_of_cardiac_cycles": 30, "number_of_time_pts_per_cardiac_cycle": 3001,
+                                  "output_all_cycles": False},
+        "vessels": [{"boundary_conditions": {"inlet": "INFLOW", "outlet": "OUT"}, "vessel_id": 0,
+                     "vessel_length": 1.0, "vessel_name": "chamber_outlet", "zero_d_element_type": "BloodVessel",
+                     "zero_d_element_values": {"R_poiseuille": 0.0}}],
+    }
+    result = svzerod.simulate(config)
+    P_sv = np.asarray(result["pressure_out"], dtype=float)
+    t_sv = np.asarray(result["time"], dtype=float)
+    t_sv = t_sv - t_sv[0]
+    P = np.interp(t_sv, t, wk3_pressure(t, Q, h.R1, h.R2, h.C1))
+    assert np.max(np.abs(P - P_sv)) <= 1e-4 * np.abs(P_sv).max()
