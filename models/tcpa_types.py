@@ -13,7 +13,12 @@ stiffness in N/m is the slope divided by the muscle length.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import contextlib
+import json
+import os
+from collections.abc import Iterator
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
 
 
 @dataclass(frozen=True)
@@ -131,7 +136,10 @@ ILLUSTRATIVE_NOTES: dict[str, str] = {
 
 
 def get_tcpa_type(name: str) -> TCPAType:
-    """Look up a TCPA type by its Table 1 name.
+    """Look up a TCPA type by its Table 1 name, then among the saved types.
+
+    Saved types are those written by ``ventricle isometric --write-type`` to
+    :func:`user_types_path`.
 
     Raises:
         ValueError: for an unknown name, listing the valid ones.
@@ -139,4 +147,122 @@ def get_tcpa_type(name: str) -> TCPAType:
     try:
         return TCPA_TYPES[name]
     except KeyError:
-        raise ValueError(f"tcpa_type={name!r} is not a Table 1 TCPA type; valid: {', '.join(TCPA_TYPES)}") from None
+        pass
+    saved = load_user_types()
+    if name in saved:
+        return saved[name]
+    extra = f"; saved types in {user_types_path()}: {', '.join(saved) or 'none'}"
+    raise ValueError(f"tcpa_type={name!r} is not a Table 1 TCPA type; valid: {', '.join(TCPA_TYPES)}{extra}")
+
+
+# --------------------------------------------------------------------------- saved types
+
+USER_TYPES_ENV = "SOFTVENTRICLE_TCPA_TYPES"
+"""Environment variable naming the JSON file of saved TCPA types."""
+
+
+def user_types_path() -> Path:
+    """The JSON file of saved TCPA types.
+
+    ``$SOFTVENTRICLE_TCPA_TYPES`` if set, else ``$XDG_CONFIG_HOME/softventricle/tcpa_types.json``
+    (``~/.config/softventricle/tcpa_types.json`` without XDG_CONFIG_HOME). Nothing is written
+    there except by :func:`save_user_type`.
+    """
+    env = os.environ.get(USER_TYPES_ENV)
+    if env:
+        return Path(env).expanduser()
+    base = os.environ.get("XDG_CONFIG_HOME") or Path.home() / ".config"
+    return Path(base) / "softventricle" / "tcpa_types.json"
+
+
+@contextlib.contextmanager
+def types_file(path: str | Path | None) -> Iterator[None]:
+    """Within the block, saved types are read from and written to ``path`` (None: unchanged)."""
+    if path is None:
+        yield
+        return
+    old = os.environ.get(USER_TYPES_ENV)
+    os.environ[USER_TYPES_ENV] = str(path)
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(USER_TYPES_ENV, None)
+        else:
+            os.environ[USER_TYPES_ENV] = old
+
+
+_CACHE: dict[Path, tuple[float, dict[str, TCPAType], dict[str, dict]]] = {}
+_FIELDS = [f.name for f in fields(TCPAType)]
+
+
+def _read_user_file(path: Path) -> tuple[dict[str, TCPAType], dict[str, dict]]:
+    try:
+        mtime = path.stat().st_mtime
+    except FileNotFoundError:
+        return {}, {}
+    hit = _CACHE.get(path)
+    if hit is not None and hit[0] == mtime:
+        return hit[1], hit[2]
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        entries = doc["types"]
+        types = {e["name"]: TCPAType(**{k: e[k] for k in _FIELDS}) for e in entries}
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"saved TCPA types file {path} is unreadable ({exc}); fix or remove it") from None
+    extras = {e["name"]: {k: v for k, v in e.items() if k not in _FIELDS} for e in entries}
+    _CACHE[path] = (mtime, types, extras)
+    return types, extras
+
+
+def load_user_types(path: str | Path | None = None) -> dict[str, TCPAType]:
+    """The saved TCPA types (empty if the file does not exist).
+
+    Raises:
+        ValueError: if the file exists but is not a types file.
+    """
+    return dict(_read_user_file(Path(path) if path else user_types_path())[0])
+
+
+def user_type_extras(name: str, path: str | Path | None = None) -> dict:
+    """What was saved with a type besides its fields (fit uncertainties, source file)."""
+    return dict(_read_user_file(Path(path) if path else user_types_path())[1].get(name, {}))
+
+
+def check_new_type_name(name: str, path: str | Path | None = None, replace: bool = False) -> Path:
+    """The saved-types file that :func:`save_user_type` would write ``name`` to.
+
+    Raises:
+        ValueError: if ``name`` is empty, a Table 1 name, or already saved and ``replace`` is False.
+    """
+    path = Path(path) if path else user_types_path()
+    if not name.strip():
+        raise ValueError("type name is empty")
+    if name in TCPA_TYPES:
+        raise ValueError(f"type name {name!r} is a Table 1 type; choose another name")
+    if name in _read_user_file(path)[0] and not replace:
+        raise ValueError(f"type name {name!r} is already saved in {path}; choose another name or replace it")
+    return path
+
+
+def save_user_type(t: TCPAType, path: str | Path | None = None, replace: bool = False,
+                   extras: dict | None = None) -> Path:
+    """Add ``t`` to the saved-types file (created if needed), written atomically.
+
+    Raises:
+        ValueError: if ``t.name`` is a Table 1 name, or already saved and ``replace`` is False.
+    """
+    from softventricle.models.datafiles import write_text_atomic
+
+    path = check_new_type_name(t.name, path, replace)
+    types, old_extras = _read_user_file(path)
+    entries = {n: {**asdict(v), **old_extras.get(n, {})} for n, v in types.items()}
+    entries[t.name] = {**asdict(t), **(extras or {})}
+    doc = {"format": "softventricle TCPA types, version 1", "types": list(entries.values())}
+    write_text_atomic(path, json.dumps(doc, indent=1) + "\n")
+    return path
+
+
+def available_tcpa_types() -> dict[str, TCPAType]:
+    """Table 1 and the saved types together (Table 1 first)."""
+    return {**TCPA_TYPES, **load_user_types()}

@@ -87,9 +87,12 @@ def run_reduced_bench(n_sets: int = 10_000, n_check: int = 20, repeats: int = 3,
 
 
 def run_bench(quick: bool = False) -> dict[str, Any]:
-    """All benchmarks: reduced-order solvers, and the rigid-body model where available."""
+    """All benchmarks: reduced-order solvers, design search throughput, and the rigid-body model."""
     out: dict[str, Any] = run_reduced_bench(n_sets=1000 if quick else 10_000, n_check=5 if quick else 20,
                                             repeats=1 if quick else 3)
+    from softventricle.scripts.design_cli import run_design_bench
+
+    out.update(run_design_bench(quick=quick))
     try:
         from softventricle.scripts.rigid_cli import run_rigid_bench
     except ImportError:  # pragma: no cover - the rigid-body model is optional at import time
@@ -114,6 +117,10 @@ def format_bench(r: dict[str, Any]) -> str:
         f"{r['max_rel_err_SV']:.2e} / {r['max_rel_err_P_max']:.2e}"
         f"   (goal ≤ {r['goal_max_rel_err']:g})",
     ]
+    if "design_evals_per_s_inprocess" in r:
+        from softventricle.scripts.design_cli import format_bench as format_design
+
+        lines.append(format_design(r))
     if "rigid_realtime_factor" in r:
         from softventricle.scripts.rigid_cli import format_bench as format_rigid
 

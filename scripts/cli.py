@@ -1,7 +1,8 @@
 """The ``ventricle`` command line.
 
 Subcommands: ``simulate``, ``sweep``, ``figures``, ``bench``, ``demo`` (and ``compare``,
-``render`` from the rigid-body model). Library errors (``ValueError``) become one line on
+``render`` from the rigid-body model; ``isometric``, ``fit``, ``design`` from the design
+framework, scripts/design_cli.py). Library errors (``ValueError``) become one line on
 stderr and exit code 2, never a traceback.
 """
 
@@ -203,6 +204,9 @@ def build_parser() -> argparse.ArgumentParser:
         pass
     else:
         add_commands(sub)
+    from softventricle.scripts.design_cli import add_commands as add_design_commands
+
+    add_design_commands(sub)
     return p
 
 

@@ -1,0 +1,414 @@
+"""Identify the circulation (Table 2's R1, R2, C1, P_th, R3, R4, C2) from measured traces.
+
+The mock loop measures the chamber pressure P(t) and, with two flow sensors, the outflow
+Q_out(t) and the inflow Q_in(t) (both ≥ 0), optionally the plate position x(t). The fit is
+an *output-error* fit: the periodic cycle the model predicts for a parameter vector is
+compared with the measured channels at the measured times, and
+:func:`scipy.optimize.least_squares` minimises the weighted residuals over the logarithms
+of the parameters (so they stay positive and their errors are relative). Each residual
+evaluation and its finite-difference Jacobian are one batched solve of 1 + n parameter sets.
+
+Weights: each channel's residuals are divided by that channel's noise level, estimated from
+the residuals of a first pass weighted by the channel's peak (where the model's channel is
+non-zero). The covariance of the log-parameters is the heteroscedasticity-consistent
+sandwich built on the weighted Jacobian (:func:`_covariance`). Directions in which the
+data do not pin the parameters — singular values of the weighted Jacobian that are
+numerically zero, or whose standard deviation exceeds ``FLAT_SD_LOG`` — are reported as not
+identifiable, with the parameters they involve, instead of a confident number.
+
+The model is reached only through its public entry points (``with_overrides``,
+``stack_coefficients``, ``solve_batched``, ``simulate`` and the :class:`CycleTrace` fields);
+:func:`trace_channels` is the one place that maps a trace onto the sensors.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import least_squares
+from softventricle.models.awk3 import stack_coefficients
+from softventricle.models.datafiles import increasing, non_negative, read_csv_table, write_csv_columns
+from softventricle.models.parameters import PARAMETERS, VentricleParams, with_overrides
+from softventricle.models.simulate import simulate
+from softventricle.models.solvers import CycleTrace, solve_batched
+from softventricle.models.uncertainty import DEFAULT_SAMPLES, Propagation, lognormal_draws, propagate
+
+SYSTOLIC = ("R1", "R2", "C1", "P_th")
+DIASTOLIC = ("R3", "R4", "C2")
+FIT_NAMES = SYSTOLIC + DIASTOLIC
+"""Table 2 names the fit identifies, systolic then diastolic."""
+
+CHANNELS = ("P", "Q_out", "Q_in")
+MEASURED_COLUMNS = ("t", "P", "Q_out", "Q_in")
+"""Required CSV columns (s, mmHg, mL/s, mL/s); optional ``x`` (m)."""
+
+FLAT_SD_LOG = 1.0
+"""A direction whose standard deviation in log-parameter space exceeds this (a factor e) is
+reported as not identifiable."""
+
+FLAT_RTOL = 1e-8
+"""Singular values below this fraction of the largest are numerically zero."""
+
+
+@dataclass(frozen=True)
+class MeasuredTraces:
+    """Sensor channels over one cycle (t = 0 at the onset of systole).
+
+    Attributes:
+        t: time (s), increasing, within [0, t_cycle].
+        P: chamber pressure (mmHg).
+        Q_out: outlet flow (mL/s, ≥ 0).
+        Q_in: inlet flow (mL/s, ≥ 0).
+        x: plate position (m) or None.
+    """
+
+    t: np.ndarray
+    P: np.ndarray
+    Q_out: np.ndarray
+    Q_in: np.ndarray
+    x: np.ndarray | None = None
+
+    def channel(self, name: str) -> np.ndarray:
+        """One channel by name (``P``, ``Q_out``, ``Q_in``)."""
+        return getattr(self, name)
+
+
+def trace_channels(trace: CycleTrace) -> MeasuredTraces:
+    """What the mock loop's sensors would read for a model cycle (the one adapter).
+
+    The model's ``Q`` is the outlet flow in systole (t < t_sys) and the inlet flow in
+    diastole; if the trace gains separate inflow and outflow fields, this is the one place
+    to change.
+    """
+    systole = trace.t < trace.t_sys
+    Q = np.asarray(trace.Q)
+    return MeasuredTraces(np.asarray(trace.t), np.asarray(trace.P), np.where(systole, Q, 0.0),
+                          np.where(systole, 0.0, Q))
+
+
+def _interp_split(t: np.ndarray, tm: np.ndarray, y: np.ndarray, t_sys: float) -> np.ndarray:
+    """Interpolate y(tm) at t separately on each side of t_sys (the drive switches there)."""
+    out = np.empty_like(t, dtype=float)
+    for side_m, side in ((tm < t_sys, t < t_sys), (tm >= t_sys, t >= t_sys)):
+        if side.any():
+            out[side] = np.interp(t[side], tm[side_m], y[side_m]) if side_m.any() else 0.0
+    return out
+
+
+def predicted(trace: CycleTrace, t: np.ndarray) -> MeasuredTraces:
+    """The sensor channels of a model cycle at the times ``t`` (s)."""
+    ch = trace_channels(trace)
+    vals = {c: _interp_split(t, ch.t, ch.channel(c), trace.t_sys) for c in CHANNELS}
+    return MeasuredTraces(t, vals["P"], vals["Q_out"], vals["Q_in"])
+
+
+def read_measured_csv(path: str | Path, t_cycle: float | None = None) -> MeasuredTraces:
+    """Read ``t,P,Q_out,Q_in[,x]`` (s, mmHg, mL/s, mL/s, m).
+
+    Raises:
+        ValueError: one line naming the file, the line and the problem: a missing column,
+            a field that is not a finite number, a time that does not increase, a negative
+            flow, or (with ``t_cycle``) a time outside the cycle [0, t_cycle].
+    """
+    checks = [increasing("t", "s"), non_negative("Q_out", "mL/s", "the outflow sensor reads ≥ 0"),
+              non_negative("Q_in", "mL/s", "the inflow sensor reads ≥ 0")]
+    if t_cycle is not None:
+        def in_cycle(cols):
+            bad = np.flatnonzero((cols["t"] < 0) | (cols["t"] > t_cycle + 1e-9))
+            if bad.size:
+                k = int(bad[0])
+                return k, (f"t = {cols['t'][k]:g} s is outside the cycle [0, {t_cycle:g}] s "
+                           "(one cycle, t = 0 at the onset of systole)")
+            return None
+        checks.append(in_cycle)
+    cols = read_csv_table(path, MEASURED_COLUMNS, ("x",), checks, min_rows=10)
+    return MeasuredTraces(cols["t"], cols["P"], cols["Q_out"], cols["Q_in"], cols.get("x"))
+
+
+def write_measured_csv(path: str | Path, m: MeasuredTraces) -> Path:
+    """Write a measurement as ``t,P,Q_out,Q_in[,x]`` (the format :func:`read_measured_csv` reads)."""
+    cols = {"t": m.t, "P": m.P, "Q_out": m.Q_out, "Q_in": m.Q_in}
+    if m.x is not None:
+        cols["x"] = m.x
+    return write_csv_columns(path, cols)
+
+
+def synthetic_measurement(params: VentricleParams, noise: float = 0.01, seed: int = 0, samples: int = 3001
+                          ) -> MeasuredTraces:
+    """Sensor readings of the model's own periodic cycle (reference solver) with seeded noise.
+
+    Each channel gets Gaussian noise of standard deviation ``noise`` times its peak; the
+    flows are then clipped at zero, as a flow sensor behind a valve reads no negative flow.
+    Samples are equally spaced over [0, t_cycle].
+    """
+    trace = simulate(params, samples=samples).trace
+    t = np.linspace(0.0, params.protocol.t_cycle, samples)
+    clean = predicted(trace, t)
+    rng = np.random.default_rng(seed)
+    noisy = {}
+    for c in CHANNELS:
+        y = clean.channel(c)
+        y = y + noise * np.max(np.abs(y)) * rng.standard_normal(y.shape)
+        noisy[c] = y if c == "P" else np.maximum(y, 0.0)
+    return MeasuredTraces(t, noisy["P"], noisy["Q_out"], noisy["Q_in"])
+
+
+def measured_volume(m: MeasuredTraces, edv_ml: float, A_c_m2: float | None = None) -> np.ndarray:
+    """Chamber volume (mL) of a measurement, anchored at ``edv_ml`` at t = 0.
+
+    From the plate position where measured (V = EDV − A_c·(x − x(0)), x positive inwards),
+    else from the integrated net flow (∫ Q_in − Q_out, trapezoidal).
+    """
+    if m.x is not None and A_c_m2 is not None:
+        return edv_ml - (m.x - m.x[0]) * A_c_m2 * 1e6
+    net = m.Q_in - m.Q_out
+    inc = np.concatenate([[0.0], np.cumsum(0.5 * (net[1:] + net[:-1]) * np.diff(m.t))])
+    return edv_ml + inc
+
+
+# --------------------------------------------------------------------------- the fit
+
+
+@dataclass
+class FitResult:
+    """A parameter identification.
+
+    Attributes:
+        names: fitted parameter names (Table 2).
+        values: fitted values (units of ``PARAMETERS[name].unit``), None where not identifiable.
+        sd: standard deviations (same units), None where not identifiable.
+        identifiable: per name.
+        log_values: natural logarithms of the fitted values (all names).
+        log_cov: covariance of the log-parameters over the identified directions (the
+            unidentified ones carry zero variance).
+        flat_directions: each ``{"parameters": {name: weight}, "sd_log": float,
+            "combination": str}`` — a product of powers of the parameters the data do not pin.
+        params: the fitted :class:`VentricleParams` (unidentified ones at their start values).
+        noise: estimated noise level per channel (channel units).
+        residual_rms: RMS residual per channel (channel units).
+        nfev: residual evaluations; success, message: from least_squares.
+        start: the start values.
+    """
+
+    names: tuple[str, ...]
+    values: dict[str, float | None]
+    sd: dict[str, float | None]
+    identifiable: dict[str, bool]
+    log_values: np.ndarray
+    log_cov: np.ndarray
+    flat_directions: list[dict]
+    params: VentricleParams
+    noise: dict[str, float]
+    residual_rms: dict[str, float]
+    nfev: int
+    success: bool
+    message: str
+    start: dict[str, float] = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        """``{"parameters": {name: {"value", "sd", "rel_sd", "unit", "identifiable"}}, ...}``."""
+        pars = {}
+        for n in self.names:
+            v, s = self.values[n], self.sd[n]
+            pars[n] = {"value": v, "sd": s, "rel_sd": (s / v if v and s is not None else None),
+                       "unit": PARAMETERS[n].unit, "identifiable": self.identifiable[n],
+                       "phase": "systole" if n in SYSTOLIC else "diastole"}
+        return {
+            "parameters": pars,
+            "unidentifiable": self.flat_directions,
+            "covariance_log": {"names": list(self.names), "matrix": self.log_cov.tolist(),
+                               "log_values": self.log_values.tolist()},
+            "noise": self.noise,
+            "residual_rms": self.residual_rms,
+            "nfev": self.nfev,
+            "success": self.success,
+            "message": self.message,
+            "start": self.start,
+        }
+
+
+def _settings(names: Sequence[str], theta: np.ndarray) -> dict[str, float]:
+    return {n: float(math.exp(v)) for n, v in zip(names, theta, strict=True)}
+
+
+class _Model:
+    """Residuals and their forward-difference Jacobian from one batched solve per point."""
+
+    def __init__(self, base, names, measured: MeasuredTraces, solver: str, dt: float, tol: float, h: float, upper):
+        self.base, self.names, self.m, self.solver = base, tuple(names), measured, solver
+        self.dt, self.tol, self.h, self.upper = dt, tol, h, upper
+        self.scale = {c: 1.0 for c in CHANNELS}
+        self.last: tuple[np.ndarray, np.ndarray] | None = None
+        self.nfev = 0
+
+    def channels(self, theta_rows: np.ndarray) -> list[MeasuredTraces]:
+        sets = [with_overrides(self.base, _settings(self.names, th)) for th in theta_rows]
+        if self.solver == "reference":
+            samples = max(3001, 2 * self.m.t.size + 1)
+            traces = [simulate(p, samples=samples).trace for p in sets]
+        else:
+            traces = solve_batched(stack_coefficients(sets), dt=self.dt, tol=self.tol, record=True).traces
+        return [predicted(tr, self.m.t) for tr in traces]
+
+    def raw(self, pred: MeasuredTraces) -> dict[str, np.ndarray]:
+        return {c: pred.channel(c) - self.m.channel(c) for c in CHANNELS}
+
+    def weighted(self, pred: MeasuredTraces) -> np.ndarray:
+        r = self.raw(pred)
+        return np.concatenate([r[c] / self.scale[c] for c in CHANNELS])
+
+    def noise_levels(self, theta: np.ndarray) -> dict[str, float]:
+        """Each channel's noise level: RMS residual where the model's channel is non-zero.
+
+        A flow sensor behind a shut valve reads (clipped) noise around zero, which says little
+        about its noise while the valve is open; those samples are left out of the estimate.
+        """
+        pred = self.channels(theta[None, :])[0]
+        raw = self.raw(pred)
+        out = {}
+        for c in CHANNELS:
+            live = np.abs(pred.channel(c)) > 0
+            res = raw[c][live] if live.sum() > len(self.names) else raw[c]
+            out[c] = float(np.sqrt(np.mean(res**2)))
+        return out
+
+    def residuals(self, theta: np.ndarray) -> np.ndarray:
+        """Weighted residuals at theta (one solve, cached)."""
+        if self.last is not None and np.array_equal(self.last[0], theta):
+            return self.last[1]
+        r0 = self.weighted(self.channels(theta[None, :])[0])
+        self.nfev += 1
+        self.last = (theta.copy(), r0)
+        return r0
+
+    def jacobian(self, theta: np.ndarray) -> np.ndarray:
+        """Forward differences in log-parameters, base and columns in one batch."""
+        steps = np.where(theta + self.h > self.upper, -self.h, self.h)
+        rows = np.vstack([theta, theta + np.diag(steps)])
+        preds = self.channels(rows)
+        r0 = self.weighted(preds[0])
+        return np.column_stack([(self.weighted(p) - r0) / s for p, s in zip(preds[1:], steps, strict=True)])
+
+
+def _channel_rms(r: np.ndarray, scale: dict[str, float], n: int) -> dict[str, float]:
+    """RMS of each channel's residual in its own units, from the stacked weighted residuals."""
+    return {c: float(np.sqrt(np.mean((r[k * n:(k + 1) * n] * scale[c]) ** 2))) for k, c in enumerate(CHANNELS)}
+
+
+def _covariance(names, J: np.ndarray, r: np.ndarray):
+    """(covariance of the log-parameters over the identified directions, flat directions).
+
+    The directions come from the SVD of the weighted Jacobian J = U·S·Vᵀ; a direction is
+    flat when its singular value is numerically zero or its Gauss–Newton standard deviation
+    s/S_i exceeds :data:`FLAT_SD_LOG`. Over the others the covariance is the
+    heteroscedasticity-consistent (White) sandwich A·Jᵀ·diag(r²)·J·A with A = V·S⁻²·Vᵀ,
+    which stays right where the noise is not uniform within a channel (a flow sensor
+    clipped at zero while the valve is shut).
+    """
+    _, sv, Vt = np.linalg.svd(J, full_matrices=False)
+    s2 = float(r @ r) / max(r.size - len(names), 1)
+    sd_dir = np.sqrt(s2) / np.where(sv > 0, sv, np.nan)
+    flat = (sv <= FLAT_RTOL * sv.max()) | ~np.isfinite(sd_dir) | (sd_dir > FLAT_SD_LOG)
+    keep = ~flat
+    A = (Vt[keep].T / sv[keep] ** 2) @ Vt[keep]
+    B = (J * r[:, None]).T @ (J * r[:, None]) * r.size / max(r.size - len(names), 1)
+    cov = A @ B @ A
+    directions = []
+    for i in np.flatnonzero(flat):
+        v = Vt[i] * np.sign(Vt[i][np.argmax(np.abs(Vt[i]))])
+        involved = {n: round(float(w), 3) for n, w in zip(names, v, strict=True) if abs(w) >= 0.2}
+        combo = " · ".join(f"{n}^{w:+.2f}" for n, w in involved.items())
+        directions.append({"parameters": involved, "sd_log": (None if not np.isfinite(sd_dir[i])
+                                                              else float(sd_dir[i])),
+                           "combination": combo})
+    return cov, directions
+
+
+def identify(
+    measured: MeasuredTraces,
+    base: VentricleParams,
+    names: Sequence[str] = FIT_NAMES,
+    solver: str = "reference",
+    dt: float = 0.05,
+    tol: float = 1e-9,
+    fd_step: float = 1e-4,
+    max_nfev: int = 60,
+) -> FitResult:
+    """Fit ``names`` (Table 2 hydraulics) of ``base`` to ``measured``; ``base`` gives the start.
+
+    Two passes of :func:`scipy.optimize.least_squares` (trust-region reflective, log
+    parameters bounded within a factor 10 of the start, P_th above P_ref): the first weights
+    each channel by its peak, the second by its noise level estimated from the first pass's
+    residuals. ``dt`` is the batched solver's step (s), ``tol`` its periodic tolerance,
+    ``fd_step`` the finite-difference step in log-parameters.
+
+    Raises:
+        ValueError: for a name that is not a fittable hydraulic parameter, or measured
+            times outside the base protocol's cycle.
+    """
+    names = tuple(names)
+    bad = [n for n in names if n not in FIT_NAMES]
+    if bad:
+        raise ValueError(f"cannot fit {', '.join(bad)}: the fit identifies {', '.join(FIT_NAMES)}")
+    t_cycle = base.protocol.t_cycle
+    if measured.t.min() < 0 or measured.t.max() > t_cycle + 1e-9:
+        raise ValueError(f"measured t spans [{measured.t.min():g}, {measured.t.max():g}] s: it must lie within one "
+                         f"cycle [0, {t_cycle:g}] s of the preset")
+    start = {n: float(base.get(n)) for n in names}
+    theta0 = np.log([start[n] for n in names])
+    lower, upper = theta0 - math.log(10.0), theta0 + math.log(10.0)
+    if "P_th" in names:
+        k = names.index("P_th")
+        lower[k] = max(lower[k], math.log(base.get("P_ref") * 1.05 + 1e-9))
+        theta0[k] = max(theta0[k], lower[k] + 1e-6)
+    model = _Model(base, names, measured, solver, dt, tol, fd_step, upper - 1e-12)
+
+    for c in CHANNELS:
+        peak = float(np.max(np.abs(measured.channel(c))))
+        model.scale[c] = peak if peak > 0 else 1.0
+    opts = dict(bounds=(lower, upper), method="trf", x_scale=1.0, ftol=1e-6, xtol=1e-6, gtol=1e-8)
+    sol = least_squares(model.residuals, theta0, jac=model.jacobian, max_nfev=max_nfev, **opts)
+    for c, sigma in model.noise_levels(sol.x).items():
+        model.scale[c] = sigma if sigma > 0 else model.scale[c]
+    model.last = None
+    sol = least_squares(model.residuals, sol.x, jac=model.jacobian, max_nfev=max(3, max_nfev // 4), **opts)
+    r, J = sol.fun, sol.jac  # trf evaluates the Jacobian at every accepted point, so at sol.x
+    cov, flat = _covariance(names, J, r)
+    involved = {n for d in flat for n in d["parameters"]}
+    values, sd, ident = {}, {}, {}
+    for i, n in enumerate(names):
+        ok = n not in involved
+        ident[n] = ok
+        values[n] = float(math.exp(sol.x[i])) if ok else None
+        sd[n] = float(math.exp(sol.x[i]) * math.sqrt(max(cov[i, i], 0.0))) if ok else None
+    fitted = with_overrides(base, _settings(names, sol.x))
+    return FitResult(
+        names=names, values=values, sd=sd, identifiable=ident, log_values=sol.x.copy(), log_cov=cov,
+        flat_directions=flat, params=fitted,
+        noise={c: float(model.scale[c]) for c in CHANNELS},
+        residual_rms=_channel_rms(r, model.scale, measured.t.size),
+        nfev=model.nfev, success=bool(sol.success), message=str(sol.message), start=start,
+    )
+
+
+def propagate_fit(fit: FitResult, n_samples: int = DEFAULT_SAMPLES, seed: int = 0, grid: int = 0,
+                  record: bool = True, scheduler=None, progress: bool = False) -> Propagation:
+    """Sample the fit's log-normal posterior (``log_cov``) and solve every draw (batched).
+
+    The directions the data do not identify carry no variance: the intervals are those of
+    the measured protocol, which by definition does not depend on them.
+
+    Raises:
+        ValueError: for fewer than 1 sample.
+    """
+    if n_samples < 1:
+        raise ValueError(f"samples={n_samples} is out of range: must be ≥ 1")
+    rng = np.random.default_rng(seed)
+    draws = lognormal_draws(fit.names, fit.log_values, fit.log_cov, n_samples, rng)
+    sources = [f"{', '.join(fit.names)}: log-normal with the fit's covariance"]
+    return propagate(fit.params, draws, seed, sources, grid=grid, record=record, scheduler=scheduler,
+                     progress=progress)

@@ -1,0 +1,229 @@
+"""Many parameter sets at once: chunked batched solves, in-process or on a Dask cluster.
+
+One code path. :func:`evaluate_sets` groups the sets by what a batch must share (kind,
+protocol timing, drive), cuts each group into chunks, stacks each chunk's coefficients here
+(so workers never look anything up by name) and hands the chunks to :func:`map_chunks`,
+which runs :func:`evaluate_chunk` on each either in this process (``scheduler=None``) or on
+a ``dask.distributed`` cluster (``scheduler`` an address such as ``tcp://host:8786`` or a
+``Client``). The chunks and the function are the same either way, so the results are
+bit-for-bit the same.
+
+Everything here goes through the public solver API (:func:`stack_coefficients`,
+:func:`solve_batched`, :class:`CycleTrace`, :func:`compute_metrics`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+from softventricle.models.awk3 import stack_coefficients
+from softventricle.models.metrics import compute_metrics
+from softventricle.models.parameters import VentricleParams
+from softventricle.models.solvers import CycleTrace, solve_batched
+
+SUMMARY = ("EDV", "ESV", "SV", "EF", "EDP", "ESP", "P_max", "stroke_work")
+"""Metrics :func:`evaluate_chunk` returns per set (units as in ``metrics.METRIC_UNITS``)."""
+
+
+@dataclass(frozen=True)
+class TargetLoop:
+    """A target P–V loop for the shape term of the loop error.
+
+    Attributes:
+        V: volumes (mL) and P: pressures (mmHg) of a closed curve, in order around the loop.
+        V_scale: volume scale (mL), the target's stroke volume.
+        P_scale: pressure scale (mmHg), the target's peak pressure.
+    """
+
+    V: np.ndarray
+    P: np.ndarray
+    V_scale: float
+    P_scale: float
+
+    @classmethod
+    def from_curve(cls, V, P) -> TargetLoop:
+        """Scales from the curve itself: its volume range and its peak pressure.
+
+        Raises:
+            ValueError: for a curve with no volume range or no positive pressure.
+        """
+        V, P = np.asarray(V, dtype=float), np.asarray(P, dtype=float)
+        dv, pm = float(V.max() - V.min()), float(P.max())
+        if not (dv > 0 and pm > 0):
+            raise ValueError(f"target loop has stroke volume {dv:g} mL and peak pressure {pm:g} mmHg: "
+                             "both must be > 0")
+        return cls(V, P, dv, pm)
+
+
+def resample_closed_curve(x: np.ndarray, y: np.ndarray, n: int = 400) -> np.ndarray:
+    """``n`` points equally spaced in arc length along the closed curve (x, y); shape (n, 2)."""
+    pts = np.column_stack([x, y])
+    pts = np.vstack([pts, pts[:1]])
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] == 0:
+        return np.repeat(pts[:1], n, axis=0)
+    u = np.linspace(0.0, s[-1], n, endpoint=False)
+    return np.column_stack([np.interp(u, s, pts[:, 0]), np.interp(u, s, pts[:, 1])])
+
+
+def loop_shape_error(V, P, target: TargetLoop, n: int = 400) -> float:
+    """Symmetric RMS nearest-point distance between a loop and the target, in scaled units.
+
+    Both curves are resampled to ``n`` points equally spaced in arc length in the plane
+    (V/V_scale, P/P_scale); the result is √(½(mean d²(a→b) + mean d²(b→a))), 0 for identical
+    loops and about the relative size of a uniform offset otherwise.
+    """
+    a = resample_closed_curve(np.asarray(V) / target.V_scale, np.asarray(P) / target.P_scale, n)
+    b = resample_closed_curve(target.V / target.V_scale, target.P / target.P_scale, n)
+    dab = cKDTree(b).query(a)[0]
+    dba = cKDTree(a).query(b)[0]
+    return float(np.sqrt(0.5 * (np.mean(dab**2) + np.mean(dba**2))))
+
+
+@dataclass(frozen=True)
+class EvalOptions:
+    """What :func:`evaluate_chunk` computes.
+
+    Attributes:
+        dt: batched solver step (s).
+        tol: periodic-state tolerance (mmHg, mL).
+        record: keep each set's cycle trace: needed for stroke work, ESP, the shape error,
+            the actuator's travel and the resampled loops. Without it only EDV, ESV, SV,
+            EF, EDP and P_max are returned (ESP and stroke_work are NaN).
+        grid: with ``record``, also return P and V resampled at ``grid`` equally spaced
+            times over the cycle (arrays of shape (N, grid)); 0 for none.
+        target: a target loop for the shape error, or None.
+    """
+
+    dt: float = 0.05
+    tol: float = 1e-4
+    record: bool = True
+    grid: int = 0
+    target: TargetLoop | None = None
+
+
+def _summary(tr: CycleTrace, opts: EvalOptions) -> dict[str, Any]:
+    m = compute_metrics(tr)
+    out: dict[str, Any] = {k: m[k] for k in SUMMARY}
+    out["z_max"] = float(np.max(tr.z))
+    if opts.target is not None:
+        out["shape_error"] = loop_shape_error(tr.V, tr.P, opts.target)
+    if opts.grid:
+        tg = np.linspace(0.0, float(tr.t[-1]), opts.grid)
+        out["P_grid"] = np.interp(tg, tr.t, tr.P)
+        out["V_grid"] = np.interp(tg, tr.t, tr.V)
+    return out
+
+
+def evaluate_chunk(task: tuple[Any, EvalOptions]) -> dict[str, np.ndarray]:
+    """Solve one chunk (stacked coefficients) and summarise each set; plain arrays out.
+
+    Keys: the :data:`SUMMARY` metrics, ``periodic_error``, and with ``record`` also
+    ``z_max`` (the actuator state's largest value: SEA motor travel in m), ``shape_error``
+    (with a target) and ``P_grid``/``V_grid`` (with ``grid``).
+    """
+    coeffs, opts = task
+    r = solve_batched(coeffs, dt=opts.dt, tol=opts.tol, record=opts.record)
+    if not opts.record:
+        nan = np.full(r.SV.shape, np.nan)
+        return {"EDV": r.EDV, "ESV": r.ESV, "SV": r.SV, "EF": r.SV / r.EDV, "EDP": r.EDP, "ESP": nan,
+                "P_max": r.P_max, "stroke_work": nan, "periodic_error": r.periodic_error}
+    rows = [_summary(tr, opts) for tr in r.traces]
+    out = {k: np.array([row[k] for row in rows]) for k in rows[0]}
+    out["periodic_error"] = r.periodic_error
+    return out
+
+
+def _client(scheduler):
+    from distributed import Client
+
+    if isinstance(scheduler, Client):
+        return scheduler, False
+    return Client(scheduler), True
+
+
+def map_chunks(fn: Callable, tasks: Sequence, scheduler=None, progress: bool = False, desc: str = "") -> list:
+    """``[fn(t) for t in tasks]``, in order, in this process or on a Dask cluster.
+
+    Args:
+        fn: a module-level function (it travels to the workers by reference).
+        tasks: its arguments, one per chunk.
+        scheduler: None for in-process; a scheduler address or a ``distributed.Client``.
+        progress: show a tqdm bar (on stderr) as chunks complete.
+        desc: the bar's label.
+
+    Raises:
+        ValueError: if the scheduler cannot be reached.
+    """
+    from tqdm import tqdm
+
+    bar = tqdm(total=len(tasks), desc=desc, unit="chunk", disable=not progress, leave=False)
+    if scheduler is None:
+        out = []
+        for t in tasks:
+            out.append(fn(t))
+            bar.update()
+        bar.close()
+        return out
+    from distributed import as_completed
+
+    try:
+        client, owned = _client(scheduler)
+    except OSError as exc:
+        bar.close()
+        raise ValueError(f"--scheduler {scheduler!r}: cannot connect ({exc})") from None
+    try:
+        futures = client.map(fn, list(tasks), pure=False)
+        for _ in as_completed(futures):
+            bar.update()
+        return client.gather(futures)
+    finally:
+        bar.close()
+        if owned:
+            client.close()
+
+
+def batch_key(p: VentricleParams) -> tuple:
+    """What the sets of one batch must share: kind, protocol timing and the actuator's timing/drive."""
+    if p.kind == "sea":
+        return ("sea", p.protocol, p.get("t_advance"))
+    return ("tcpa", p.protocol, p.get("drive"), p.get("tau_h"), p.get("tau_c"))
+
+
+def evaluate_sets(
+    sets: Sequence[VentricleParams],
+    options: EvalOptions = EvalOptions(),
+    scheduler=None,
+    chunk_size: int = 250,
+    progress: bool = False,
+    desc: str = "solve",
+) -> dict[str, np.ndarray]:
+    """Evaluate many parameter sets: grouped by :func:`batch_key`, chunked, solved, reassembled.
+
+    Returns arrays indexed like ``sets`` (see :func:`evaluate_chunk` for the keys).
+
+    Raises:
+        ValueError: for an empty list or a non-positive chunk size.
+    """
+    if not sets:
+        raise ValueError("no parameter sets to evaluate")
+    if chunk_size < 1:
+        raise ValueError(f"chunk_size={chunk_size} is out of range: must be ≥ 1")
+    groups: dict[tuple, list[int]] = {}
+    for i, p in enumerate(sets):
+        groups.setdefault(batch_key(p), []).append(i)
+    index_chunks = [idx[k:k + chunk_size] for idx in groups.values() for k in range(0, len(idx), chunk_size)]
+    tasks = [(stack_coefficients([sets[i] for i in idx]), options) for idx in index_chunks]
+    results = map_chunks(evaluate_chunk, tasks, scheduler, progress, desc)
+    out: dict[str, np.ndarray] = {}
+    for idx, res in zip(index_chunks, results, strict=True):
+        for k, v in res.items():
+            if k not in out:
+                out[k] = np.empty((len(sets), *np.shape(v)[1:]), dtype=float)
+            out[k][idx] = v
+    return out

@@ -1,0 +1,452 @@
+"""CLI adapter for the design framework: ``ventricle isometric``, ``fit`` and ``design``.
+
+``scripts/cli.py`` calls :func:`add_commands` on its subparsers. Library ``ValueError``s
+propagate (the main CLI prints one line on stderr and exits with 2). With ``--json`` each
+command prints one JSON document on stdout and nothing else there; progress bars go to
+stderr (only on a terminal, and never with ``--quiet``). Everything is computed before
+anything is written, and files are written atomically, so a failed command leaves no
+partial output. docs/design.md describes the framework.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from softventricle.models import design as design_mod
+from softventricle.models import identify as ident
+from softventricle.models import isometric as iso
+from softventricle.models.metrics import METRIC_UNITS
+from softventricle.models.parameters import get_preset, parse_assignments, with_overrides
+from softventricle.models.simulate import simulate
+from softventricle.models.tcpa_types import check_new_type_name, get_tcpa_type, save_user_type, types_file
+from softventricle.models.uncertainty import (
+    DEFAULT_SAMPLES,
+    lognormal_draws,
+    parse_range,
+    propagate,
+    uniform_draws,
+)
+
+BAND_GRID = 200
+"""Times per cycle at which sampled loops are kept for the uncertainty band."""
+
+
+def add_commands(subparsers: argparse._SubParsersAction) -> None:
+    """Register ``isometric``, ``fit`` and ``design`` on the main parser's subparsers."""
+    i = subparsers.add_parser(
+        "isometric", help="analyse an isometric test of a TCPA (k_p, k_t, F_M0, stresses, App. D stroke)",
+        description="Fit the passive and total force-strain lines of an isometric test (CSV header "
+        "strain,passive_force,total_force[,temperature]; forces in N, temperature in °C).")
+    i.add_argument("data", help="CSV file")
+    i.add_argument("--length", type=float, help="free length L0 of the muscle (m): gives k_p, k_t in N/m and the "
+                   "antagonistic stroke")
+    i.add_argument("--type", dest="tcpa_type", help="Table 1 (or saved) type whose coil geometry and heating "
+                   "columns to use (stresses, Eq. B5, --write-type)")
+    i.add_argument("--coils", type=float, help="number of coils N for Eq. B5 (default: close-coiled estimate L0/d)")
+    i.add_argument("--shear-modulus", type=float, default=iso.NYLON_SHEAR_MODULUS_PA,
+                   help=f"shear modulus G for Eq. B5 (Pa; default {iso.NYLON_SHEAR_MODULUS_PA:g}, illustrative)")
+    i.add_argument("--prestrain", type=float, default=0.0, help="strain of both muscles of the antagonistic pair "
+                   "before heating (1; default 0)")
+    i.add_argument("--write-type", metavar="NAME", help="save the result as a TCPA type usable with "
+                   "--set tcpa_type=NAME (needs --length)")
+    i.add_argument("--replace", action="store_true", help="with --write-type: replace a saved type of that name")
+    i.add_argument("--types-file", help="saved-types JSON file (default $SOFTVENTRICLE_TCPA_TYPES or "
+                   "~/.config/softventricle/tcpa_types.json)")
+    i.add_argument("--json", action="store_true", help="print one JSON object")
+    i.add_argument("--plot", metavar="FILE.png", help="force-strain plot and the antagonistic construction")
+    i.set_defaults(func=cmd_isometric)
+
+    f = subparsers.add_parser(
+        "fit", help="identify R1, R2, C1, P_th, R3, R4, C2 from measured traces",
+        description="Fit the AWK3 circulation to one measured cycle (CSV header t,P,Q_out,Q_in[,x]: s, mmHg, "
+        "mL/s, mL/s, m; t = 0 at the onset of systole) and sample its uncertainty through the batched solver.")
+    f.add_argument("data", help="CSV file")
+    _model_args(f)
+    f.add_argument("--params", help=f"comma-separated subset to fit (default {','.join(ident.FIT_NAMES)})")
+    f.add_argument("--solver", default="reference", choices=("reference", "batched"),
+                   help="model evaluations of the fit (default reference: event-aware)")
+    _sampling_args(f)
+    f.set_defaults(func=cmd_fit)
+
+    d = subparsers.add_parser(
+        "design", help="search actuator designs for a target SV, P_max and/or P-V loop",
+        description="Search TCPA type x phi_M x I x F_ext (SEA: k_s x phi_M x x_ED x duty) with the batched "
+        "solver; rank by loop error, with energy per cycle and the Pareto front.")
+    _model_args(d)
+    d.add_argument("--target-sv", type=float, help="target stroke volume (mL)")
+    d.add_argument("--target-pmax", type=float, help="target peak pressure (mmHg)")
+    d.add_argument("--target-loop", metavar="FILE.csv", help="target loop, CSV header V,P[,t] (mL, mmHg, s)")
+    d.add_argument("--axis", action="append", default=[], metavar="NAME=VALUES",
+                   help="replace or add a search axis: NAME=v1,v2 or NAME=LO:HI:STEP (e.g. I=0.4:0.5:0.025)")
+    d.add_argument("--budget", type=int, default=2000, help="designs to solve at most (default 2000)")
+    d.add_argument("--top", type=int, default=10, help="rows to print (default 10)")
+    d.add_argument("--wire-ohm", type=float, default=design_mod.WIRE_RESISTANCE_OHM,
+                   help=f"TCPA heating wire resistance per muscle (Ω; default {design_mod.WIRE_RESISTANCE_OHM:g}, "
+                   "illustrative)")
+    d.add_argument("--uncertain", action="append", default=[], metavar="NAME=RANGE",
+                   help="uniform uncertainty of a parameter: NAME=LO:HI or NAME=P%% (around each design's value)")
+    d.add_argument("--hydraulics", metavar="FIT.json", help="circulation from `ventricle fit --json`: its values "
+                   "replace the preset's and its covariance is sampled")
+    d.add_argument("--uncertainty-top", type=int, default=3, help="designs given uncertainty intervals (default 3)")
+    d.add_argument("--types-file", help="saved-types JSON file (see `ventricle isometric --write-type`)")
+    d.add_argument("--chunk-size", type=int, default=250, help="parameter sets per batched solve / Dask task")
+    _sampling_args(d)
+    d.set_defaults(func=cmd_design)
+
+
+def _model_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", required=True, help="sea or tcpa")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
+
+
+def _sampling_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--samples", type=int, default=DEFAULT_SAMPLES, help=f"uncertainty draws (default "
+                   f"{DEFAULT_SAMPLES})")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (e.g. tcp://host:8786); default in-process")
+    p.add_argument("--json", action="store_true", help="print JSON")
+    p.add_argument("--plot", metavar="FILE.png", help="write a PNG")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+
+
+def _progress(args: argparse.Namespace) -> bool:
+    return not getattr(args, "quiet", False) and sys.stderr.isatty()
+
+
+def _base(args: argparse.Namespace):
+    return with_overrides(get_preset(args.preset), parse_assignments(args.set))
+
+
+def _vs(value, sd, unit: str) -> dict[str, Any]:
+    return {"value": value, "sd": sd, "unit": unit}
+
+
+# --------------------------------------------------------------------------- isometric
+
+
+def isometric_report(data, fit, base_type=None, coils: float | None = None,
+                     shear_modulus: float = iso.NYLON_SHEAR_MODULUS_PA, prestrain: float = 0.0) -> dict[str, Any]:
+    """The ``isometric --json`` document (see docs/design.md for every key)."""
+    L = fit.length_m
+    doc: dict[str, Any] = {
+        "n_points": int(data.strain.size),
+        "strain_max": fit.strain_max,
+        "k_p_per_strain": fit.E_p, "k_p_per_strain_sd": fit.E_p_sd,
+        "k_t_per_strain": fit.E_t, "k_t_per_strain_sd": fit.E_t_sd,
+        "F_M0": fit.F_M0, "F_M0_sd": fit.F_M0_sd,
+        "length": L,
+        "k_p": fit.k_p, "k_p_sd": None if L is None else fit.E_p_sd / L,
+        "k_t": fit.k_t, "k_t_sd": None if L is None else fit.E_t_sd / L,
+        "passive_rms": fit.passive_rms_N, "total_rms": fit.total_rms_N,
+        "active_to_passive_ratio": iso.active_to_passive_ratio(fit),
+        "active_to_passive_ratio_strain": fit.strain_max,
+        "stresses": None, "equivalent_fibre_diameter": None, "antagonistic": None, "temperature_C": None,
+        "units": {"k_p_per_strain": "N", "k_t_per_strain": "N", "F_M0": "N", "length": "m", "k_p": "N/m",
+                  "k_t": "N/m", "passive_rms": "N", "total_rms": "N", "stresses": "Pa", "diameters": "m"},
+        "notes": [],
+    }
+    if data.temperature is not None:
+        doc["temperature_C"] = {"min": float(data.temperature.min()), "max": float(data.temperature.max()),
+                                "mean": float(data.temperature.mean())}
+    if base_type is not None:
+        d, D = iso.coil_geometry_m(base_type)
+        f_max = float(np.max(data.total_force))
+        doc["stresses"] = {"type": base_type.name, "strand_diameter_m": d, "coil_diameter_m": D,
+                           "at_F_M0": iso.stresses_pa(fit.F_M0, d, D),
+                           "at_max_total_force": {"force_N": f_max, **iso.stresses_pa(f_max, d, D)}}
+        if L is not None:
+            n = coils if coils is not None else L / d
+            d_sim = iso.equivalent_fibre_diameter_m(fit.E_p / L, base_type.mandrel_mm * 1e-3, n, shear_modulus)
+            doc["equivalent_fibre_diameter"] = {"d_sim": d_sim, "d_actual": d, "actual_over_sim": d / d_sim,
+                                                "coils": n, "coils_estimated": coils is None,
+                                                "shear_modulus_Pa": shear_modulus, "k_exp_N_per_m": fit.E_p / L}
+            if coils is None:
+                doc["notes"].append("Eq. B5 used the close-coiled estimate N = L0/d; pass --coils for a counted N")
+    else:
+        doc["notes"].append("stresses and Eq. B5 need the coil geometry: pass --type NAME")
+    if L is not None:
+        doc["antagonistic"] = iso.antagonistic_stroke_m(fit, L, prestrain, data)
+    else:
+        doc["notes"].append("k_p, k_t in N/m and the antagonistic stroke need --length L0")
+    return doc
+
+
+def cmd_isometric(args: argparse.Namespace) -> int:
+    """``ventricle isometric``: fit, report, optionally plot and save a type."""
+    with types_file(args.types_file):
+        data = iso.read_isometric_csv(args.data)
+        fit = iso.fit_isometric(data, args.length)
+        base_type = get_tcpa_type(args.tcpa_type) if args.tcpa_type else None
+        doc = {"file": str(args.data), **isometric_report(data, fit, base_type, args.coils, args.shear_modulus,
+                                                          args.prestrain)}
+        new_type = None
+        if args.write_type:
+            temp = None if data.temperature is None else float(data.temperature.max())
+            new_type = iso.fitted_type(fit, args.write_type, base_type, temp)
+            check_new_type_name(new_type.name, replace=args.replace)
+        if args.plot:
+            from softventricle.scripts.design_plots import plot_isometric
+
+            plot_isometric(data, fit, doc["antagonistic"], fit.length_m, args.plot, Path(args.data).name)
+        if new_type is not None:
+            extras = {"fit": {k: doc[k] for k in ("k_p_per_strain_sd", "k_t_per_strain_sd", "F_M0_sd")},
+                      "data_file": str(Path(args.data).resolve())}
+            path = save_user_type(new_type, replace=args.replace, extras=extras)
+            doc["saved_type"] = {"name": new_type.name, "path": str(path)}
+    if args.json:
+        print(json.dumps(doc))
+        return 0
+    print(_isometric_text(doc))
+    return 0
+
+
+def _isometric_text(doc: dict[str, Any]) -> str:
+    lines = [f"isometric test {doc['file']}: {doc['n_points']} points up to strain {doc['strain_max']:.3g}",
+             f"  passive slope  {doc['k_p_per_strain']:.4g} ± {doc['k_p_per_strain_sd']:.2g} N per unit strain",
+             f"  total slope    {doc['k_t_per_strain']:.4g} ± {doc['k_t_per_strain_sd']:.2g} N per unit strain",
+             f"  blocked force  F_M0 = {doc['F_M0']:.4g} ± {doc['F_M0_sd']:.2g} N",
+             f"  active/passive at strain {doc['active_to_passive_ratio_strain']:.3g}: "
+             f"{doc['active_to_passive_ratio']:.3g}"]
+    if doc["k_p"] is not None:
+        lines.append(f"  k_p = {doc['k_p']:.4g} ± {doc['k_p_sd']:.2g} N/m, k_t = {doc['k_t']:.4g} ± "
+                     f"{doc['k_t_sd']:.2g} N/m (L0 = {doc['length']:g} m)")
+    if doc["stresses"]:
+        s = doc["stresses"]["at_F_M0"]
+        lines.append(f"  stresses at F_M0 (B1, B2, B3): {s['sigma_a_Pa'] / 1e6:.3g}, {s['sigma_b_Pa'] / 1e6:.3g}, "
+                     f"{s['tau_c_Pa'] / 1e6:.3g} MPa (S = {s['spring_index']:.3g})")
+    if doc["equivalent_fibre_diameter"]:
+        e = doc["equivalent_fibre_diameter"]
+        lines.append(f"  equivalent fibre diameter (B4-B5): {e['d_sim'] * 1e3:.3g} mm "
+                     f"(actual {e['d_actual'] * 1e3:.3g} mm, N = {e['coils']:.3g})")
+    if doc["antagonistic"]:
+        a = doc["antagonistic"]
+        lines.append(f"  antagonistic stroke (App. D): {a['stroke_m'] * 1e3:.4g} mm "
+                     f"(closed form {a['closed_form_m'] * 1e3:.4g} mm)")
+    if doc.get("saved_type"):
+        lines.append(f"  saved type {doc['saved_type']['name']!r} in {doc['saved_type']['path']}")
+    lines += [f"  note: {n}" for n in doc["notes"]]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- fit
+
+
+def _band_of(prop, t_cycle: float) -> dict[str, np.ndarray]:
+    return {"P_grid": prop.values["P_grid"], "V_grid": prop.values["V_grid"],
+            "t_grid": np.linspace(0.0, t_cycle, prop.values["P_grid"].shape[1])}
+
+
+def cmd_fit(args: argparse.Namespace) -> int:
+    """``ventricle fit``: identification, uncertainty, plot."""
+    base = _base(args)
+    measured = ident.read_measured_csv(args.data, base.protocol.t_cycle)
+    names = ident.FIT_NAMES if not args.params else tuple(n.strip() for n in args.params.split(",") if n.strip())
+    fit = ident.identify(measured, base, names, solver=args.solver)
+    prop = ident.propagate_fit(fit, args.samples, args.seed, grid=BAND_GRID if args.plot else 0,
+                               scheduler=args.scheduler, progress=_progress(args))
+    result = simulate(fit.params)
+    doc = {"preset": base.preset, "file": str(args.data), "n_samples_measured": int(measured.t.size),
+           **fit.to_json(), "metrics": result.metrics, "metric_units": METRIC_UNITS, **prop.intervals,
+           "uncertainty": prop.to_json()}
+    if args.plot:
+        from softventricle.scripts.design_plots import plot_fit
+
+        V_meas = ident.measured_volume(measured, result.metrics["EDV"], base.chamber.A_c)
+        plot_fit(measured, V_meas, result.trace, ident.predicted(result.trace, measured.t),
+                 _band_of(prop, base.protocol.t_cycle), args.plot, f"{base.preset.upper()} fit: {Path(args.data).name}")
+    if args.json:
+        print(json.dumps(doc))
+        return 0
+    print(_fit_text(doc))
+    return 0
+
+
+def _fmt_interval(doc: dict, key: str, unit: str) -> str:
+    lo, hi = doc[f"{key}_interval"]
+    return f"{key} {lo:.4g}–{hi:.4g} {unit}"
+
+
+def _fit_text(doc: dict[str, Any]) -> str:
+    lines = [f"fit of {doc['file']} ({doc['n_samples_measured']} samples) to the {doc['preset'].upper()} preset: "
+             f"{doc['nfev']} model evaluations, {doc['message']}"]
+    for n, p in doc["parameters"].items():
+        if p["identifiable"]:
+            lines.append(f"  {n:5s} {p['value']:10.4g} ± {p['sd']:.2g} {p['unit']:10s} ({p['phase']})")
+        else:
+            lines.append(f"  {n:5s} {'not identifiable':>10s}   {p['unit']:10s} ({p['phase']})")
+    for d in doc["unidentifiable"]:
+        lines.append(f"  flat direction: {d['combination']} is not fixed by these data")
+    u = doc["uncertainty"]
+    lines.append(f"  5–95 % over {u['n_valid']} draws: " + ", ".join(
+        _fmt_interval(doc, k, METRIC_UNITS[k]) for k in ("SV", "P_max", "EF", "stroke_work")))
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- design
+
+
+def load_fit_json(path: str | Path) -> dict[str, Any]:
+    """The values and log-covariance of a ``ventricle fit --json`` document.
+
+    Raises:
+        ValueError: if the file is not such a document.
+    """
+    try:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+        cov = doc["covariance_log"]
+        names, log_values, matrix = cov["names"], np.array(cov["log_values"]), np.array(cov["matrix"])
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"--hydraulics {path}: not a `ventricle fit --json` document ({exc})") from None
+    if matrix.shape != (len(names), len(names)) or log_values.shape != (len(names),):
+        raise ValueError(f"--hydraulics {path}: covariance_log has inconsistent shapes")
+    return {"names": names, "log_values": log_values, "log_cov": matrix,
+            "values": dict(zip(names, np.exp(log_values).tolist(), strict=True))}
+
+
+def design_draws(params, uncertain: list[str], fit: dict | None, n: int, seed: int
+                 ) -> tuple[list[dict[str, float]], list[str]]:
+    """Uncertainty draws for one design: uniform ``--uncertain`` ranges and the fit's covariance.
+
+    Raises:
+        ValueError: for a malformed range or a parameter given by both sources.
+    """
+    settings = parse_assignments(uncertain)
+    ranges = {k: parse_range(k, v, float(params.get(k))) for k, v in settings.items()}
+    rng = np.random.default_rng(seed)
+    draws = uniform_draws(ranges, n, rng) if ranges else [{} for _ in range(n)]
+    sources = [f"{k}: uniform {lo:.4g}..{hi:.4g}" for k, (lo, hi) in ranges.items()]
+    if fit is not None:
+        both = set(ranges) & set(fit["names"])
+        if both:
+            raise ValueError(f"--uncertain {', '.join(sorted(both))} is also in --hydraulics: give it once")
+        logn = lognormal_draws(fit["names"], fit["log_values"], fit["log_cov"], n, rng)
+        draws = [{**a, **b} for a, b in zip(draws, logn, strict=True)]
+        sources.append(f"{', '.join(fit['names'])}: log-normal with the fit's covariance")
+    return draws, sources
+
+
+def cmd_design(args: argparse.Namespace) -> int:
+    """``ventricle design``: search, rank, uncertainty for the best, plot."""
+    if args.top < 1:
+        raise ValueError(f"--top={args.top} is out of range: must be ≥ 1")
+    with types_file(args.types_file):
+        base = _base(args)
+        fit = load_fit_json(args.hydraulics) if args.hydraulics else None
+        if fit is not None:
+            base = with_overrides(base, fit["values"])
+        loop = design_mod.read_target_loop(args.target_loop) if args.target_loop else None
+        target = design_mod.make_target(args.target_sv, args.target_pmax, loop)
+        axes = design_mod.default_axes(base.kind)
+        for a in args.axis:
+            name, values = design_mod.parse_axis(a)
+            axes[name] = values
+        result = design_mod.search(base, target, axes, args.budget, args.seed, args.scheduler, _progress(args),
+                                   args.wire_ohm, args.chunk_size)
+        rows = result.rows[: args.top]
+        band = None
+        if args.uncertain or fit is not None:
+            for k, row in enumerate(rows[: max(0, args.uncertainty_top)]):
+                draws, sources = design_draws(result.params[k], args.uncertain, fit, args.samples, args.seed)
+                prop = propagate(result.params[k], draws, args.seed, sources, grid=BAND_GRID if k == 0 else 0,
+                                 scheduler=args.scheduler, progress=_progress(args), chunk_size=args.chunk_size)
+                row.update(prop.intervals)
+                row["uncertainty"] = prop.to_json()
+                if k == 0 and args.plot:
+                    band = _band_of(prop, base.protocol.t_cycle)
+        if args.plot:
+            from softventricle.scripts.design_plots import plot_design
+
+            loops = [(f"#{r['rank']} " + ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                                                   for k, v in r["design"].items()), simulate(p).trace)
+                     for r, p in zip(rows[:3], result.params[:3], strict=False)]
+            plot_design(result.rows, loops, target, band, args.plot,
+                        f"{base.preset.upper()}: {result.n_evaluated} designs of {result.n_grid}")
+    if args.json:
+        print(json.dumps(rows))
+        return 0
+    print(_design_text(result, rows))
+    return 0
+
+
+def _design_text(result, rows: list[dict]) -> str:
+    t = result.target
+    head = (f"target SV {t.SV:.4g} mL, P_max {t.P_max:.4g} mmHg" + (" and loop" if t.loop is not None else "")
+            + f": {result.n_evaluated} of {result.n_grid} grid designs solved ({result.n_infeasible} infeasible)")
+    names = list(result.axes)
+    cols = [f"{'#':>3}", *[f"{n:>12}" for n in names], f"{'SV mL':>8}", f"{'P_max':>8}", f"{'EF':>6}",
+            f"{'loop err':>9}", f"{'E/cycle J':>10}", " pareto"]
+    lines = [head, "".join(cols)]
+    for r in rows:
+        vals = [f"{r['rank']:>3}"] + [f"{r['design'][n]:>12.4g}" if not isinstance(r["design"][n], str)
+                                      else f"{r['design'][n]:>12}" for n in names]
+        m = r["metrics"]
+        vals += [f"{m['SV']:>8.3f}", f"{m['P_max']:>8.2f}", f"{m['EF']:>6.3f}", f"{r['loop_error']:>9.2e}",
+                 f"{r['energy_per_cycle_J']:>10.4g}", "  *" if r["pareto"] else ""]
+        lines.append("".join(vals))
+        if "SV_interval" in r:
+            lines.append("      5–95 %: " + ", ".join(_fmt_interval(r, k, METRIC_UNITS[k])
+                                                     for k in ("SV", "P_max", "EF", "stroke_work")))
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- bench
+
+
+def run_design_bench(quick: bool = False, repeats: int = 3) -> dict[str, Any]:
+    """Design evaluations per second in-process and on a local Dask cluster, same run, same designs.
+
+    The designs are the first feasible points of the TCPA default grid (1,000; 250 with
+    ``quick``), solved in chunks of 125 with traces and a loop target, exactly as
+    ``ventricle design`` solves them. The cluster (2 worker processes, 1 thread each) is
+    started and warmed up before timing. Medians of ``repeats``.
+    """
+    from distributed import Client, LocalCluster
+    from softventricle.models.scaleout import EvalOptions, TargetLoop, evaluate_sets
+
+    base = get_preset("tcpa")
+    n = 250 if quick else 1000
+    axes = design_mod.default_axes("tcpa")
+    sets = []
+    for combo in np.ndindex(*(len(v) for v in axes.values())):
+        try:
+            sets.append(with_overrides(base, {k: axes[k][i] for k, i in zip(axes, combo, strict=True)}))
+        except ValueError:
+            continue
+        if len(sets) == n:
+            break
+    tr = simulate(base).trace
+    opts = EvalOptions(target=TargetLoop.from_curve(tr.V, tr.P))
+
+    def timed(scheduler) -> tuple[float, dict]:
+        times, out = [], None
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            out = evaluate_sets(sets, opts, scheduler=scheduler, chunk_size=125)
+            times.append(time.perf_counter() - t0)
+        return statistics.median(times), out
+
+    t_in, res_in = timed(None)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        evaluate_sets(sets[:10], opts, scheduler=client)  # warm-up: imports on the workers
+        t_dask, res_dask = timed(client)
+    equal = all(np.array_equal(res_in[k], res_dask[k], equal_nan=True) for k in res_in)
+    return {"design_evals": len(sets), "design_evals_per_s_inprocess": len(sets) / t_in,
+            "design_evals_per_s_dask_local": len(sets) / t_dask, "design_dask_workers": 2,
+            "design_dask_equals_inprocess": bool(equal)}
+
+
+def format_bench(r: dict[str, Any]) -> str:
+    """Human-readable lines for the design bench keys."""
+    return (f"design search ({r['design_evals']} TCPA designs, traces and loop error)\n"
+            f"  in-process             {r['design_evals_per_s_inprocess']:.0f} designs/s\n"
+            f"  Dask LocalCluster ({r['design_dask_workers']} workers) {r['design_evals_per_s_dask_local']:.0f} "
+            f"designs/s (ratio {r['design_evals_per_s_dask_local'] / r['design_evals_per_s_inprocess']:.2f}x, "
+            f"results equal: {r['design_dask_equals_inprocess']})")

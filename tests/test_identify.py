@@ -1,0 +1,121 @@
+"""Parameter identification from measured traces: recovery, identifiability, calibrated intervals."""
+
+import json
+
+import numpy as np
+import pytest
+from softventricle.models import identify as ident
+from softventricle.models.parameters import get_preset, with_overrides
+from softventricle.models.scaleout import EvalOptions, evaluate_sets
+from softventricle.models.simulate import simulate
+from softventricle.scripts.cli import main
+
+
+def perturbed(preset: str, seed: int):
+    """A 'measured' ventricle: every fitted parameter moved by −25 … +30 % from the preset."""
+    base = get_preset(preset)
+    rng = np.random.default_rng(seed)
+    truth = {n: base.get(n) * float(rng.uniform(0.75, 1.3)) for n in ident.FIT_NAMES}
+    return base, truth
+
+
+def test_sensor_adapter_splits_the_valve_flow_by_phase():
+    tr = simulate(get_preset("tcpa")).trace
+    ch = ident.trace_channels(tr)
+    sys = tr.t < tr.t_sys
+    assert np.all(ch.Q_out[~sys] == 0) and np.all(ch.Q_in[sys] == 0)
+    np.testing.assert_array_equal(ch.Q_out + ch.Q_in, tr.Q)
+    # the integrated net flow returns the volume trace (trapezoidal, 10 ms samples)
+    m = ident.synthetic_measurement(get_preset("tcpa"), noise=0.0)
+    V = ident.measured_volume(m, float(tr.V[0]))
+    assert np.max(np.abs(V - np.interp(m.t, tr.t, tr.V))) < 0.02
+
+
+def _recovers(preset: str, seed: int):
+    base, truth = perturbed(preset, seed)
+    m = ident.synthetic_measurement(with_overrides(base, truth), noise=0.01, seed=seed)
+    fit = ident.identify(m, base)
+    assert fit.success and not fit.flat_directions
+    for n in ident.FIT_NAMES:
+        assert fit.values[n] == pytest.approx(truth[n], rel=0.05), n
+        assert 0 < fit.sd[n] < 0.05 * fit.values[n]
+    return fit
+
+
+def test_tcpa_fit_recovers_known_parameters_from_noisy_traces():
+    _recovers("tcpa", 1)
+
+
+@pytest.mark.slow
+def test_sea_fit_recovers_known_parameters_from_noisy_traces():
+    _recovers("sea", 2)
+
+
+def test_systole_only_data_cannot_identify_the_diastolic_compliance():
+    base = get_preset("tcpa")
+    m = ident.synthetic_measurement(base, noise=0.01, seed=4)
+    sys = m.t < base.protocol.t_sys
+    m = ident.MeasuredTraces(m.t[sys], m.P[sys], m.Q_out[sys], m.Q_in[sys])
+    fit = ident.identify(m, base)
+    assert fit.identifiable["C2"] is False and fit.values["C2"] is None and fit.sd["C2"] is None
+    assert any("C2" in d["parameters"] for d in fit.flat_directions)
+    for n in ident.SYSTOLIC:
+        assert fit.identifiable[n] and fit.values[n] == pytest.approx(base.get(n), rel=0.05)
+    assert fit.to_json()["parameters"]["C2"]["identifiable"] is False
+
+
+@pytest.mark.slow
+def test_sv_interval_covers_the_truth_at_its_stated_rate():
+    # 40 noise draws of one ventricle; each fit's 5-95 % SV interval (1,000 samples) vs the true SV
+    truth = get_preset("tcpa")
+    sv_true = evaluate_sets([truth], EvalOptions(record=False))["SV"][0]
+    hits = 0
+    for k in range(40):
+        m = ident.synthetic_measurement(truth, noise=0.01, seed=100 + k)
+        fit = ident.identify(m, truth, solver="batched", dt=0.05)
+        lo, hi = ident.propagate_fit(fit, 1000, seed=k, record=False).intervals["SV_interval"]
+        hits += lo <= sv_true <= hi
+    print(f"90 % SV interval coverage: {hits}/40")
+    assert 0.80 <= hits / 40 <= 0.97
+
+
+def test_fit_cli_json_and_plot(tmp_path, capsys):
+    base, truth = perturbed("tcpa", 5)
+    csv = tmp_path / "meas.csv"
+    ident.write_measured_csv(csv, ident.synthetic_measurement(with_overrides(base, truth), 0.01, seed=5))
+    png = tmp_path / "fit.png"
+    assert main(["fit", str(csv), "--preset", "tcpa", "--json", "--plot", str(png), "--quiet"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    for n in ident.FIT_NAMES:
+        p = d["parameters"][n]
+        assert p["unit"] and p["identifiable"] and p["value"] == pytest.approx(truth[n], rel=0.05)
+    assert d["uncertainty"]["n_samples"] == 1000
+    for k in ("SV_interval", "P_max_interval", "EF_interval", "stroke_work_interval"):
+        lo, hi = d[k]
+        assert lo < hi
+    assert d["SV_interval"][0] < d["metrics"]["SV"] < d["SV_interval"][1]
+    assert png.stat().st_size > 20_000
+
+
+def _write(path, rows):
+    path.write_text("\n".join(rows) + "\n")
+
+
+GOOD = [f"{0.1 * k:.1f},{10 + k},{0.0},{0.5}" for k in range(12)]
+
+
+@pytest.mark.parametrize(("rows", "fragment"), [
+    (["t,P,Q_out"] + [r.rsplit(",", 1)[0] for r in GOOD], "line 1: missing column(s) Q_in"),
+    (["t,P,Q_out,Q_in"] + GOOD[:5] + ["0.3,15,0,0.5"] + GOOD[6:], "line 7: t = 0.3 s is not after"),
+    (["t,P,Q_out,Q_in"] + GOOD[:3] + ["0.3,NaN,0,0.5"] + GOOD[4:], "line 5: column P: NaN is not a finite number"),
+    (["t,P,Q_out,Q_in"] + GOOD[:8] + ["0.8,18,-0.2,0.5"] + GOOD[9:], "line 10: column Q_out: negative value -0.2"),
+    (["t,P,Q_out,Q_in"] + GOOD + ["40,12,0,0.5"], "line 14: t = 40 s is outside the cycle [0, 30] s"),
+])
+def test_malformed_trace_csv_is_one_line_and_writes_nothing(tmp_path, capsys, rows, fragment):
+    csv = tmp_path / "bad.csv"
+    _write(csv, rows)
+    png = tmp_path / "fit.png"
+    assert main(["fit", str(csv), "--preset", "tcpa", "--plot", str(png), "--json"]) == 2
+    captured = capsys.readouterr()
+    assert fragment in captured.err and captured.err.count("\n") == 1 and "Traceback" not in captured.err
+    assert captured.out == "" and list(tmp_path.iterdir()) == [csv]
