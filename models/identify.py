@@ -343,13 +343,17 @@ def identify(
     Two passes of :func:`scipy.optimize.least_squares` (trust-region reflective, log
     parameters bounded within a factor 10 of the start, P_th above P_ref): the first weights
     each channel by its peak, the second by its noise level estimated from the first pass's
-    residuals. ``dt`` is the batched solver's step (s), ``tol`` its periodic tolerance,
-    ``fd_step`` the finite-difference step in log-parameters.
+    residuals. ``solver`` evaluates the model: ``"reference"`` (event-aware, the default:
+    the SEA's fast filling needs it) or ``"batched"`` (one batched solve per Jacobian, step
+    ``dt`` in s and periodic tolerance ``tol``). ``fd_step`` is the finite-difference step in
+    log-parameters.
 
     Raises:
-        ValueError: for a name that is not a fittable hydraulic parameter, or measured
-            times outside the base protocol's cycle.
+        ValueError: for an unknown solver, a name that is not a fittable hydraulic
+            parameter, or measured times outside the base protocol's cycle.
     """
+    if solver not in ("reference", "batched"):
+        raise ValueError(f"solver={solver!r} is unknown; valid: reference, batched")
     names = tuple(names)
     bad = [n for n in names if n not in FIT_NAMES]
     if bad:

@@ -139,12 +139,16 @@ def evaluate_chunk(task: tuple[Any, EvalOptions]) -> dict[str, np.ndarray]:
     return out
 
 
+CONNECT_TIMEOUT_S = 10
+"""Seconds to wait for a Dask scheduler before giving up."""
+
+
 def _client(scheduler):
     from distributed import Client
 
     if isinstance(scheduler, Client):
         return scheduler, False
-    return Client(scheduler), True
+    return Client(scheduler, timeout=CONNECT_TIMEOUT_S), True
 
 
 def map_chunks(fn: Callable, tasks: Sequence, scheduler=None, progress: bool = False, desc: str = "") -> list:

@@ -19,7 +19,7 @@ def test_only_softventricle_is_importable_from_outside_the_repo(tmp_path):
 
 def test_reduced_order_physics_imports_no_mujoco_gymnasium_torch_or_rendering(tmp_path):
     modules = ["parameters", "tcpa_types", "actuation", "awk3", "solvers", "metrics", "wk3", "units", "simulate",
-               "stepper"]
+               "stepper", "datafiles", "isometric", "identify", "design", "uncertainty", "scaleout"]
     code = ("import sys\n"
             + "".join(f"import softventricle.models.{m}\n" for m in modules)
             + "print(sorted(n for n in ('mujoco', 'gymnasium', 'torch', 'stable_baselines3', 'matplotlib', "
