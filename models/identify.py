@@ -236,7 +236,7 @@ def _settings(names: Sequence[str], theta: np.ndarray) -> dict[str, float]:
 
 
 class _Model:
-    """Residuals and their forward-difference Jacobian from one batched solve per point."""
+    """Weighted residuals of a parameter vector and their forward-difference Jacobian."""
 
     def __init__(self, base, names, measured: MeasuredTraces, solver: str, dt: float, tol: float, h: float, upper):
         self.base, self.names, self.m, self.solver = base, tuple(names), measured, solver
@@ -286,12 +286,19 @@ class _Model:
         return r0
 
     def jacobian(self, theta: np.ndarray) -> np.ndarray:
-        """Forward differences in log-parameters, base and columns in one batch."""
+        """Forward differences in log-parameters.
+
+        Batched: the base point and the columns in one batch, so they share the solver's
+        step. Reference: the base point's residuals are reused when cached.
+        """
         steps = np.where(theta + self.h > self.upper, -self.h, self.h)
-        rows = np.vstack([theta, theta + np.diag(steps)])
-        preds = self.channels(rows)
-        r0 = self.weighted(preds[0])
-        return np.column_stack([(self.weighted(p) - r0) / s for p, s in zip(preds[1:], steps, strict=True)])
+        columns = theta + np.diag(steps)
+        if self.solver == "reference" and self.last is not None and np.array_equal(self.last[0], theta):
+            r0, preds = self.last[1], self.channels(columns)
+        else:
+            both = self.channels(np.vstack([theta, columns]))
+            r0, preds = self.weighted(both[0]), both[1:]
+        return np.column_stack([(self.weighted(p) - r0) / s for p, s in zip(preds, steps, strict=True)])
 
 
 def _channel_rms(r: np.ndarray, scale: dict[str, float], n: int) -> dict[str, float]:
