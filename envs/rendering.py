@@ -1,18 +1,23 @@
 """Offscreen rendering of the rigid-body ventricle and its P-V loop.
 
-The chamber, springs and muscles are drawn with the P-V loop beside them as it is traced.
+The rig as it is built (:mod:`softventricle.envs.scenery`) with the P-V loop beside it as
+it is traced. Four objects, none of them inside the physics loop:
 
-Three objects, none of them inside the physics loop:
+* :class:`PVPanel` rasterises the axes once with matplotlib (Agg) and then draws the loop
+  (coloured by phase), optional P(t) and V(t) traces and a time / phase / P / V / Q
+  read-out into a numpy image (no matplotlib figure per frame);
+* :class:`VentricleRenderer` turns a :class:`~softventricle.models.rigid.RigidVentricle`
+  state into an RGB frame (``render_mode="rgb_array"``): the simulator's ``qpos`` is copied
+  into a render model (the physics model plus visual-only scenery) and drawn by MuJoCo's
+  offscreen renderer without shadows or reflections (llvmpipe draws shadows about 6x
+  slower); what moves with the state is added to the scene per frame: the bellows' folds,
+  helical springs and TCPAs (coloured by temperature), the check valves (open or closed)
+  and the end stop (red while it is hit);
+* :class:`VideoWriter` writes MP4 (H.264, yuv420p) or GIF to a temporary file beside the
+  output and renames it when complete, so a failed or killed render leaves no file there;
+* :class:`CycleFrames` steps the simulator from frame to frame and composes view and panel;
+  :func:`render_video`, :func:`render_stills` and :func:`measure_render_fps` use it.
 
-* :class:`PVPanel` rasterises the P-V axes once with matplotlib (Agg) and then draws the
-  loop incrementally into a numpy image (no matplotlib per frame);
-* :class:`VentricleRenderer` turns a :class:`~softventricle.models.rigid.RigidVentricle` state into an
-  RGB frame (``render_mode="rgb_array"``): MuJoCo's offscreen renderer without shadows or
-  reflections (llvmpipe draws shadows about 6x slower), plus decorations added to the scene
-  (bellows rings, spring coils, TCPAs coloured by temperature, the end stop);
-* :class:`VideoWriter` writes MP4 (H.264, yuv420p, plays in standard players) or GIF.
-
-:func:`render_video` runs a periodic cycle to fix the axes and then renders N cycles.
 Offscreen OpenGL needs ``MUJOCO_GL=egl`` (set by default here if unset) or ``osmesa``.
 """
 
@@ -20,6 +25,7 @@ from __future__ import annotations
 
 import math
 import os
+import secrets
 import time
 from pathlib import Path
 
@@ -27,11 +33,82 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
-from softventricle.models import mjcf  # noqa: E402
+from softventricle.envs import scenery  # noqa: E402
+from softventricle.models import awk3, mjcf  # noqa: E402
 from softventricle.models.rigid import RigidVentricle, simulate_rigid  # noqa: E402
 
 _COLD = np.array([0.20, 0.40, 0.95, 1.0], dtype=np.float32)
 _HOT = np.array([0.95, 0.20, 0.10, 1.0], dtype=np.float32)
+
+PHASES: tuple[str, ...] = ("IVC", "ejection", "IVR", "filling")
+"""Phase labels of :func:`softventricle.models.awk3.label_phases`, in cycle order."""
+
+PHASE_COLORS: dict[str, tuple[int, int, int]] = {
+    "IVC": (255, 127, 14),
+    "ejection": (214, 39, 40),
+    "IVR": (148, 103, 189),
+    "filling": (31, 119, 180),
+}
+"""RGB colour of each phase on the loop and in the read-out (matplotlib's tab10)."""
+
+LIMITS: dict[str, tuple[float, float, str]] = {
+    "width": (64, 1920, "pixels"),
+    "height": (128, 1080, "pixels"),
+    "cycles": (1, 20, "cycles"),
+    "fps": (1.0, 120.0, "frames per second"),
+    "speed": (0.1, 600.0, "simulated seconds per video second"),
+}
+"""Valid ranges of the video options (inclusive). Width and height are those of the 3-D
+view (the model's offscreen buffer is 1920x1080); the P-V panel adds ``height`` pixels of
+width and needs at least 128 to hold its labels. ``cycles`` is capped so that a typing
+slip cannot start an hour-long render."""
+
+SUFFIXES: tuple[str, ...] = (".mp4", ".gif")
+
+
+def check_option(name: str, value) -> None:
+    """Raise ``ValueError`` naming ``name``, ``value`` and the range of :data:`LIMITS` unless it fits.
+
+    ``width``, ``height`` and ``cycles`` must be whole numbers; MP4 frames need an even
+    total size (yuv420p), so ``width`` and ``height`` must be even.
+    """
+    lo, hi, unit = LIMITS[name]
+    whole = name in ("width", "height", "cycles")
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    if whole:
+        ok = ok and float(value).is_integer()
+    if not (ok and lo <= value <= hi):
+        kind = "a whole number" if whole else "a number"
+        raise ValueError(f"{name}={value!r} is out of range: must be {kind} in [{lo:g}, {hi:g}] ({unit})")
+    if name in ("width", "height") and int(value) % 2:
+        raise ValueError(f"{name}={value!r} is not valid: must be even (H.264 video with yuv420p)")
+
+
+def check_output(out: str | Path, mkdir: bool = False) -> Path:
+    """The output path, checked: a .mp4 or .gif file in an existing directory (created with ``mkdir``).
+
+    Raises:
+        ValueError: for another suffix, a directory as output, or a missing directory without ``mkdir``.
+    """
+    path = Path(out)
+    if path.suffix.lower() not in SUFFIXES:
+        raise ValueError(f"out={str(out)!r} has an unsupported suffix: use .mp4 or .gif")
+    return _check_dir(path, mkdir, "out")
+
+
+def _check_dir(path: Path, mkdir: bool, name: str) -> Path:
+    parent = path.parent if name == "out" else path
+    if path.is_dir() and name == "out":
+        raise ValueError(f"out={str(path)!r} is a directory: give a file name ending in .mp4 or .gif")
+    if not parent.is_dir():
+        if parent.exists():
+            raise ValueError(f"{name}={str(path)!r}: {str(parent)!r} is not a directory")
+        if not mkdir:
+            raise ValueError(
+                f"{name}={str(path)!r}: directory {str(parent)!r} does not exist (create it or pass --mkdir)"
+            )
+        parent.mkdir(parents=True, exist_ok=True)
+    return path
 
 
 def temperature_rgba(level: float) -> np.ndarray:
@@ -40,17 +117,120 @@ def temperature_rgba(level: float) -> np.ndarray:
     return (1.0 - t) * _COLD + t * _HOT
 
 
+# --------------------------------------------------------------------------- text and lines
+
+
+class _Text:
+    """Lines of text stamped into an RGB image with matplotlib's FreeType (no figure per frame)."""
+
+    def __init__(self, size_pt: float, dpi: float = 100.0, family: str = "DejaVu Sans Mono") -> None:
+        from matplotlib import font_manager
+        from matplotlib.ft2font import FT2Font
+
+        self.font = FT2Font(font_manager.findfont(family))
+        self.font.set_size(size_pt, dpi)
+        self.line_px = int(round(size_pt * dpi / 72.0 * 1.35))
+
+    def draw(self, img: np.ndarray, x: int, baseline: int, text: str, rgb=(20, 20, 20)) -> int:
+        """Draw ``text`` with its baseline at row ``baseline`` from column ``x``; returns the end column."""
+        f = self.font
+        advance = f.set_text(text, 0.0)
+        advance = int(round(f.get_width_height()[0] / 64.0))
+        f.draw_glyphs_to_bitmap(antialiased=True)
+        alpha = np.asarray(f.get_image(), dtype=np.float32) / 255.0
+        h, w = alpha.shape
+        top = baseline - (h - int(round(f.get_descent() / 64.0)))
+        y0, x0 = max(0, top), max(0, x)
+        y1, x1 = min(img.shape[0], top + h), min(img.shape[1], x + w)
+        if y1 <= y0 or x1 <= x0:
+            return x + advance
+        a = alpha[y0 - top : y1 - top, x0 - x : x1 - x, None]
+        region = img[y0:y1, x0:x1].astype(np.float32)
+        img[y0:y1, x0:x1] = (region * (1.0 - a) + np.asarray(rgb, np.float32) * a).astype(np.uint8)
+        return x + advance
+
+
+def _polyline(img: np.ndarray, x: np.ndarray, y: np.ndarray, colors: np.ndarray, clip) -> None:
+    """Draw a 2-pixel polyline through pixel points (x, y); ``colors[i]`` colours segment i.
+
+    ``clip`` = (x0, y0, x1, y1) keeps the line inside the axes.
+    """
+    if x.size == 1:
+        xs, ys, cs = x, y, colors[:1]
+    else:
+        seg = np.maximum(1, np.ceil(np.hypot(np.diff(x), np.diff(y))).astype(int))
+        idx = np.repeat(np.arange(seg.size), seg)
+        frac = np.concatenate([np.arange(n) / n for n in seg])
+        xs = np.append(x[idx] + frac * (x[idx + 1] - x[idx]), x[-1])
+        ys = np.append(y[idx] + frac * (y[idx + 1] - y[idx]), y[-1])
+        cs = np.concatenate([colors[idx], colors[-1:]])
+    x0, y0, x1, y1 = clip
+    xi = np.clip(np.rint(xs).astype(int), x0, x1 - 1)
+    yi = np.clip(np.rint(ys).astype(int), y0, y1 - 1)
+    img[yi, xi] = cs
+    img[yi + 1, xi] = cs
+    img[yi, xi + 1] = cs
+
+
+def _dot(img: np.ndarray, x: float, y: float, rgb, radius: int = 5) -> None:
+    """A filled disc with a dark rim at pixel (x, y)."""
+    xi, yi = int(round(float(x))), int(round(float(y)))
+    r = radius + 1
+    y0, y1 = max(0, yi - r), min(img.shape[0], yi + r + 1)
+    x0, x1 = max(0, xi - r), min(img.shape[1], xi + r + 1)
+    if y1 <= y0 or x1 <= x0:
+        return
+    yy, xx = np.mgrid[y0:y1, x0:x1]
+    d2 = (yy - yi) ** 2 + (xx - xi) ** 2
+    img[y0:y1, x0:x1][d2 <= r * r] = (25, 25, 25)
+    img[y0:y1, x0:x1][d2 <= radius * radius] = rgb
+
+
+class _Map:
+    """Data to image pixels (origin top-left) of one matplotlib axes, from its transform."""
+
+    def __init__(self, ax, fig_height: int) -> None:
+        (x0, y0), (x1, y1) = ax.transData.transform(
+            [(ax.get_xlim()[0], ax.get_ylim()[0]), (ax.get_xlim()[1], ax.get_ylim()[1])]
+        )
+        self.lo = (ax.get_xlim()[0], ax.get_ylim()[0])
+        self.scale = (
+            (x1 - x0) / (ax.get_xlim()[1] - ax.get_xlim()[0]),
+            (y1 - y0) / (ax.get_ylim()[1] - ax.get_ylim()[0]),
+        )
+        self.origin = (x0, y0)
+        self.h = fig_height
+        bb = ax.get_window_extent()
+        self.box = (
+            int(math.ceil(bb.x0)) + 1,
+            int(math.ceil(fig_height - bb.y1)) + 1,
+            int(math.floor(bb.x1)) - 1,
+            int(math.floor(fig_height - bb.y0)) - 2,
+        )
+
+    def __call__(self, u, w) -> tuple[np.ndarray, np.ndarray]:
+        x = self.origin[0] + (np.asarray(u, float) - self.lo[0]) * self.scale[0]
+        y = self.h - (self.origin[1] + (np.asarray(w, float) - self.lo[1]) * self.scale[1])
+        return x, y
+
+
 # --------------------------------------------------------------------------- P-V panel
 
 
 class PVPanel:
-    """A P-V diagram drawn incrementally into an RGB image.
+    """A P-V diagram (and optional P(t), V(t) traces) drawn incrementally into an RGB image.
+
+    The legend sits above the axes, outside the data; a read-out line (time, phase, P, V,
+    Q) sits between legend and axes. Segments are coloured by phase (:data:`PHASE_COLORS`);
+    the current point is a disc of its phase's colour.
 
     Args:
         width, height: panel size (pixels).
         v_range, p_range: axis limits (mL, mmHg).
         reference: optional (V, P) arrays drawn once in grey (e.g. the reduced-order loop).
-        title: axes title.
+        title: title line.
+        t_range: time-axis limits (s) of the P(t) and V(t) traces drawn below the loop;
+            None for no traces.
     """
 
     def __init__(
@@ -61,90 +241,177 @@ class PVPanel:
         p_range: tuple[float, float],
         reference: tuple[np.ndarray, np.ndarray] | None = None,
         title: str = "P-V loop",
+        t_range: tuple[float, float] | None = None,
     ) -> None:
         import matplotlib
 
         matplotlib.use("Agg", force=False)
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
+        from matplotlib.lines import Line2D
 
         dpi = 100
+        fs = max(6.0, min(10.0, 8.0 * height / 480))
         fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi)
         canvas = FigureCanvasAgg(fig)
-        ax = fig.add_axes((0.17, 0.13, 0.78, 0.78))
+        line_h = fs * 1.45 / 72 * dpi / height  # one text line as a fraction of the height
+        top = 1.0 - 0.3 * line_h
+        fig.text(0.5, top, title, ha="center", va="top", fontsize=fs + 1)
+        handles = [Line2D([], [], color=np.array(PHASE_COLORS[p]) / 255, lw=2.5, label=p) for p in PHASES]
+        if reference is not None:
+            handles.insert(0, Line2D([], [], color="0.6", lw=1.5, label="reduced-order"))
+        legend_top = top - 1.2 * line_h
+        legend = fig.legend(
+            handles=handles,
+            loc="upper center",
+            bbox_to_anchor=(0.5, legend_top),
+            ncol=len(handles),
+            fontsize=fs - 1,
+            frameon=False,
+            handlelength=1.3,
+            columnspacing=0.9,
+            handletextpad=0.4,
+        )
+        readout_top = legend_top - 1.6 * line_h
+        axes_top = readout_top - 2.3 * line_h
+        left, right = 0.15, 0.96
+        bottom = 0.085 + 0.4 * line_h
+        if t_range is None:
+            boxes = [(left, bottom, right - left, axes_top - bottom)]
+        else:
+            gap = 1.9 * line_h
+            small = 0.2 * (axes_top - bottom - 2 * gap)  # each trace; the loop keeps the rest
+            pv_bottom = bottom + 2 * small + 2 * gap - 0.3 * line_h
+            if axes_top - pv_bottom < 3 * line_h:
+                raise ValueError(f"height={height} is too small for the P-V panel with traces: use ≥ 240 pixels")
+            boxes = [
+                (left, pv_bottom, right - left, axes_top - pv_bottom),
+                (left, bottom + small + 0.6 * line_h, right - left, small),
+                (left, bottom, right - left, small),
+            ]
+        ax = fig.add_axes(boxes[0])
         ax.set_xlim(*v_range)
         ax.set_ylim(*p_range)
-        ax.set_xlabel("V (mL)")
-        ax.set_ylabel("P (mmHg)")
-        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("V (mL)", fontsize=fs, labelpad=1)
+        ax.set_ylabel("P (mmHg)", fontsize=fs, labelpad=2)
+        ax.tick_params(labelsize=fs - 1)
         ax.grid(alpha=0.3)
         if reference is not None:
-            ax.plot(reference[0], reference[1], color="0.6", lw=1.2, label="reduced-order")
-            ax.plot([], [], color="tab:red", lw=2, label="rigid-body")
-            ax.legend(loc="upper right", fontsize=8, frameon=False)
+            ax.plot(reference[0], reference[1], color="0.6", lw=1.2)
+        self._trace_axes = []
+        if t_range is not None:
+            for box, (lim, label) in zip(boxes[1:], ((p_range, "P (mmHg)"), (v_range, "V (mL)")), strict=True):
+                tax = fig.add_axes(box)
+                tax.set_xlim(*t_range)
+                tax.set_ylim(*lim)
+                tax.set_ylabel(label, fontsize=fs - 1, labelpad=2)
+                tax.tick_params(labelsize=fs - 2)
+                tax.grid(alpha=0.3)
+                tax.locator_params(axis="y", nbins=3)
+                self._trace_axes.append(tax)
+            self._trace_axes[0].tick_params(labelbottom=False)
+            self._trace_axes[1].set_xlabel("t (s)", fontsize=fs - 1, labelpad=1)
         canvas.draw()
         self.background = np.asarray(canvas.buffer_rgba())[..., :3].copy()
         self.height, self.width = self.background.shape[:2]
-        # data -> pixel (origin top-left) from the axes transform
-        (x0, y0), (x1, y1) = ax.transData.transform([(v_range[0], p_range[0]), (v_range[1], p_range[1])])
-        self._ax = (
-            v_range[0],
-            p_range[0],
-            (x1 - x0) / (v_range[1] - v_range[0]),
-            (y1 - y0) / (p_range[1] - p_range[0]),
-        )
-        self._origin = (x0, y0)
-        self.color = np.array([214, 39, 40], dtype=np.uint8)
+        self._pv = _Map(ax, self.height)
+        self._traces = [_Map(a, self.height) for a in self._trace_axes]
+        lb = legend.get_window_extent()
+        self.legend_box = (lb.x0, self.height - lb.y1, lb.x1, self.height - lb.y0)
+        """Legend bounding box in image pixels (x0, y0, x1, y1), origin top-left."""
+        self.axes_box = self._pv.box
+        """Inside of the P-V axes in image pixels (x0, y0, x1, y1), origin top-left."""
+        self._text = _Text(fs)
+        self._readout_y = int(round((1.0 - readout_top) * self.height)) + self._text.line_px - 2
+        self._readout_x = int(0.03 * self.width)
+        self.readout: tuple[float, str, float, float, float] | None = None
+        self.color = np.array(PHASE_COLORS["ejection"], dtype=np.uint8)
         self.reset()
 
     def reset(self) -> None:
-        """Clear the loop."""
+        """Clear the loop and the traces."""
         self.canvas = self.background.copy()
-        self._last: tuple[float, float] | None = None
+        self._last: tuple[float, float, float | None, str | None] | None = None
 
-    def _pixel(self, V: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        v0, p0, sx, sy = self._ax
-        x = self._origin[0] + (np.asarray(V) - v0) * sx
-        y = self.height - (self._origin[1] + (np.asarray(P) - p0) * sy)
-        return x, y
+    def pixels(self, V, P) -> tuple[np.ndarray, np.ndarray]:
+        """Image pixel coordinates (x, y; origin top-left) of P-V points (mL, mmHg)."""
+        return self._pv(V, P)
 
-    def add(self, V: np.ndarray | float, P: np.ndarray | float) -> None:
-        """Append points (mL, mmHg) to the loop, joined by 2-pixel lines."""
+    def add(self, V, P, phase=None, t=None) -> None:
+        """Append points (mL, mmHg) to the loop and, with ``t`` (s), to the traces.
+
+        ``phase`` is one label of :data:`PHASES` per point (or one for all; None draws in
+        the ejection colour). Consecutive calls are joined.
+        """
         V = np.atleast_1d(np.asarray(V, dtype=float))
         P = np.atleast_1d(np.asarray(P, dtype=float))
-        if self._last is not None:
-            V = np.concatenate([[self._last[0]], V])
-            P = np.concatenate([[self._last[1]], P])
-        self._last = (float(V[-1]), float(P[-1]))
-        x, y = self._pixel(V, P)
-        if x.size == 1:
-            xs, ys = x, y
+        if phase is None:
+            cols = np.repeat(self.color[None], V.size, axis=0)
         else:
-            seg = np.maximum(1, np.ceil(np.hypot(np.diff(x), np.diff(y))).astype(int))
-            idx = np.repeat(np.arange(seg.size), seg)
-            frac = np.concatenate([np.arange(n) / n for n in seg])
-            xs = x[idx] + frac * (x[idx + 1] - x[idx])
-            ys = y[idx] + frac * (y[idx + 1] - y[idx])
-            xs = np.append(xs, x[-1])
-            ys = np.append(ys, y[-1])
-        xi = np.clip(np.rint(xs).astype(int), 0, self.width - 2)
-        yi = np.clip(np.rint(ys).astype(int), 0, self.height - 2)
-        c = self.canvas
-        c[yi, xi] = self.color
-        c[yi + 1, xi] = self.color
-        c[yi, xi + 1] = self.color
+            labels = [phase] * V.size if isinstance(phase, str) else list(phase)
+            cols = np.array([PHASE_COLORS[p] for p in labels], dtype=np.uint8)
+        T = None if t is None or not self._traces else np.atleast_1d(np.asarray(t, dtype=float))
+        last = self._last
+        # segment j joins point j to j + 1 and takes the new point's colour
+        seg_cols = cols if last is not None or len(cols) == 1 else cols[1:]
+        if last is not None:
+            V = np.concatenate([[last[0]], V])
+            P = np.concatenate([[last[1]], P])
+            if T is not None and last[2] is not None:
+                T = np.concatenate([[last[2]], T])
+        self._last = (
+            float(V[-1]),
+            float(P[-1]),
+            None if T is None else float(T[-1]),
+            None if phase is None else (phase if isinstance(phase, str) else list(phase)[-1]),
+        )
+        x, y = self._pv(V, P)
+        _polyline(self.canvas, x, y, seg_cols, self._pv.box)
+        if T is not None:
+            n = T.size
+            for m, values in zip(self._traces, (P[-n:], V[-n:]), strict=True):
+                tx, ty = m(T, values)
+                _polyline(self.canvas, tx, ty, seg_cols[-max(1, n - 1) :], m.box)
+
+    def set_readout(self, t: float, phase: str, P: float, V: float, Q: float) -> None:
+        """The values shown above the axes: cycle time (s), phase, P (mmHg), V (mL), valve flow Q (mL/s)."""
+        self.readout = (float(t), str(phase), float(P), float(V), float(Q))
 
     def frame(self) -> np.ndarray:
-        """The panel with a marker at the current point (a new array)."""
+        """The panel with the current point and the read-out (a new array)."""
         out = self.canvas.copy()
         if self._last is not None:
-            x, y = self._pixel(self._last[0], self._last[1])
-            xi, yi = int(round(float(x))), int(round(float(y)))
-            out[max(0, yi - 3) : yi + 4, max(0, xi - 3) : xi + 4] = (20, 20, 20)
+            rgb = PHASE_COLORS.get(self._last[3] or "", tuple(int(c) for c in self.color))
+            x, y = self._pv(self._last[0], self._last[1])
+            _dot(out, x, y, rgb)
+            if self._last[2] is not None:
+                for m, value in zip(self._traces, (self._last[1], self._last[0]), strict=True):
+                    tx, ty = m(self._last[2], value)
+                    _dot(out, tx, ty, rgb, radius=3)
+        if self.readout is not None:
+            t, phase, P, V, Q = self.readout
+            txt = self._text
+            x = txt.draw(out, self._readout_x, self._readout_y, f"t = {t:5.2f} s  ")
+            txt.draw(out, x, self._readout_y, phase, PHASE_COLORS.get(phase, (20, 20, 20)))
+            txt.draw(
+                out,
+                self._readout_x,
+                self._readout_y + txt.line_px,
+                f"P = {P:5.1f} mmHg  V = {V:5.1f} mL  Q = {Q:4.1f} mL/s",
+            )
         return out
 
 
 # --------------------------------------------------------------------------- 3-D view
+
+_SILICONE = np.array([0.95, 0.93, 0.88, 1.0], dtype=np.float32)
+_STOP_IDLE = np.array([0.55, 0.28, 0.25, 1.0], dtype=np.float32)
+_STOP_HIT = np.array([1.0, 0.08, 0.04, 1.0], dtype=np.float32)
+_OPEN = np.array([0.15, 0.75, 0.30, 1.0], dtype=np.float32)
+_CLOSED = np.array([0.70, 0.12, 0.10, 1.0], dtype=np.float32)
+_STEEL = np.array([0.55, 0.62, 0.72, 1.0], dtype=np.float32)
+_GOLD = np.array([0.88, 0.72, 0.30, 1.0], dtype=np.float32)
+_HIT_TOL = 1e-4  # within 0.1 mm of a travel limit counts as hitting it (m)
 
 
 class VentricleRenderer:
@@ -154,11 +421,14 @@ class VentricleRenderer:
         sim: the simulator whose state is drawn.
         width, height: size of the 3-D view (pixels).
         panel: a :class:`PVPanel` to draw beside the view (its height is matched), or None.
-        camera: a camera name of the model, or None for a free camera framing the set-up.
+        camera: one of :data:`softventricle.envs.scenery.CAMERAS` (None: ``"front"``).
         shadows: draw shadows (off by default: about 6x slower on llvmpipe).
+        config: the ``RigidConfig`` the simulator was built with (None: the default).
+        flow_scale: valve flow (mL/s) drawn as a full-length flow arrow.
 
     Raises:
-        ValueError: for a size larger than the model's offscreen buffer or not positive.
+        ValueError: for a size out of range, an unknown camera, or a render model whose
+            mechanism differs from the simulator's.
     """
 
     def __init__(
@@ -169,51 +439,96 @@ class VentricleRenderer:
         panel: PVPanel | None = None,
         camera: str | None = None,
         shadows: bool = False,
+        config: mjcf.RigidConfig | None = None,
+        flow_scale: float = 5.0,
     ) -> None:
-        m = sim.model
-        if width < 16 or height < 16:
-            raise ValueError(f"width={width}, height={height} are out of range: must be ≥ 16 pixels")
-        if width > m.vis.global_.offwidth or height > m.vis.global_.offheight:
-            raise ValueError(
-                f"width={width}, height={height} exceed the offscreen buffer "
-                f"{m.vis.global_.offwidth}x{m.vis.global_.offheight}"
-            )
+        for name, value in (("width", width), ("height", height)):
+            hi = LIMITS[name][1]
+            if not (isinstance(value, int) and 16 <= value <= hi):
+                raise ValueError(f"{name}={value!r} is out of range: must be a whole number in [16, {hi}] (pixels)")
+        camera = scenery.DEFAULT_CAMERA if camera is None else camera
+        if camera not in scenery.CAMERAS:
+            raise ValueError(f"camera={camera!r} is not valid; valid: {', '.join(scenery.CAMERAS)}")
         self.sim = sim
         self.panel = panel
-        self.renderer = mujoco.Renderer(m, height=height, width=width)
+        self.camera = camera
+        self.flow_scale = float(flow_scale)
+        self.model, self.layout = scenery.build_render_model(sim.params, config, sim.dt)
+        scenery.check_same_mechanics(sim.model, self.model)
+        self.data = mujoco.MjData(self.model)
+        self.renderer = mujoco.Renderer(self.model, height=height, width=width)
         scn = self.renderer.scene
         scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
         scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
         scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False
         self.option = mujoco.MjvOption()
         self.option.flags[mujoco.mjtVisFlag.mjVIS_TENDON] = False  # drawn below as coils / muscles
-        if camera is None:
-            cam = mujoco.MjvCamera()
-            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-            top = float(m.body(mjcf.FRAME).pos[2])
-            bottom = -0.075 if sim.params.kind == "sea" else -0.035
-            cam.lookat[:] = (0.0, 0.0, 0.5 * (top + bottom))
-            cam.distance = 1.9 * (top - bottom) + 0.05
-            cam.azimuth = 90.0 + 25.0
-            cam.elevation = -12.0
-            self.camera: mujoco.MjvCamera | str = cam
-        else:
-            m.camera(camera)  # raises KeyError for an unknown name
-            self.camera = camera
+        self.option.sitegroup[:] = 0
         self._ids()
 
     def _ids(self) -> None:
-        m, sim = self.sim.model, self.sim
+        m, sim = self.model, self.sim
         phi = sim.params.actuator.phi_M
         self._anchors = [m.site(mjcf.ANCHOR_SITE.format(i)).id for i in range(phi)]
         self._plate_sites = [m.site(mjcf.PLATE_SITE.format(i)).id for i in range(phi)]
-        self._frame_z = float(m.body(mjcf.FRAME).pos[2]) - 0.003
-        self._radius = mjcf.chamber_radius(sim.params)
-        self._motor_body = m.body(mjcf.MOTOR_BODY).id if sim.params.kind == "sea" else -1
+        self._plate_body = m.body(mjcf.PLATE_BODY).id
+        self._weight_body = m.body(mjcf.DEAD_WEIGHT).id
+        self._weight_half = float(m.geom("dead_weight").size[2])
+        self._floor = m.geom(scenery.FLOOR).id
+        self._backdrop = [m.geom(n).id for n in scenery.BACKDROP]
+        self._plate_geom = m.geom("plate_disc").id
+        self._sea = sim.params.kind == "sea"
+        self._motor_body = m.body(mjcf.MOTOR_BODY).id if self._sea else -1
+        self._stops = [m.geom(n).id for n in scenery.END_STOP_BLOCKS] if self._sea else []
+        self._loaded = sim.params.actuator.F_ext > 0
+        self._meshes = {}
+        for name in self.layout.mesh_length:
+            k = m.mesh(name).id
+            rot = np.empty(9)
+            mujoco.mju_quat2Mat(rot, m.mesh_quat[k])
+            self._meshes[name] = (2 * k, m.mesh_pos[k].copy(), rot.reshape(3, 3))
 
     def close(self) -> None:
         """Free the OpenGL context."""
         self.renderer.close()
+
+    # ------------------------------------------------------------------ state
+
+    def flows(self) -> tuple[bool, float]:
+        """``(systole, Q)``: the phase half and the valve flow (mL/s) of the simulator's state.
+
+        Q is the outlet flow in systole, the inlet flow in diastole, from
+        :func:`softventricle.models.awk3.hydraulic_rates_systole` / ``_diastole``.
+        """
+        sim = self.sim
+        systole = sim.cycle_time < sim.c.t_sys
+        if systole:
+            Q = awk3.hydraulic_rates_systole(sim.P, sim.V, sim.plate_position, sim.c, maximum=max)[3]
+        else:
+            Q = awk3.hydraulic_rates_diastole(sim.P, sim.V, sim.plate_position, sim.plate_velocity, sim.c, maximum=max)[
+                3
+            ]
+        return systole, float(Q)
+
+    def valves_open(self) -> tuple[bool, bool]:
+        """``(inlet, outlet)``: which check valve passes flow now (Q > 0 in its half of the cycle)."""
+        systole, Q = self.flows()
+        return (not systole) and Q > 0, systole and Q > 0
+
+    def end_stop_hit(self) -> bool:
+        """Whether the end stop acts now: the SEA carriage at its stop blocks, the TCPA bellows collapsed."""
+        if self._sea:
+            return self.sim.motor_position >= self.layout.x_stop - _HIT_TOL
+        return self.sim.plate_position >= self.layout.x_collapse - _HIT_TOL
+
+    def _sync(self) -> None:
+        m, d = self.model, self.data
+        d.qpos[:] = self.sim.data.qpos
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_camlight(m, d)
+        hit = self.end_stop_hit()
+        for g in self._stops:
+            m.geom_rgba[g] = _STOP_HIT if hit else _STOP_IDLE
 
     # ------------------------------------------------------------------ scene decorations
 
@@ -230,59 +545,102 @@ class VentricleRenderer:
             np.eye(3).ravel() if mat is None else mat,
             np.asarray(rgba, dtype=np.float32),
         )
+        g.segid = scn.ngeom  # drawn (and counted as the rig) in segmentation renders
         scn.ngeom += 1
         return g
 
-    def _line(self, a, b, width: float, rgba) -> None:
-        g = self._add(mujoco.mjtGeom.mjGEOM_CAPSULE, [width, 0, 0], [0, 0, 0], rgba)
+    def _line(self, a, b, width: float, rgba, gtype=mujoco.mjtGeom.mjGEOM_CAPSULE) -> None:
+        g = self._add(gtype, [width, 0, 0], [0, 0, 0], rgba)
         if g is not None:
-            mujoco.mjv_connector(
-                g, int(mujoco.mjtGeom.mjGEOM_CAPSULE), width, np.asarray(a, float), np.asarray(b, float)
-            )
+            mujoco.mjv_connector(g, int(gtype), width, np.asarray(a, float), np.asarray(b, float))
 
-    def _coil(self, a, b, radius: float, turns: int, rgba) -> None:
+    def _stretched(self, mesh: str, a, b, rgba, widen: float = 1.0) -> None:
+        """Mesh ``mesh`` (built along z from 0 to its ``mesh_length``) stretched from point a to b."""
         a, b = np.asarray(a, float), np.asarray(b, float)
-        n = 2 * turns
-        pts = [
-            a + (b - a) * (i / n) + (np.array([radius, 0, 0]) * (1 if i % 2 else -1) if 0 < i < n else 0)
-            for i in range(n + 1)
-        ]
-        for p, q in zip(pts[:-1], pts[1:], strict=True):
-            self._line(p, q, 0.0009, rgba)
+        axis = b - a
+        length = float(np.linalg.norm(axis))
+        if length < 1e-6:
+            return
+        w = axis / length
+        u = np.cross(w, [1.0, 0.0, 0.0] if abs(w[0]) < 0.9 else [0.0, 1.0, 0.0])
+        u /= np.linalg.norm(u)
+        rot = np.column_stack([u, np.cross(w, u), w])  # maps z to the axis
+        M = rot * np.array([widen, widen, length / self.layout.mesh_length[mesh]])
+        mid, pos0, rot0 = self._meshes[mesh]  # MuJoCo re-centres mesh vertices: undo it
+        g = self._add(mujoco.mjtGeom.mjGEOM_MESH, [0, 0, 0], a + M @ pos0, rgba, (M @ rot0).ravel())
+        if g is not None:
+            g.dataid = mid
+
+    def _bellows(self, plate_z: float, hit: bool) -> None:
+        """The convolutions between the plate's top face and the fixed cap, folding with the plate."""
+        lay = self.layout
+        rest_h = lay.mesh_length[scenery.BELLOWS_MESH]
+        h = max(1e-4, lay.cap_z - plate_z)
+        squeeze = min(1.0, max(0.0, 1.0 - h / rest_h))
+        self._stretched(
+            scenery.BELLOWS_MESH,
+            (0, 0, plate_z),
+            (0, 0, lay.cap_z),
+            _STOP_HIT if hit else _SILICONE,
+            widen=1.0 + 0.08 * squeeze,
+        )  # the folds bulge out as they close
+
+    def _valve(self, centre, forward, open_: bool, Q: float) -> None:
+        c = np.asarray(centre, float)
+        f = np.asarray(forward, float)
+        self._line(c - 0.0025 * f, c + 0.0025 * f, 0.0052, _OPEN if open_ else _CLOSED, mujoco.mjtGeom.mjGEOM_CYLINDER)
+        if open_ and Q > 0:
+            length = 0.006 + 0.018 * min(1.0, Q / self.flow_scale)
+            start = c + np.array([0.0, 0.0, 0.0085])
+            g = self._add(mujoco.mjtGeom.mjGEOM_ARROW, [0.0018, 0.0018, length], [0, 0, 0], _OPEN)
+            if g is not None:
+                mujoco.mjv_connector(g, int(mujoco.mjtGeom.mjGEOM_ARROW), 0.0018, start, start + length * f)
 
     def _decorate(self) -> None:
-        sim, d = self.sim, self.sim.data
-        plate_z = float(d.xpos[sim.model.body(mjcf.PLATE_BODY).id][2]) + 0.002
-        top = self._frame_z
-        r = self._radius
-        # the bellows: a translucent body coloured by pressure and a stack of rings
-        level = min(1.0, max(0.0, sim.P / 60.0))
-        body_rgba = np.array([0.55 + 0.4 * level, 0.6 - 0.3 * level, 0.75 - 0.5 * level, 0.55])
-        half = max(1e-4, 0.5 * (top - plate_z))
-        self._add(mujoco.mjtGeom.mjGEOM_CYLINDER, [r, half, 0], [0, 0, plate_z + half], body_rgba)
-        rings = 7
-        for i in range(1, rings):
-            z = plate_z + (top - plate_z) * i / rings
-            self._add(mujoco.mjtGeom.mjGEOM_CYLINDER, [r * 1.06, 0.0012, 0], [0, 0, z], (0.85, 0.85, 0.9, 1))
-        # springs / muscles between the frame and the plate
-        if sim.params.kind == "tcpa":
-            rgba = temperature_rgba(sim.thermal_state)
-            for ia, ib in zip(self._anchors, self._plate_sites, strict=True):
-                self._coil(d.site_xpos[ia], d.site_xpos[ib], 0.0025, 9, rgba)
-        else:
-            for ia, ib in zip(self._anchors, self._plate_sites, strict=True):
-                self._coil(d.site_xpos[ia], d.site_xpos[ib], 0.004, 6, (0.9, 0.75, 0.2, 1))
-            motor_top = d.xpos[self._motor_body] + np.array([0, 0, 0.006])
-            plate_bottom = np.array([0, 0, plate_z - 0.004])
-            self._coil(motor_top, plate_bottom, 0.006, 5, (0.3, 0.8, 0.4, 1))
+        sim, d, lay = self.sim, self.data, self.layout
+        plate = d.xpos[self._plate_body]
+        plate_z = float(plate[2]) + lay.plate_top
+        self._bellows(plate_z, hit=not self._sea and self.end_stop_hit())
+        coil = scenery.COIL_MESHES[1] if self._sea else scenery.COIL_MESHES[0]
+        rgba = _GOLD if self._sea else temperature_rgba(sim.thermal_state)
+        for ia, ib in zip(self._anchors, self._plate_sites, strict=True):
+            a, b = d.site_xpos[ia], d.site_xpos[ib]
+            self._stretched(coil, a, b, rgba)
+            if not self._sea:  # crimps at both ends of a muscle
+                for p in (a, b):
+                    self._add(mujoco.mjtGeom.mjGEOM_CYLINDER, [0.0022, 0.0018, 0], p, (0.7, 0.7, 0.72, 1))
+        if self._sea:  # the series spring between its seats on the carriage and under the plate
+            seat = lay.seat
+            lo = d.xpos[self._motor_body] + np.array([0, 0, lay.carriage_top])
+            hi = np.array([0.0, 0.0, float(plate[2]) - lay.plate_top])
+            for p in (lo + [0, 0, 0.5 * seat], hi - [0, 0, 0.5 * seat]):
+                self._add(mujoco.mjtGeom.mjGEOM_CYLINDER, [0.0075, 0.5 * seat, 0], p, (0.3, 0.31, 0.34, 1))
+            self._stretched(scenery.COIL_MESHES[2], lo + [0, 0, seat], hi - [0, 0, seat], _STEEL)
+        if self._loaded:
+            w = d.xpos[self._weight_body]
+            top = w + np.array([0, 0, self._weight_half])
+            anchor = np.array([top[0], top[1], float(plate[2]) - lay.plate_top])
+            self._line(anchor, top, 0.0007, (0.2, 0.2, 0.2, 1))
+        Q = self.flows()[1]
+        inlet, outlet = self.valves_open()
+        self._valve(lay.outlet, lay.flow_axis[1], outlet, Q)
+        self._valve(lay.inlet, lay.flow_axis[0], inlet, Q)
 
     # ------------------------------------------------------------------ frames
 
+    def _scene(self) -> None:
+        self._sync()
+        self.renderer.update_scene(self.data, camera=self.camera, scene_option=self.option)
+        self._decorate()
+
+    def render_view(self) -> np.ndarray:
+        """The 3-D view alone, (H, W, 3) uint8."""
+        self._scene()
+        return self.renderer.render()
+
     def render(self) -> np.ndarray:
         """The current frame, (H, W [+ panel width], 3) uint8."""
-        self.renderer.update_scene(self.sim.data, camera=self.camera, scene_option=self.option)
-        self._decorate()
-        view = self.renderer.render()
+        view = self.render_view()
         if self.panel is None:
             return view
         pv = self.panel.frame()
@@ -290,34 +648,71 @@ class VentricleRenderer:
             raise ValueError(f"panel height {pv.shape[0]} differs from the view height {view.shape[0]}")
         return np.concatenate([view, pv], axis=1)
 
+    def rig_mask(self) -> np.ndarray:
+        """(H, W) bool: the view's pixels that show the rig (not the backdrop or the floor).
+
+        From a segmentation render of the current state, with the same decorations.
+        """
+        r = self.renderer
+        r.enable_segmentation_rendering()
+        try:
+            self._scene()
+            seg = r.render()
+        finally:
+            r.disable_segmentation_rendering()
+        objid, objtype = seg[..., 0], seg[..., 1]
+        backdrop = (objtype == int(mujoco.mjtObj.mjOBJ_GEOM)) & np.isin(objid, self._backdrop)
+        return (objtype != -1) & ~backdrop
+
+    def plate_mask(self) -> np.ndarray:
+        """(H, W) bool: the view's pixels that show the plate (for checks of its motion)."""
+        r = self.renderer
+        r.enable_segmentation_rendering()
+        try:
+            self._scene()
+            seg = r.render()
+        finally:
+            r.disable_segmentation_rendering()
+        return (seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & (seg[..., 0] == self._plate_geom)
+
 
 # --------------------------------------------------------------------------- video
 
 
 class VideoWriter:
-    """MP4 (H.264, yuv420p) or GIF writer chosen by the file suffix.
+    """MP4 (H.264, yuv420p) or GIF writer chosen by the file suffix, written atomically.
+
+    Frames go to a hidden temporary file in the output's directory; :meth:`close` renames
+    it to ``path`` once the file is complete. Leaving a ``with`` block by an exception
+    (KeyboardInterrupt included) deletes the temporary file instead, so ``path`` is either
+    the complete video or untouched.
 
     Raises:
-        ValueError: for a suffix other than .mp4 or .gif, or fps ≤ 0.
+        ValueError: for a suffix other than .mp4 or .gif, fps ≤ 0 or a missing directory.
     """
 
     def __init__(self, path: str | Path, fps: float = 30.0) -> None:
         import imageio.v2 as imageio
 
-        self.path = Path(path)
-        suffix = self.path.suffix.lower()
-        if suffix not in (".mp4", ".gif"):
-            raise ValueError(f"out={str(path)!r} has an unsupported suffix: use .mp4 or .gif")
-        if not fps > 0:
+        self.path = check_output(path)
+        if not (isinstance(fps, int | float) and math.isfinite(fps) and fps > 0):
             raise ValueError(f"fps={fps} is out of range: must be > 0")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        if suffix == ".mp4":
-            self._w = imageio.get_writer(
-                self.path, fps=fps, codec="libx264", pixelformat="yuv420p", quality=7, macro_block_size=16
-            )
-        else:
-            self._w = imageio.get_writer(self.path, mode="I", duration=1000.0 / fps, loop=0)
+        suffix = self.path.suffix.lower()
+        # a hidden name beside the output (same file system: the final rename is atomic); the
+        # writer creates it, so it gets the usual permissions
+        self.partial = self.path.with_name(f".{self.path.name}.{os.getpid()}-{secrets.token_hex(4)}.part{suffix}")
+        try:
+            if suffix == ".mp4":
+                self._w = imageio.get_writer(
+                    self.partial, fps=fps, codec="libx264", pixelformat="yuv420p", quality=7, macro_block_size=2
+                )
+            else:
+                self._w = imageio.get_writer(self.partial, mode="I", duration=1000.0 / fps, loop=0)
+        except BaseException:
+            self.partial.unlink(missing_ok=True)
+            raise
         self.frames = 0
+        self._done = False
 
     def write(self, frame: np.ndarray) -> None:
         """Append one RGB frame."""
@@ -325,20 +720,118 @@ class VideoWriter:
         self.frames += 1
 
     def close(self) -> None:
-        """Finish the file."""
-        self._w.close()
+        """Finish the file and move it to ``path``."""
+        if self._done:
+            return
+        self._done = True
+        try:
+            self._w.close()
+            os.replace(self.partial, self.path)
+        except BaseException:
+            self.partial.unlink(missing_ok=True)
+            raise
+
+    def abort(self) -> None:
+        """Stop writing and delete the temporary file; ``path`` is not touched."""
+        if self._done:
+            return
+        self._done = True
+        try:
+            self._w.close()
+        except Exception:  # noqa: BLE001 - the partial file is discarded either way
+            pass
+        finally:
+            self.partial.unlink(missing_ok=True)
 
     def __enter__(self) -> VideoWriter:
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
 
 
 def _limits(values: np.ndarray, pad: float = 0.08) -> tuple[float, float]:
     lo, hi = float(np.min(values)), float(np.max(values))
     span = max(hi - lo, 1e-6)
     return lo - pad * span, hi + pad * span
+
+
+class CycleFrames:
+    """Frames of periodic cycles: steps the simulator between frames and feeds the panel.
+
+    Args:
+        sim: the simulator, at a cycle boundary.
+        view: its renderer (with the panel to feed, or none).
+        phases: the phase label of every trace sample of the periodic cycle
+            (``CycleTrace.phase``; sample k is cycle step ``k·sim.rec_every``).
+        frames_per_cycle: frames per cycle; frame i shows the state at the end of the
+            i-th of as many equal steps, so the last frame of a cycle shows the closed loop.
+    """
+
+    def __init__(self, sim: RigidVentricle, view: VentricleRenderer, phases, frames_per_cycle: int) -> None:
+        self.sim, self.view, self.panel = sim, view, view.panel
+        self.phases = list(phases)
+        self.per_cycle = int(frames_per_cycle)
+        self.marks = [round(i * sim.n_cycle / self.per_cycle) for i in range(self.per_cycle + 1)]
+        self.i = 0
+
+    def _phase(self, k: int) -> str:
+        return self.phases[min(k // self.sim.rec_every, len(self.phases) - 1)]
+
+    def advance(self) -> tuple[int, list]:
+        """Physics only: step the simulator to the next frame's state; returns (frame in cycle, rows)."""
+        i = self.i % self.per_cycle
+        if i == 0:
+            self._start = (self.sim.V, self.sim.P)
+        rows: list = []
+        self.sim.step(self.marks[i + 1] - self.marks[i], rows)
+        self.i += 1
+        return i, rows
+
+    def feed(self, i: int, rows: list) -> None:
+        """Draw the path of :meth:`advance` into the panel and set its read-out."""
+        sim, panel = self.sim, self.panel
+        if panel is None:
+            return
+        if i == 0:
+            panel.reset()
+            panel.add(*self._start, self._phase(0), 0.0)
+        k_end = self.marks[i + 1]
+        if rows:
+            ks = [r[0] for r in rows]
+            panel.add(
+                [r[2] for r in rows], [r[1] for r in rows], [self._phase(k) for k in ks], [k * sim.dt for k in ks]
+            )
+        panel.add(sim.V, sim.P, self._phase(k_end), k_end * sim.dt)
+        panel.set_readout(k_end * sim.dt, self._phase(k_end), sim.P, sim.V, self.view.flows()[1])
+
+    def step(self) -> None:
+        """Advance to the next frame's state and feed the panel."""
+        self.feed(*self.advance())
+
+    def next(self) -> np.ndarray:
+        """Step to the next frame and render it."""
+        self.step()
+        return self.view.render()
+
+
+def _panel_for(params, result, mode: str, height: int, traces: bool, reference: bool) -> PVPanel:
+    tr = result.trace
+    vs, ps = [tr.V], [tr.P]
+    ref = None
+    if reference:
+        from softventricle.models.simulate import simulate
+
+        red = simulate(params).trace
+        ref = (red.V, red.P)
+        vs.append(red.V)
+        ps.append(red.P)
+    t_range = (0.0, float(tr.t[-1])) if traces else None
+    title = f"{params.preset.upper()} rigid-body ({mode}), φ_M = {params.actuator.phi_M}"
+    return PVPanel(height, height, _limits(np.concatenate(vs)), _limits(np.concatenate(ps)), ref, title, t_range)
 
 
 def render_video(
@@ -352,61 +845,53 @@ def render_video(
     speed: float = 5.0,
     progress: bool = True,
     reference: bool = True,
+    camera: str | None = None,
+    traces: bool = False,
+    mkdir: bool = False,
 ) -> dict:
     """Render ``cycles`` periodic cycles of the rigid-body model to ``out`` (.mp4 or .gif).
 
-    The simulator is first run to its periodic state (which also fixes the P-V axes);
-    frames are taken every ``speed/fps`` simulated seconds (``speed`` simulated seconds per
-    video second). The frame is the 3-D view (width x height) with the P-V panel
-    (height x height) beside it.
+    Every argument is checked (:data:`LIMITS`, the suffix, the camera, the output
+    directory) before anything is simulated. The simulator is then run to its periodic
+    state (which also fixes the P-V axes); frames are taken every ``speed/fps`` simulated
+    seconds (``speed`` simulated seconds per video second). The frame is the 3-D view
+    (width x height) with the P-V panel (height x height) beside it. The file appears at
+    ``out`` only when complete (see :class:`VideoWriter`).
 
     Returns:
-        ``{"path", "frames", "fps", "size": [H, W], "wall_s", "frames_per_cycle"}``.
+        ``{"path", "frames", "fps", "size": [H, W], "wall_s", "frames_per_cycle", "camera"}``.
 
     Raises:
-        ValueError: for invalid arguments (before anything is rendered).
+        ValueError: for invalid arguments (before anything is simulated or written).
     """
     from tqdm import tqdm
 
-    if isinstance(cycles, bool) or not isinstance(cycles, int) or cycles < 1:
-        raise ValueError(f"cycles={cycles!r} is out of range: must be a whole number ≥ 1")
-    if not (speed > 0 and math.isfinite(speed)):
-        raise ValueError(f"speed={speed} is out of range: must be > 0")
-    if not (fps > 0 and math.isfinite(fps)):
-        raise ValueError(f"fps={fps} is out of range: must be > 0")
-    if Path(out).suffix.lower() not in (".mp4", ".gif"):
-        raise ValueError(f"out={str(out)!r} has an unsupported suffix: use .mp4 or .gif")
+    for name, value in (("width", width), ("height", height), ("cycles", cycles), ("fps", fps), ("speed", speed)):
+        check_option(name, value)
+    camera = scenery.DEFAULT_CAMERA if camera is None else camera
+    if camera not in scenery.CAMERAS:
+        raise ValueError(f"camera={camera!r} is not valid; valid: {', '.join(scenery.CAMERAS)}")
+    out = check_output(out, mkdir)
     result, sim, _rows = simulate_rigid(params, mode=mode, return_sim=True)
-    ref = None
-    tr = result.trace
-    vr, pr = _limits(tr.V), _limits(tr.P)
-    if reference:
-        from softventricle.models.simulate import simulate
-
-        red = simulate(params).trace
-        ref = (red.V, red.P)
-        vr, pr = _limits(np.concatenate([tr.V, red.V])), _limits(np.concatenate([tr.P, red.P]))
-    panel = PVPanel(height, height, vr, pr, reference=ref, title=f"{params.preset.upper()} rigid-body ({mode})")
-    view = VentricleRenderer(sim, width=width, height=height, panel=panel)
+    panel = _panel_for(params, result, mode, height, traces, reference)
+    view = VentricleRenderer(
+        sim, width=width, height=height, panel=panel, camera=camera, flow_scale=float(np.max(result.trace.Q)) or 1.0
+    )
     per_cycle = max(1, round(sim.c.t_cycle * fps / speed))
-    marks = [round(i * sim.n_cycle / per_cycle) for i in range(per_cycle + 1)]
+    frames = CycleFrames(sim, view, result.trace.phase, per_cycle)
     t0 = time.perf_counter()
     total = cycles * per_cycle
-    with VideoWriter(out, fps=fps) as writer:
-        bar = tqdm(total=total, desc="render", unit="frame", disable=not progress)
-        for _ in range(cycles):
-            panel.reset()
-            panel.add(sim.V, sim.P)
-            for i in range(per_cycle):
-                writer.write(view.render())
-                rows: list = []
-                sim.step(marks[i + 1] - marks[i], rows)
-                if rows:
-                    panel.add([r[2] for r in rows], [r[1] for r in rows])
-                panel.add(sim.V, sim.P)
-                bar.update(1)
-        bar.close()
-    view.close()
+    try:
+        with VideoWriter(out, fps=fps) as writer:
+            bar = tqdm(total=total, desc="render", unit="frame", disable=not progress)
+            try:
+                for _ in range(total):
+                    writer.write(frames.next())
+                    bar.update(1)
+            finally:
+                bar.close()
+    finally:
+        view.close()
     wall = time.perf_counter() - t0
     return {
         "path": str(out),
@@ -415,28 +900,114 @@ def render_video(
         "size": [height, width + height],
         "wall_s": wall,
         "frames_per_cycle": per_cycle,
+        "camera": camera,
     }
 
 
-def measure_render_fps(params, width: int = 480, height: int = 480, frames: int = 120, repeats: int = 3) -> float:
-    """Frames per second of :meth:`VentricleRenderer.render` with the P-V panel.
+STILLS: tuple[tuple[str, str, str, str], ...] = (
+    ("tcpa_end_diastole.png", "tcpa", "end_diastole", "front"),
+    ("tcpa_end_systole.png", "tcpa", "end_systole", "front"),
+    ("sea_end_diastole.png", "sea", "end_diastole", "front"),
+    ("sea_end_systole.png", "sea", "end_systole", "front"),
+    ("sea_end_stop.png", "sea", "end_systole", "end_stop"),
+)
+"""The stills of :func:`render_stills`: (file, preset, instant, camera)."""
 
-    Median of ``repeats``, physics excluded; the model is stepped between frames as in a video.
+STILLS_SEA_PHI_M = 2
+"""Parallel springs in the SEA stills (the preset has none; Fig. 4d uses up to four)."""
+
+
+def render_stills(
+    out_dir: str | Path, width: int = 480, height: int = 480, mode: str = "two-way", mkdir: bool = False
+) -> list[Path]:
+    """Write the five PNG stills of :data:`STILLS` to ``out_dir``; returns their paths.
+
+    End-diastole is the end of the periodic cycle (the loop closed), end-systole t = t_sys.
+    The SEA stills use :data:`STILLS_SEA_PHI_M` parallel springs so that they show them.
+    Each PNG is quantised to 256 colours (small files for the docs).
+
+    Raises:
+        ValueError: for invalid sizes or a missing directory without ``mkdir``.
+    """
+    import imageio.v2 as imageio
+    from PIL import Image
+    from softventricle.models.parameters import get_preset, with_overrides
+
+    check_option("width", width)
+    check_option("height", height)
+    out_dir = _check_dir(Path(out_dir), mkdir, "stills")
+    written = []
+    for preset in ("tcpa", "sea"):
+        params = get_preset(preset)
+        if preset == "sea":
+            params = with_overrides(params, {"phi_M": STILLS_SEA_PHI_M})
+        result, sim, _ = simulate_rigid(params, mode=mode, return_sim=True)
+        panel = _panel_for(params, result, mode, height, traces=False, reference=True)
+        start = sim.get_state()
+        for name, kind, instant, camera in STILLS:
+            if kind != preset:
+                continue
+            sim.set_state(start)
+            view = VentricleRenderer(
+                sim, width, height, panel=panel, camera=camera, flow_scale=float(np.max(result.trace.Q)) or 1.0
+            )
+            per_cycle = sim.n_cycle // sim.rec_every
+            frames = CycleFrames(sim, view, result.trace.phase, per_cycle)
+            stop = per_cycle if instant == "end_diastole" else sim.n_sys // sim.rec_every
+            for _ in range(stop):
+                frames.step()
+            img = view.render()
+            view.close()
+            path = out_dir / name
+            pal = Image.fromarray(img).quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+            imageio.imwrite(path, np.asarray(pal.convert("RGB")), optimize=True)
+            written.append(path)
+    return written
+
+
+def measure_render_fps(params, width: int = 480, height: int = 480, frames: int = 120, repeats: int = 3) -> dict:
+    """Frames per second of the video path (scenery, decorations, P-V panel with read-out).
+
+    Each frame is what :func:`render_video` writes: the panel fed with the new samples,
+    then :meth:`VentricleRenderer.render` (view + panel). Physics is excluded (stepped
+    between frames, 180 frames per cycle as the default video). Also measures, side by
+    side, MuJoCo's bare ``Renderer.render`` of the physics model at the same view size
+    (no scenery, no decorations, no panel). Medians of ``repeats``.
+
+    Returns:
+        ``{"render_fps", "bare_render_fps", "render_cost_ratio"}`` (ratio = bare/full rate).
     """
     sim = RigidVentricle(params)
-    panel = PVPanel(height, height, (0.0, 80.0), (0.0, 60.0))
+    panel = PVPanel(height, height, (0.0, 80.0), (0.0, 60.0), reference=(np.array([40.0, 60.0]), np.array([5.0, 40.0])))
     view = VentricleRenderer(sim, width=width, height=height, panel=panel)
-    view.render()  # warm up the GL context
-    rates = []
+    labels = awk3.label_phases(
+        np.arange(sim.n_cycle // sim.rec_every + 1) * sim.rec_every * sim.dt,
+        np.zeros(sim.n_cycle // sim.rec_every + 1),
+        sim.c.t_sys,
+    )
+    cyc = CycleFrames(sim, view, labels, 180)
+    bare = mujoco.Renderer(sim.model, height=height, width=width)
+    bare.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+    bare.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+    view.render()  # warm up the GL contexts
+    bare.update_scene(sim.data)
+    bare.render()
+    rates, bare_rates = [], []
     for _ in range(repeats):
-        wall = 0.0
+        wall = wall_bare = 0.0
         for _ in range(frames):
-            rows: list = []
-            sim.step(167, rows)
+            step = cyc.advance()  # physics, not timed
             t0 = time.perf_counter()
-            panel.add([r[2] for r in rows], [r[1] for r in rows])
+            cyc.feed(*step)
             view.render()
-            wall += time.perf_counter() - t0
+            t1 = time.perf_counter()
+            bare.update_scene(sim.data)
+            bare.render()
+            wall += t1 - t0
+            wall_bare += time.perf_counter() - t1
         rates.append(frames / wall)
+        bare_rates.append(frames / wall_bare)
     view.close()
-    return float(np.median(rates))
+    bare.close()
+    full, b = float(np.median(rates)), float(np.median(bare_rates))
+    return {"render_fps": full, "bare_render_fps": b, "render_cost_ratio": b / full}

@@ -41,21 +41,61 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--plot", metavar="FILE.png", help="write the overlaid P-V loops")
     p.set_defaults(func=cmd_compare, handler=cmd_compare)
 
+    from softventricle.envs import scenery
+    from softventricle.envs.rendering import LIMITS, check_option
+
+    def limited(name: str, kind: type):
+        def parse(text: str):
+            try:
+                value = kind(text)
+            except ValueError:
+                what = "a whole number" if kind is int else "a number"
+                raise argparse.ArgumentTypeError(f"{name}={text!r} is not {what}") from None
+            try:
+                check_option(name, value)
+            except ValueError as exc:
+                raise argparse.ArgumentTypeError(str(exc)) from None
+            return value
+
+        return parse
+
     r = subparsers.add_parser(
         "render",
-        help="offscreen video of the rigid-body model with its P-V loop",
-        description="Render the chamber, springs / TCPAs (coloured by temperature) and the end "
-        "stop offscreen (MUJOCO_GL=egl by default), with the P-V loop drawn as it is traced.",
+        help="offscreen video (or stills) of the rigid-body model with its P-V loop",
+        description="Render the rig (frame, bellows, springs or TCPAs coloured by temperature, valves, "
+        "reservoir, end stop) offscreen (MUJOCO_GL=egl by default), with the P-V loop drawn as it is "
+        "traced. The SEA preset has no parallel springs: add them with --set phi_M=2. The file appears "
+        "at --out only once it is complete; Ctrl-C stops with exit code 130 and leaves nothing there.",
     )
     r.add_argument("--preset", default="tcpa", help="sea or tcpa")
-    r.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE")
-    r.add_argument("--cycles", type=int, default=1, help="cycles to render")
-    r.add_argument("--out", required=True, help="output file, .mp4 or .gif")
+    r.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a parameter, e.g. phi_M=2 to show SEA parallel springs",
+    )
+    lo, hi, _ = LIMITS["cycles"]
+    r.add_argument("--cycles", type=limited("cycles", int), default=1, help=f"cycles to render ({lo}-{hi})")
+    out = r.add_mutually_exclusive_group(required=True)
+    out.add_argument("--out", help="output file, .mp4 or .gif")
+    out.add_argument("--stills", metavar="DIR", help="write the five documentation PNG stills to DIR instead")
+    r.add_argument("--mkdir", action="store_true", help="create the output directory if it does not exist")
     r.add_argument("--mode", choices=MODES, default="two-way", help="rigid-body coupling")
-    r.add_argument("--width", type=int, default=480, help="3-D view width (pixels)")
-    r.add_argument("--height", type=int, default=480, help="3-D view and panel height (pixels)")
-    r.add_argument("--fps", type=float, default=30.0, help="video frames per second")
-    r.add_argument("--speed", type=float, default=5.0, help="simulated seconds per video second")
+    r.add_argument(
+        "--camera",
+        choices=scenery.CAMERAS,
+        default=scenery.DEFAULT_CAMERA,
+        help="named camera: front (three-quarter view), side, end_stop (close-up)",
+    )
+    r.add_argument("--traces", action="store_true", help="add P(t) and V(t) traces below the P-V loop")
+    r.add_argument("--width", type=limited("width", int), default=480, help="3-D view width (pixels, even)")
+    r.add_argument(
+        "--height", type=limited("height", int), default=480, help="3-D view and panel height (pixels, even)"
+    )
+    r.add_argument("--fps", type=limited("fps", float), default=30.0, help="video frames per second")
+    r.add_argument("--speed", type=limited("speed", float), default=5.0, help="simulated seconds per video second")
     r.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     r.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
     r.set_defaults(func=cmd_render, handler=cmd_render)
@@ -177,22 +217,63 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_render(args: argparse.Namespace) -> int:
-    """``ventricle render``: writes the video; exit code 0."""
-    from softventricle.envs.rendering import render_video
+class _Terminated(BaseException):
+    """SIGTERM during a render (handled like Ctrl-C: nothing is left at the output path)."""
 
+
+def _raise_terminated(signum, frame) -> None:
+    raise _Terminated
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    """``ventricle render``: writes the video (or the stills); exit code 0, 130 on Ctrl-C, 143 on SIGTERM.
+
+    An interrupted render leaves no file at ``--out`` (see ``VideoWriter``) and prints one
+    line on stderr.
+    """
+    import signal
+    import threading
+
+    from softventricle.envs.rendering import check_output, render_stills, render_video
+
+    if args.out is not None:
+        check_output(args.out, args.mkdir)  # before anything is simulated
     params = _params(args)
-    info = render_video(
-        params,
-        args.out,
-        cycles=args.cycles,
-        mode=args.mode,
-        width=args.width,
-        height=args.height,
-        fps=args.fps,
-        speed=args.speed,
-        progress=not args.no_progress and not args.json,
-    )
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
+    try:
+        if args.stills is not None:
+            paths = render_stills(args.stills, width=args.width, height=args.height, mode=args.mode, mkdir=args.mkdir)
+            if args.json:
+                json.dump({"stills": [str(p) for p in paths]}, sys.stdout)
+                sys.stdout.write("\n")
+            else:
+                for path in paths:
+                    print(f"wrote {path}")
+            return 0
+        info = render_video(
+            params,
+            args.out,
+            cycles=args.cycles,
+            mode=args.mode,
+            width=args.width,
+            height=args.height,
+            fps=args.fps,
+            speed=args.speed,
+            progress=not args.no_progress and not args.json,
+            camera=args.camera,
+            traces=args.traces,
+            mkdir=args.mkdir,
+        )
+    except KeyboardInterrupt:
+        print("ventricle render: interrupted; no file written", file=sys.stderr)
+        return 130
+    except _Terminated:
+        print("ventricle render: terminated; no file written", file=sys.stderr)
+        return 143
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
     if args.json:
         json.dump(info, sys.stdout)
         sys.stdout.write("\n")
@@ -213,7 +294,9 @@ def run_rigid_bench(repeats: int = 5, render_frames: int = 120, preset: str = "t
     Keys: ``rigid_realtime_factor`` (simulated s per wall s, one two-way TCPA cycle at 1 ms),
     ``bare_mj_step_per_s`` (the same model's mj_step called from a Python loop, no coupling),
     ``coupled_step_per_s``, ``coupling_overhead`` (coupled / bare time per step),
-    ``render_fps`` (480x480 view plus 480x480 P-V panel), and ``cycle_wall_s``,
+    ``render_fps`` (the video path: 480x480 view of the rig plus the 480x480 P-V panel, 960x480),
+    ``bare_render_fps`` and ``render_cost_ratio`` (MuJoCo's bare render of the physics model
+    at the same view size, measured side by side), and ``cycle_wall_s``,
     ``bare_mj_step_nstep_per_s`` (mj_step's own C loop), ``sea_realtime_factor``, ``goals``.
     """
     import mujoco
@@ -261,9 +344,9 @@ def run_rigid_bench(repeats: int = 5, render_frames: int = 120, preset: str = "t
         "coupled_step_per_s": n / t_cyc,
         "coupling_overhead": t_cyc / med(bare),
         "sea_realtime_factor": sea.c.t_cycle / med(sea_t),
-        "render_fps": measure_render_fps(params, 480, 480, frames=render_frames, repeats=max(1, min(3, repeats))),
         "render_size": [480, 960],
     }
+    out.update(measure_render_fps(params, 480, 480, frames=render_frames, repeats=max(1, min(3, repeats))))
     out["goals"] = {
         "coupling_overhead<=2": out["coupling_overhead"] <= 2.0,
         "cycle_wall_s<0.1": out["cycle_wall_s"] < 0.1,
@@ -284,7 +367,8 @@ def format_bench(result: dict[str, Any]) -> str:
             f"(C loop {r['bare_mj_step_nstep_per_s'] / 1e3:.0f} k/s), "
             f"coupled {r['coupled_step_per_s'] / 1e3:.0f} k/s: coupling overhead {r['coupling_overhead']:.2f}x",
             f"  SEA real-time factor {r['sea_realtime_factor']:.0f}",
-            f"  render {r['render_size'][1]}x{r['render_size'][0]} (480x480 view + P-V panel): "
-            f"{r['render_fps']:.0f} frames/s",
+            f"  render {r['render_size'][1]}x{r['render_size'][0]} (480x480 view of the rig + P-V panel): "
+            f"{r['render_fps']:.0f} frames/s; bare MuJoCo render of the physics model "
+            f"{r['bare_render_fps']:.0f} frames/s ({r['render_cost_ratio']:.1f}x the cost)",
         ]
     )
