@@ -121,33 +121,48 @@ def temperature_rgba(level: float) -> np.ndarray:
 
 
 class _Text:
-    """Lines of text stamped into an RGB image with matplotlib's FreeType (no figure per frame)."""
+    """Monospaced text stamped into an RGB image from a glyph strip rasterised once.
+
+    matplotlib's FreeType renders the printable ASCII characters once, at a size whose
+    advance is a whole number of pixels; a line is then the concatenation of its cells
+    (no FreeType call, no figure per frame).
+    """
+
+    _CHARS = "".join(chr(c) for c in range(32, 127))
 
     def __init__(self, size_pt: float, dpi: float = 100.0, family: str = "DejaVu Sans Mono") -> None:
         from matplotlib import font_manager
         from matplotlib.ft2font import FT2Font
 
-        self.font = FT2Font(font_manager.findfont(family))
-        self.font.set_size(size_pt, dpi)
+        font = FT2Font(font_manager.findfont(family))
+        font.set_size(size_pt, dpi)
+        font.set_text("0", 0.0)
+        advance = font.get_width_height()[0] / 64.0  # one monospaced cell at this size (px)
+        self.cell = max(4, int(round(advance)))
+        font.set_size(size_pt * self.cell / advance, dpi)  # a whole-pixel advance
+        font.set_text(self._CHARS, 0.0)
+        font.draw_glyphs_to_bitmap(antialiased=True)
+        strip = np.asarray(font.get_image(), dtype=np.float32) / 255.0
+        x_off = int(round(font.get_bitmap_offset()[0] / 64.0))
+        self.descent = int(round(font.get_descent() / 64.0))
+        pad = np.zeros((strip.shape[0], self.cell * len(self._CHARS) + self.cell), np.float32)
+        pad[:, x_off : x_off + strip.shape[1]] = strip[:, : pad.shape[1] - x_off]
+        self._cells = {c: pad[:, i * self.cell : (i + 1) * self.cell] for i, c in enumerate(self._CHARS)}
         self.line_px = int(round(size_pt * dpi / 72.0 * 1.35))
 
     def draw(self, img: np.ndarray, x: int, baseline: int, text: str, rgb=(20, 20, 20)) -> int:
         """Draw ``text`` with its baseline at row ``baseline`` from column ``x``; returns the end column."""
-        f = self.font
-        advance = f.set_text(text, 0.0)
-        advance = int(round(f.get_width_height()[0] / 64.0))
-        f.draw_glyphs_to_bitmap(antialiased=True)
-        alpha = np.asarray(f.get_image(), dtype=np.float32) / 255.0
+        blank = self._cells[" "]
+        alpha = np.concatenate([self._cells.get(c, blank) for c in text], axis=1)
         h, w = alpha.shape
-        top = baseline - (h - int(round(f.get_descent() / 64.0)))
+        top = baseline - (h - self.descent)
         y0, x0 = max(0, top), max(0, x)
         y1, x1 = min(img.shape[0], top + h), min(img.shape[1], x + w)
-        if y1 <= y0 or x1 <= x0:
-            return x + advance
-        a = alpha[y0 - top : y1 - top, x0 - x : x1 - x, None]
-        region = img[y0:y1, x0:x1].astype(np.float32)
-        img[y0:y1, x0:x1] = (region * (1.0 - a) + np.asarray(rgb, np.float32) * a).astype(np.uint8)
-        return x + advance
+        if y1 > y0 and x1 > x0:
+            a = alpha[y0 - top : y1 - top, x0 - x : x1 - x, None]
+            region = img[y0:y1, x0:x1].astype(np.float32)
+            img[y0:y1, x0:x1] = (region * (1.0 - a) + np.asarray(rgb, np.float32) * a).astype(np.uint8)
+        return x + w
 
 
 def _polyline(img: np.ndarray, x: np.ndarray, y: np.ndarray, colors: np.ndarray, clip) -> None:
@@ -377,9 +392,12 @@ class PVPanel:
         """The values shown above the axes: cycle time (s), phase, P (mmHg), V (mL), valve flow Q (mL/s)."""
         self.readout = (float(t), str(phase), float(P), float(V), float(Q))
 
-    def frame(self) -> np.ndarray:
-        """The panel with the current point and the read-out (a new array)."""
-        out = self.canvas.copy()
+    def frame(self, out: np.ndarray | None = None) -> np.ndarray:
+        """The panel with the current point and the read-out (a new array, or written into ``out``)."""
+        if out is None:
+            out = self.canvas.copy()
+        else:
+            np.copyto(out, self.canvas)
         if self._last is not None:
             rgb = PHASE_COLORS.get(self._last[3] or "", tuple(int(c) for c in self.color))
             x, y = self._pv(self._last[0], self._last[1])
@@ -412,19 +430,95 @@ _CLOSED = np.array([0.70, 0.12, 0.10, 1.0], dtype=np.float32)
 _STEEL = np.array([0.55, 0.62, 0.72, 1.0], dtype=np.float32)
 _GOLD = np.array([0.88, 0.72, 0.30, 1.0], dtype=np.float32)
 _HIT_TOL = 1e-4  # within 0.1 mm of a travel limit counts as hitting it (m)
+_GL_RGB, _GL_RGBA = 0x1907, 0x1908
+_MOVING_GROUP = 1  # render-model geoms on moving bodies: drawn every frame, the rest is cached
+
+
+class _Offscreen:
+    """An EGL/OSMesa context with MuJoCo's render context and one scene.
+
+    What :class:`mujoco.Renderer` does, plus rendering a crop of the view alone (an
+    off-centre frustum) and reading colour with coverage (RGBA) and depth in one pass.
+    """
+
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, max_geom: int = 2000) -> None:
+        self.width, self.height = width, height
+        self.gl = mujoco.GLContext(width, height)
+        self.gl.make_current()
+        self.con = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.con)
+        self.scene = mujoco.MjvScene(model, maxgeom=max_geom)
+        self.camera = mujoco.MjvCamera()
+        self.camera.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        self.perturb = mujoco.MjvPerturb()
+
+    def update(self, model, data, option, camera_id: int) -> None:
+        """The scene of ``data`` from the model camera ``camera_id``."""
+        self.camera.fixedcamid = camera_id
+        mujoco.mjv_updateScene(model, data, option, self.perturb, self.camera, mujoco.mjtCatBit.mjCAT_ALL, self.scene)
+
+    def draw(self, crop=None, rgba: bool = False, depth: bool = False):
+        """Render and read back (colour, depth or None), rows top to bottom.
+
+        ``crop`` = (x0, y0, x1, y1), a pixel box of the full view (origin top-left) to render
+        alone, exactly as it appears in the full view. Colour is RGB, or RGBA whose alpha is
+        the pixel's coverage (the clear colour is transparent black). Depth is OpenGL's
+        window depth (0 near, 1 far: the background).
+        """
+        self.gl.make_current()
+        W, H = self.width, self.height
+        x0, y0, x1, y1 = (0, 0, W, H) if crop is None else crop
+        if crop is not None:
+            for cam in self.scene.camera:  # both eyes of MuJoCo's (mono) camera pair
+                half_w = cam.frustum_width or 0.5 * W / H * (cam.frustum_top - cam.frustum_bottom)
+                left = cam.frustum_center - half_w
+                bottom, top = cam.frustum_bottom, cam.frustum_top
+                l2 = left + 2 * half_w * x0 / W
+                r2 = left + 2 * half_w * x1 / W
+                cam.frustum_center = 0.5 * (l2 + r2)
+                cam.frustum_width = 0.5 * (r2 - l2)
+                cam.frustum_bottom = bottom + (top - bottom) * (H - y1) / H
+                cam.frustum_top = bottom + (top - bottom) * (H - y0) / H
+        rect = mujoco.MjrRect(0, 0, x1 - x0, y1 - y0)
+        mujoco.mjr_render(rect, self.scene, self.con)
+        self.con.readPixelFormat = _GL_RGBA if rgba else _GL_RGB
+        colour = np.empty((y1 - y0, x1 - x0, 4 if rgba else 3), dtype=np.uint8)
+        dbuf = np.empty((y1 - y0, x1 - x0), dtype=np.float32) if depth else None
+        mujoco.mjr_readPixels(colour, dbuf, rect, self.con)
+        return colour[::-1], None if dbuf is None else dbuf[::-1]
+
+    def close(self) -> None:
+        """Free the contexts (with this one current: GL object names are per context)."""
+        if getattr(self, "gl", None) is not None:
+            self.gl.make_current()
+            self.con.free()
+            self.gl.free()
+            self.gl = None
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - at interpreter exit EGL may be gone already
+            pass
 
 
 class VentricleRenderer:
     """RGB frames of a rigid-body ventricle (``render_mode="rgb_array"``).
+
+    What does not move (backdrop, frame, reservoir, valve bodies...) is rendered once per
+    valve and end-stop state and cached with its depth; each frame renders only the moving
+    parts, in the box of the view they can reach, and composites them by depth and coverage
+    (exact 4x-multisampled edges). Segmentation renders (:meth:`rig_mask`) draw everything.
 
     Args:
         sim: the simulator whose state is drawn.
         width, height: size of the 3-D view (pixels).
         panel: a :class:`PVPanel` to draw beside the view (its height is matched), or None.
         camera: one of :data:`softventricle.envs.scenery.CAMERAS` (None: ``"front"``).
-        shadows: draw shadows (off by default: about 6x slower on llvmpipe).
+        shadows: draw shadows (off by default: about 6x slower on llvmpipe; disables the cache).
         config: the ``RigidConfig`` the simulator was built with (None: the default).
-        flow_scale: valve flow (mL/s) drawn as a full-length flow arrow.
+        flow_scale: kept for compatibility; valve arrows have a fixed length.
+        antialias: 4x multisampling (smooth edges).
 
     Raises:
         ValueError: for a size out of range, an unknown camera, or a render model whose
@@ -441,6 +535,7 @@ class VentricleRenderer:
         shadows: bool = False,
         config: mjcf.RigidConfig | None = None,
         flow_scale: float = 5.0,
+        antialias: bool = True,
     ) -> None:
         for name, value in (("width", width), ("height", height)):
             hi = LIMITS[name][1]
@@ -453,18 +548,38 @@ class VentricleRenderer:
         self.panel = panel
         self.camera = camera
         self.flow_scale = float(flow_scale)
+        self.width, self.height = width, height
         self.model, self.layout = scenery.build_render_model(sim.params, config, sim.dt)
         scenery.check_same_mechanics(sim.model, self.model)
         self.data = mujoco.MjData(self.model)
-        self.renderer = mujoco.Renderer(self.model, height=height, width=width)
-        scn = self.renderer.scene
+        self.model.vis.quality.offsamples = 4 if antialias else 0
+        self._ids()
+        self._gl = _Offscreen(self.model, width, height)
+        scn = self._gl.scene
         scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
         scn.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
         scn.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False
-        self.option = mujoco.MjvOption()
-        self.option.flags[mujoco.mjtVisFlag.mjVIS_TENDON] = False  # drawn below as coils / muscles
-        self.option.sitegroup[:] = 0
-        self._ids()
+        self._cache_ok = not shadows  # shadows of moving parts fall on static ones
+        self.option = self._option(range(6))
+        self._static_option = self._option(g for g in range(6) if g != _MOVING_GROUP)
+        self._moving_option = self._option([_MOVING_GROUP])
+        self._static: dict = {}
+        self._crop_key: tuple | None = None
+
+    @staticmethod
+    def _option(groups) -> mujoco.MjvOption:
+        opt = mujoco.MjvOption()
+        opt.flags[mujoco.mjtVisFlag.mjVIS_TENDON] = False  # drawn as coils / muscles
+        opt.sitegroup[:] = 0
+        opt.geomgroup[:] = 0
+        for g in groups:
+            opt.geomgroup[g] = 1
+        return opt
+
+    @property
+    def scene(self) -> mujoco.MjvScene:
+        """The MuJoCo scene of the last render."""
+        return self._gl.scene
 
     def _ids(self) -> None:
         m, sim = self.model, self.sim
@@ -487,10 +602,15 @@ class VentricleRenderer:
             rot = np.empty(9)
             mujoco.mju_quat2Mat(rot, m.mesh_quat[k])
             self._meshes[name] = (2 * k, m.mesh_pos[k].copy(), rot.reshape(3, 3))
+        world = 0
+        for g in range(m.ngeom):  # geoms on moving bodies are redrawn every frame
+            if m.geom_bodyid[g] != world and m.body_weldid[m.geom_bodyid[g]] != world:
+                m.geom_group[g] = _MOVING_GROUP
+        self._camera_id = m.camera(self.camera).id
 
     def close(self) -> None:
         """Free the OpenGL context."""
-        self.renderer.close()
+        self._gl.close()
 
     # ------------------------------------------------------------------ state
 
@@ -533,7 +653,7 @@ class VentricleRenderer:
     # ------------------------------------------------------------------ scene decorations
 
     def _add(self, gtype, size, pos, rgba, mat=None) -> mujoco.MjvGeom | None:
-        scn = self.renderer.scene
+        scn = self._gl.scene
         if scn.ngeom >= scn.maxgeom:
             return None
         g = scn.geoms[scn.ngeom]
@@ -585,18 +705,21 @@ class VentricleRenderer:
             widen=1.0 + 0.08 * squeeze,
         )  # the folds bulge out as they close
 
-    def _valve(self, centre, forward, open_: bool, Q: float) -> None:
-        c = np.asarray(centre, float)
-        f = np.asarray(forward, float)
-        self._line(c - 0.0025 * f, c + 0.0025 * f, 0.0052, _OPEN if open_ else _CLOSED, mujoco.mjtGeom.mjGEOM_CYLINDER)
-        if open_ and Q > 0:
-            length = 0.006 + 0.018 * min(1.0, Q / self.flow_scale)
-            start = c + np.array([0.0, 0.0, 0.0085])
-            g = self._add(mujoco.mjtGeom.mjGEOM_ARROW, [0.0018, 0.0018, length], [0, 0, 0], _OPEN)
-            if g is not None:
-                mujoco.mjv_connector(g, int(mujoco.mjtGeom.mjGEOM_ARROW), 0.0018, start, start + length * f)
+    def _valves(self, inlet: bool, outlet: bool) -> None:
+        """The check valves' state bands, and a flow arrow over an open one."""
+        lay = self.layout
+        for centre, forward, open_ in ((lay.inlet, lay.flow_axis[0], inlet), (lay.outlet, lay.flow_axis[1], outlet)):
+            c, f = np.asarray(centre, float), np.asarray(forward, float)
+            rgba = _OPEN if open_ else _CLOSED
+            self._line(c - 0.0025 * f, c + 0.0025 * f, 0.0052, rgba, mujoco.mjtGeom.mjGEOM_CYLINDER)
+            if open_:
+                start = c + np.array([0.0, 0.0, 0.0085]) - 0.008 * f
+                g = self._add(mujoco.mjtGeom.mjGEOM_ARROW, [0.0018, 0.0018, 0.016], [0, 0, 0], _OPEN)
+                if g is not None:
+                    mujoco.mjv_connector(g, int(mujoco.mjtGeom.mjGEOM_ARROW), 0.0018, start, start + 0.016 * f)
 
-    def _decorate(self) -> None:
+    def _moving(self) -> None:
+        """Everything that moves with the state (added to the scene per frame)."""
         sim, d, lay = self.sim, self.data, self.layout
         plate = d.xpos[self._plate_body]
         plate_z = float(plate[2]) + lay.plate_top
@@ -606,9 +729,6 @@ class VentricleRenderer:
         for ia, ib in zip(self._anchors, self._plate_sites, strict=True):
             a, b = d.site_xpos[ia], d.site_xpos[ib]
             self._stretched(coil, a, b, rgba)
-            if not self._sea:  # crimps at both ends of a muscle
-                for p in (a, b):
-                    self._add(mujoco.mjtGeom.mjGEOM_CYLINDER, [0.0022, 0.0018, 0], p, (0.7, 0.7, 0.72, 1))
         if self._sea:  # the series spring between its seats on the carriage and under the plate
             seat = lay.seat
             lo = d.xpos[self._motor_body] + np.array([0, 0, lay.carriage_top])
@@ -621,59 +741,144 @@ class VentricleRenderer:
             top = w + np.array([0, 0, self._weight_half])
             anchor = np.array([top[0], top[1], float(plate[2]) - lay.plate_top])
             self._line(anchor, top, 0.0007, (0.2, 0.2, 0.2, 1))
-        Q = self.flows()[1]
-        inlet, outlet = self.valves_open()
-        self._valve(lay.outlet, lay.flow_axis[1], outlet, Q)
-        self._valve(lay.inlet, lay.flow_axis[0], inlet, Q)
+
+    def _decorate(self) -> None:
+        """All per-frame additions to the scene (moving parts and valve states)."""
+        self._moving()
+        self._valves(*self.valves_open())
 
     # ------------------------------------------------------------------ frames
 
     def _scene(self) -> None:
+        """The whole scene of the current state (segmentation and uncached renders)."""
         self._sync()
-        self.renderer.update_scene(self.data, camera=self.camera, scene_option=self.option)
+        self._gl.update(self.model, self.data, self.option, self._camera_id)
         self._decorate()
 
-    def render_view(self) -> np.ndarray:
-        """The 3-D view alone, (H, W, 3) uint8."""
-        self._scene()
-        return self.renderer.render()
+    def _static_view(self, key: tuple) -> tuple[np.ndarray, np.ndarray]:
+        """The static parts for one (inlet, outlet, end stop) state: colour and depth, cached."""
+        if key not in self._static:
+            inlet, outlet, _hit = key
+            self._gl.update(self.model, self.data, self._static_option, self._camera_id)
+            self._valves(inlet, outlet)
+            self._static[key] = self._gl.draw(depth=True)
+        return self._static[key]
+
+    def _crop(self) -> tuple[int, int, int, int]:
+        """The pixel box that the moving parts can reach, from their envelope over the travel."""
+        if self._crop_key is None:
+            m, d = self.model, mujoco.MjData(self.model)
+            corners = []
+            ranges = [m.jnt_range[j] if m.jnt_limited[j] else (0.0, 0.0) for j in range(m.njnt)]
+            for qs in np.array(np.meshgrid(*ranges)).reshape(m.njnt, -1).T:
+                d.qpos[:] = qs
+                mujoco.mj_kinematics(m, d)
+                for g in range(m.ngeom):
+                    if m.geom_group[g] == _MOVING_GROUP:
+                        corners.extend(self._box_corners(d.geom_xpos[g], m.geom_rbound[g]))
+            reach = 1.6 * self.layout.radius + 0.006  # the bellows' folds and the coils on the anchor circle
+            for z in (min(r[0] for r in ranges), self.layout.frame_z):
+                corners.extend(self._box_corners([0, 0, z], reach))
+            self._gl.update(self.model, self.data, self.option, self._camera_id)
+            xs, ys = self._project(np.array(corners))
+            W, H = self.width, self.height
+            x0, x1 = int(max(0, np.floor(xs.min()) - 2)), int(min(W, np.ceil(xs.max()) + 2))
+            y0, y1 = int(max(0, np.floor(ys.min()) - 2)), int(min(H, np.ceil(ys.max()) + 2))
+            self._crop_key = (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else (0, 0, W, H)
+        return self._crop_key
+
+    @staticmethod
+    def _box_corners(centre, half: float) -> list:
+        c = np.asarray(centre, float)
+        return [c + half * np.array([sx, sy, sz]) for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+
+    def _project(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel coordinates (origin top-left) of world points in the current camera."""
+        cam = mujoco.mjv_averageCamera(*self._gl.scene.camera)  # the mono view between the two eyes
+        fwd, up = np.asarray(cam.forward, float), np.asarray(cam.up, float)
+        right = np.cross(fwd, up)
+        rel = pts - np.asarray(cam.pos, float)
+        depth = np.maximum(rel @ fwd, 1e-6)
+        W, H = self.width, self.height
+        half_h = 0.5 * (cam.frustum_top - cam.frustum_bottom)
+        half_w = cam.frustum_width or half_h * W / H
+        u = (rel @ right) * cam.frustum_near / depth - cam.frustum_center
+        v = (rel @ up) * cam.frustum_near / depth - 0.5 * (cam.frustum_top + cam.frustum_bottom)
+        return (u / half_w + 1) * 0.5 * W, (1 - v / half_h) * 0.5 * H
+
+    def render_view(self, out: np.ndarray | None = None) -> np.ndarray:
+        """The 3-D view alone, (H, W, 3) uint8 (written into ``out`` if given)."""
+        self._sync()
+        if not self._cache_ok:
+            self._gl.update(self.model, self.data, self.option, self._camera_id)
+            self._decorate()
+            view = self._gl.draw()[0]
+            if out is None:
+                return view
+            np.copyto(out, view)
+            return out
+        inlet, outlet = self.valves_open()
+        rgb_s, depth_s = self._static_view((inlet, outlet, self.end_stop_hit()))
+        x0, y0, x1, y1 = box = self._crop()
+        self._gl.update(self.model, self.data, self._moving_option, self._camera_id)
+        self._moving()
+        rgba, depth = self._gl.draw(crop=box, rgba=True, depth=True)
+        out = np.empty((self.height, self.width, 3), np.uint8) if out is None else out
+        np.copyto(out, rgb_s)
+        below = out[y0:y1, x0:x1]
+        alpha = rgba[..., 3]
+        # in front of the static parts, or a partly covered edge pixel over the background
+        front = (alpha > 0) & ((depth <= depth_s[y0:y1, x0:x1]) | (depth >= 1.0))
+        solid = front & (alpha == 255)
+        below[solid] = rgba[..., :3][solid]
+        edge = front & ~solid  # premultiplied colour over what lies behind: exact multisampled edges
+        if edge.any():
+            a = 255 - alpha[edge].astype(np.uint16)[:, None]
+            mixed = rgba[..., :3][edge] + (a * below[edge] + 127) // 255
+            below[edge] = np.minimum(mixed, 255).astype(np.uint8)
+        return out
 
     def render(self) -> np.ndarray:
-        """The current frame, (H, W [+ panel width], 3) uint8."""
-        view = self.render_view()
+        """The current frame, (H, W [+ panel width], 3) uint8 (a new array)."""
         if self.panel is None:
-            return view
-        pv = self.panel.frame()
-        if pv.shape[0] != view.shape[0]:
-            raise ValueError(f"panel height {pv.shape[0]} differs from the view height {view.shape[0]}")
-        return np.concatenate([view, pv], axis=1)
+            return self.render_view()
+        if self.panel.height != self.height:
+            raise ValueError(f"panel height {self.panel.height} differs from the view height {self.height}")
+        frame = np.empty((self.height, self.width + self.panel.width, 3), np.uint8)
+        self.render_view(out=frame[:, : self.width])
+        self.panel.frame(out=frame[:, self.width :])
+        return frame
+
+    def _segments(self) -> tuple[np.ndarray, np.ndarray]:
+        """(objid, objtype) of every pixel (-1 for the background), all parts drawn."""
+        self._scene()
+        scn = self._gl.scene
+        scn.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = True
+        scn.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = True
+        try:
+            rgb = self._gl.draw()[0].astype(np.int64)
+        finally:
+            scn.flags[mujoco.mjtRndFlag.mjRND_SEGMENT] = False
+            scn.flags[mujoco.mjtRndFlag.mjRND_IDCOLOR] = False
+        seg = rgb[..., 0] + (rgb[..., 1] << 8) + (rgb[..., 2] << 16)  # segid + 1, 0 = background
+        table = np.full((scn.ngeom + 1, 2), -1, dtype=np.int64)
+        for i in range(scn.ngeom):
+            g = scn.geoms[i]
+            if g.segid >= 0:
+                table[g.segid + 1] = (g.objid, g.objtype)
+        ids = table[np.clip(seg, 0, scn.ngeom)]
+        return ids[..., 0], ids[..., 1]
 
     def rig_mask(self) -> np.ndarray:
-        """(H, W) bool: the view's pixels that show the rig (not the backdrop or the floor).
-
-        From a segmentation render of the current state, with the same decorations.
-        """
-        r = self.renderer
-        r.enable_segmentation_rendering()
-        try:
-            self._scene()
-            seg = r.render()
-        finally:
-            r.disable_segmentation_rendering()
-        objid, objtype = seg[..., 0], seg[..., 1]
+        """(H, W) bool: the view's pixels that show the rig (not the backdrop or the floor)."""
+        objid, objtype = self._segments()
         backdrop = (objtype == int(mujoco.mjtObj.mjOBJ_GEOM)) & np.isin(objid, self._backdrop)
         return (objtype != -1) & ~backdrop
 
     def plate_mask(self) -> np.ndarray:
         """(H, W) bool: the view's pixels that show the plate (for checks of its motion)."""
-        r = self.renderer
-        r.enable_segmentation_rendering()
-        try:
-            self._scene()
-            seg = r.render()
-        finally:
-            r.disable_segmentation_rendering()
-        return (seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)) & (seg[..., 0] == self._plate_geom)
+        objid, objtype = self._segments()
+        return (objtype == int(mujoco.mjtObj.mjOBJ_GEOM)) & (objid == self._plate_geom)
 
 
 # --------------------------------------------------------------------------- video
@@ -965,7 +1170,9 @@ def render_stills(
     return written
 
 
-def measure_render_fps(params, width: int = 480, height: int = 480, frames: int = 120, repeats: int = 3) -> dict:
+def measure_render_fps(
+    params, width: int = 480, height: int = 480, frames: int = 120, repeats: int = 3, antialias: bool = True
+) -> dict:
     """Frames per second of the video path (scenery, decorations, P-V panel with read-out).
 
     Each frame is what :func:`render_video` writes: the panel fed with the new samples,
@@ -979,7 +1186,7 @@ def measure_render_fps(params, width: int = 480, height: int = 480, frames: int 
     """
     sim = RigidVentricle(params)
     panel = PVPanel(height, height, (0.0, 80.0), (0.0, 60.0), reference=(np.array([40.0, 60.0]), np.array([5.0, 40.0])))
-    view = VentricleRenderer(sim, width=width, height=height, panel=panel)
+    view = VentricleRenderer(sim, width=width, height=height, panel=panel, antialias=antialias)
     labels = awk3.label_phases(
         np.arange(sim.n_cycle // sim.rec_every + 1) * sim.rec_every * sim.dt,
         np.zeros(sim.n_cycle // sim.rec_every + 1),

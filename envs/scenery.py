@@ -174,8 +174,8 @@ def _look(spec: mujoco.MjSpec) -> None:
     spec.add_material(name="metal", rgba=list(_METAL), specular=0.6, shininess=0.6)
     spec.add_material(name="silicone", rgba=[0.95, 0.93, 0.88, 1.0], specular=0.25, shininess=0.3)
     vis = spec.visual
-    vis.quality.numslices = 14
-    vis.quality.numstacks = 4
+    vis.quality.numslices = 32  # smooth discs and posts: the static parts are drawn once per state
+    vis.quality.numstacks = 8
     vis.headlight.ambient = [0.32, 0.32, 0.32]
     vis.headlight.diffuse = [0.45, 0.45, 0.45]
     vis.headlight.specular = [0.1, 0.1, 0.1]
@@ -218,7 +218,7 @@ def helix_mesh(radius: float, wire: float, turns: float, length: float, per_turn
     return verts, _tube_faces(n, around)
 
 
-def bellows_mesh(radius: float, folds: int, height: float, around: int = 22, per_fold: int = 8):
+def bellows_mesh(radius: float, folds: int, height: float, around: int = 36, per_fold: int = 10):
     """A convoluted tube (bellows) of ``folds`` convolutions around z from 0 to ``height`` (m).
 
     Its radius runs between 0.9 and 1.2 times ``radius`` (valleys at both ends).
@@ -334,9 +334,16 @@ def add_scenery(spec: mujoco.MjSpec, params: VentricleParams) -> RigLayout:
         _rod(world, f"post_{i}", (sx * post, sy * post, base_top), (sx * post, sy * post, frame_z), 0.0032, _METAL)
 
     # --- the bellows' fixed end: a cap ring and a mounting column up to the frame, two ports
-    col_r = 0.42 * r
-    _static(world, "bellows_cap", mujoco.mjtGeom.mjGEOM_CYLINDER, [1.16 * r, 0.0025], [0, 0, cap_z + 0.0025], _DARK)
-    _rod(world, "mount", (0, 0, cap_z + 0.005), (0, 0, frame_z), col_r, (0.85, 0.87, 0.9, 1))
+    col_r = 0.36 * r
+    _static(
+        world,
+        "bellows_cap",
+        mujoco.mjtGeom.mjGEOM_CYLINDER,
+        [1.16 * r, 0.0025],
+        [0, 0, cap_z + 0.0025],
+        (0.34, 0.35, 0.38, 1),
+    )
+    _rod(world, "mount", (0, 0, cap_z + 0.005), (0, 0, frame_z), col_r, (0.72, 0.74, 0.78, 1))
     gap = frame_z - cap_z
     z_in = cap_z + 0.005 + 0.25 * (gap - 0.005)
     z_out = cap_z + 0.005 + 0.65 * (gap - 0.005)
@@ -380,12 +387,21 @@ def add_scenery(spec: mujoco.MjSpec, params: VentricleParams) -> RigLayout:
         [res_x, 0, res_z + res_half[2] + 0.0015],
         (0.3, 0.31, 0.34, 1),
     )
+    _rod(world, "reservoir_stand", (res_x, 0, floor_z), (res_x, 0, res_bottom), 0.0045, _METAL)
     _static(
         world,
-        "reservoir_stand",
+        "reservoir_foot",
+        mujoco.mjtGeom.mjGEOM_CYLINDER,
+        [0.02, 0.002],
+        [res_x, 0, floor_z + 0.002],
+        (0.30, 0.31, 0.34, 1),
+    )
+    _static(
+        world,
+        "reservoir_shelf",
         mujoco.mjtGeom.mjGEOM_BOX,
-        [0.012, 0.012, 0.5 * (res_bottom - floor_z)],
-        [res_x, 0, 0.5 * (res_bottom + floor_z)],
+        [res_half[0] + 0.002, res_half[1] + 0.002, 0.0015],
+        [res_x, 0, res_bottom - 0.0015],
         (0.30, 0.31, 0.34, 1),
     )
 

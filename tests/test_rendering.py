@@ -120,8 +120,8 @@ def test_scenery_is_visual_only(params):
     added = [i for i in range(render.ngeom) if render.geom(i).name not in {physics.geom(j).name for j in range(n_phys)}]
     assert len(added) == render.ngeom - n_phys > 10
     for i in added:
-        assert render.geom_contype[i] == render.geom_conaffinity[i] == 0 and render.body_mass[render.geom_bodyid[i]] == 0
-        assert render.geom_bodyid[i] == 0  # static, on the world body
+        assert render.geom_contype[i] == render.geom_conaffinity[i] == 0
+        assert render.geom_bodyid[i] == 0  # static, on the world body (which has no mass)
     d_phys, d_rend = mujoco.MjData(physics), mujoco.MjData(render)
     for d in (d_phys, d_rend):
         d.ctrl[:] = 0.5
@@ -211,7 +211,7 @@ def test_tcpa_coils_follow_temperature():
     hot = temperature_rgba(sim.thermal_state)
     assert hot[0] > cold[0] + 0.3
     view._scene()
-    scn = view.renderer.scene
+    scn = view.scene
     coils = [scn.geoms[i] for i in range(scn.ngeom) if scn.geoms[i].type == int(mujoco.mjtGeom.mjGEOM_MESH)]
     assert len(coils) == 1 + TCPA.actuator.phi_M  # the bellows and one coil per muscle
     assert sum(np.allclose(g.rgba, hot) for g in coils) == TCPA.actuator.phi_M
