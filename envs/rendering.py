@@ -517,7 +517,6 @@ class VentricleRenderer:
         camera: one of :data:`softventricle.envs.scenery.CAMERAS` (None: ``"front"``).
         shadows: draw shadows (off by default: about 6x slower on llvmpipe; disables the cache).
         config: the ``RigidConfig`` the simulator was built with (None: the default).
-        flow_scale: kept for compatibility; valve arrows have a fixed length.
         antialias: 4x multisampling (smooth edges).
 
     Raises:
@@ -534,7 +533,6 @@ class VentricleRenderer:
         camera: str | None = None,
         shadows: bool = False,
         config: mjcf.RigidConfig | None = None,
-        flow_scale: float = 5.0,
         antialias: bool = True,
     ) -> None:
         for name, value in (("width", width), ("height", height)):
@@ -547,7 +545,6 @@ class VentricleRenderer:
         self.sim = sim
         self.panel = panel
         self.camera = camera
-        self.flow_scale = float(flow_scale)
         self.width, self.height = width, height
         self.model, self.layout = scenery.build_render_model(sim.params, config, sim.dt)
         scenery.check_same_mechanics(sim.model, self.model)
@@ -564,7 +561,6 @@ class VentricleRenderer:
         self._static_option = self._option(g for g in range(6) if g != _MOVING_GROUP)
         self._moving_option = self._option([_MOVING_GROUP])
         self._static: dict = {}
-        self._crop_key: tuple | None = None
 
     @staticmethod
     def _option(groups) -> mujoco.MjvOption:
@@ -606,6 +602,7 @@ class VentricleRenderer:
         for g in range(m.ngeom):  # geoms on moving bodies are redrawn every frame
             if m.geom_bodyid[g] != world and m.body_weldid[m.geom_bodyid[g]] != world:
                 m.geom_group[g] = _MOVING_GROUP
+        self._moving_geoms = np.flatnonzero(m.geom_group == _MOVING_GROUP)
         self._camera_id = m.camera(self.camera).id
 
     def close(self) -> None:
@@ -765,32 +762,32 @@ class VentricleRenderer:
         return self._static[key]
 
     def _crop(self) -> tuple[int, int, int, int]:
-        """The pixel box that the moving parts can reach, from their envelope over the travel."""
-        if self._crop_key is None:
-            m, d = self.model, mujoco.MjData(self.model)
-            corners = []
-            ranges = [m.jnt_range[j] if m.jnt_limited[j] else (0.0, 0.0) for j in range(m.njnt)]
-            for qs in np.array(np.meshgrid(*ranges)).reshape(m.njnt, -1).T:
-                d.qpos[:] = qs
-                mujoco.mj_kinematics(m, d)
-                for g in range(m.ngeom):
-                    if m.geom_group[g] == _MOVING_GROUP:
-                        corners.extend(self._box_corners(d.geom_xpos[g], m.geom_rbound[g]))
-            reach = 1.6 * self.layout.radius + 0.006  # the bellows' folds and the coils on the anchor circle
-            for z in (min(r[0] for r in ranges), self.layout.frame_z):
-                corners.extend(self._box_corners([0, 0, z], reach))
-            self._gl.update(self.model, self.data, self.option, self._camera_id)
-            xs, ys = self._project(np.array(corners))
-            W, H = self.width, self.height
-            x0, x1 = int(max(0, np.floor(xs.min()) - 2)), int(min(W, np.ceil(xs.max()) + 2))
-            y0, y1 = int(max(0, np.floor(ys.min()) - 2)), int(min(H, np.ceil(ys.max()) + 2))
-            self._crop_key = (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else (0, 0, W, H)
-        return self._crop_key
+        """The pixel box (x0, y0, x1, y1; origin top-left) that holds the moving parts now.
 
-    @staticmethod
-    def _box_corners(centre, half: float) -> list:
-        c = np.asarray(centre, float)
-        return [c + half * np.array([sx, sy, sz]) for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+        The bounding boxes of the geoms on moving bodies (the series spring lies between the
+        carriage's and the plate's), and the column of the bellows and the coils (anchor
+        circle plus coil radius) from the plate up to the frame, projected with the current
+        camera (after ``_Offscreen.update``), plus a 2-pixel margin.
+        """
+        m, d = self.model, self.data
+        moving = self._moving_geoms
+        centres, radii = d.geom_xpos[moving], m.geom_rbound[moving]
+        reach = 1.6 * self.layout.radius + 0.006
+        z_plate = float(d.xpos[self._plate_body][2])
+        corners = [self._box_corners(c, r) for c, r in zip(centres, radii, strict=True)]
+        for z in (z_plate, self.layout.frame_z):
+            corners.append(self._box_corners([0.0, 0.0, z], reach))
+        xs, ys = self._project(np.concatenate(corners))
+        W, H = self.width, self.height
+        x0, x1 = int(max(0, np.floor(xs.min()) - 2)), int(min(W, np.ceil(xs.max()) + 2))
+        y0, y1 = int(max(0, np.floor(ys.min()) - 2)), int(min(H, np.ceil(ys.max()) + 2))
+        return (x0, y0, x1, y1) if x1 > x0 and y1 > y0 else (0, 0, W, H)
+
+    _CUBE = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+
+    @classmethod
+    def _box_corners(cls, centre, half: float) -> np.ndarray:
+        return np.asarray(centre, float) + half * cls._CUBE
 
     def _project(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Pixel coordinates (origin top-left) of world points in the current camera."""
@@ -819,8 +816,8 @@ class VentricleRenderer:
             return out
         inlet, outlet = self.valves_open()
         rgb_s, depth_s = self._static_view((inlet, outlet, self.end_stop_hit()))
-        x0, y0, x1, y1 = box = self._crop()
         self._gl.update(self.model, self.data, self._moving_option, self._camera_id)
+        x0, y0, x1, y1 = box = self._crop()
         self._moving()
         rgba, depth = self._gl.draw(crop=box, rgba=True, depth=True)
         out = np.empty((self.height, self.width, 3), np.uint8) if out is None else out
@@ -1035,7 +1032,8 @@ def _panel_for(params, result, mode: str, height: int, traces: bool, reference: 
         vs.append(red.V)
         ps.append(red.P)
     t_range = (0.0, float(tr.t[-1])) if traces else None
-    title = f"{params.preset.upper()} rigid-body ({mode}), φ_M = {params.actuator.phi_M}"
+    grid = f"floor squares {scenery.GRID_MM:g} mm"
+    title = f"{params.preset.upper()} rigid-body ({mode}), φ_M = {params.actuator.phi_M}; {grid}"
     return PVPanel(height, height, _limits(np.concatenate(vs)), _limits(np.concatenate(ps)), ref, title, t_range)
 
 
@@ -1079,9 +1077,7 @@ def render_video(
     out = check_output(out, mkdir)
     result, sim, _rows = simulate_rigid(params, mode=mode, return_sim=True)
     panel = _panel_for(params, result, mode, height, traces, reference)
-    view = VentricleRenderer(
-        sim, width=width, height=height, panel=panel, camera=camera, flow_scale=float(np.max(result.trace.Q)) or 1.0
-    )
+    view = VentricleRenderer(sim, width=width, height=height, panel=panel, camera=camera)
     per_cycle = max(1, round(sim.c.t_cycle * fps / speed))
     frames = CycleFrames(sim, view, result.trace.phase, per_cycle)
     t0 = time.perf_counter()
@@ -1153,9 +1149,7 @@ def render_stills(
             if kind != preset:
                 continue
             sim.set_state(start)
-            view = VentricleRenderer(
-                sim, width, height, panel=panel, camera=camera, flow_scale=float(np.max(result.trace.Q)) or 1.0
-            )
+            view = VentricleRenderer(sim, width, height, panel=panel, camera=camera)
             per_cycle = sim.n_cycle // sim.rec_every
             frames = CycleFrames(sim, view, result.trace.phase, per_cycle)
             stop = per_cycle if instant == "end_diastole" else sim.n_sys // sim.rec_every

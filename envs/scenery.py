@@ -90,34 +90,13 @@ class RigLayout:
 
 
 def _static(world, name: str, gtype, size, pos, rgba, **kw):
-    """A visual-only geom on the world body."""
-    return world.add_geom(
-        name=name,
-        type=gtype,
-        size=list(size) + [0.0] * (3 - len(size)),
-        pos=list(pos),
-        rgba=list(rgba),
-        mass=0.0,
-        contype=0,
-        conaffinity=0,
-        group=GROUP,
-        **kw,
-    )
+    """A visual-only geom on the world body (``mjcf``'s visual geom, in the scenery group)."""
+    return mjcf._geom(world, name, gtype, size, pos, rgba, group=GROUP, **kw)
 
 
 def _rod(world, name: str, a, b, radius: float, rgba, gtype=mujoco.mjtGeom.mjGEOM_CYLINDER):
     """A visual-only cylinder (or capsule) from point a to point b."""
-    return world.add_geom(
-        name=name,
-        type=gtype,
-        fromto=list(a) + list(b),
-        size=[radius, 0.0, 0.0],
-        rgba=list(rgba),
-        mass=0.0,
-        contype=0,
-        conaffinity=0,
-        group=GROUP,
-    )
+    return _static(world, name, gtype, [radius], (0, 0, 0), rgba, fromto=list(a) + list(b))
 
 
 def look_at(target, azimuth: float, elevation: float, distance: float) -> tuple[np.ndarray, np.ndarray]:
