@@ -80,7 +80,12 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     r.add_argument("--cycles", type=limited("cycles", int), default=1, help=f"cycles to render ({lo}-{hi})")
     out = r.add_mutually_exclusive_group(required=True)
     out.add_argument("--out", help="output file, .mp4 or .gif")
-    out.add_argument("--stills", metavar="DIR", help="write the five documentation PNG stills to DIR instead")
+    out.add_argument(
+        "--stills",
+        metavar="DIR",
+        help="instead, write the five PNG stills of docs/rigid.md to DIR (presets and cameras are fixed; "
+        "--width, --height and --mode apply)",
+    )
     r.add_argument("--mkdir", action="store_true", help="create the output directory if it does not exist")
     r.add_argument("--mode", choices=MODES, default="two-way", help="rigid-body coupling")
     r.add_argument(
