@@ -186,6 +186,8 @@ def check_stability(params: VentricleParams, config: RigidConfig, physics_dt: fl
 
     The plate carries k_c, the parallel springs or muscles (active stiffness included), the
     series spring and, two-way, the fluid node's stiffness A_c²/C; the SEA carriage carries k_s.
+    MuJoCo integrates the joint's damping implicitly, so the plate's effective mass for an
+    explicit spring is m + c·dt (the two-way dashpot c1 makes it heavily overdamped).
 
     Raises:
         ValueError: naming the stiffness that is too large for the mass and step.
@@ -205,7 +207,7 @@ def check_stability(params: VentricleParams, config: RigidConfig, physics_dt: fl
         k_fluid = c.A_c**2 * units.PA_PER_MMHG / (config.chamber_compliance * units.M3_PER_ML)
         k_plate += k_fluid
         parts["A_c²/chamber_compliance"] = k_fluid
-    omega = math.sqrt(k_plate / m_plate)
+    omega = math.sqrt(k_plate / (m_plate + plate_damping(params, config, two_way) * physics_dt))
     if isinstance(a, SEAActuator):
         omega = max(omega, math.sqrt(a.k_s / config.motor_mass))
     if omega * physics_dt > 0.5:

@@ -298,7 +298,7 @@ ILLUSTRATIVE: dict[str, tuple[str, str]] = {
         "systole (30 % of §2.4's cycle) lets every ejection finish, so afterload cannot change "
         "SV (Fig. 4c); a 1.5 s systole ends before the motor has reached the end stop, so the "
         "preload loops cannot converge at end-systole (Fig. 4b). With Table 2's values every "
-        "Fig. 4 trend holds for a systole of 3.0 to 3.5 s (docs/model.md, open point 4).",
+        "Fig. 4 trend holds for a systole of 2.5 to 3.5 s (docs/model.md, open point 4).",
     ),
     "phi_M (SEA)": ("0", "baseline without parallel springs; Fig. 4d adds them."),
     "F_ext": (
