@@ -7,13 +7,78 @@ from softventricle.models.parameters import TCPAActuator, VentricleParams
 from softventricle.models.physics import check_control_step
 
 
-class PaperProtocol:
+class Schedule:
+    """A clocked open-loop schedule: the paper's protocol with its levels and times as knobs.
+
+    TCPA: the heating ``level`` (duty, or current in A with ``tcpa_action="current"``) from
+    the start of each cycle for ``t_on`` seconds, off after. SEA: advance at duty ``level``
+    for ``t_on`` seconds, hold until ``t_hold`` s, then retract home at ``release`` (a motor
+    command in [−1, 0); None: Eq. E7's release, as :class:`PaperProtocol`).
+
+    Args:
+        params: the ventricle (its t_cycle is the schedule's period).
+        control_dt: the physics' control step (s); the times are rounded to it.
+        level, t_on, t_hold, release: as above.
+        tcpa_action: ``"duty"`` or ``"current"``.
+
+    Raises:
+        ValueError: naming the knob, for levels or times out of range.
+    """
+
+    def __init__(
+        self,
+        params: VentricleParams,
+        control_dt: float,
+        level: float,
+        t_on: float,
+        t_hold: float | None = None,
+        release: float | None = None,
+        tcpa_action: str = "duty",
+    ) -> None:
+        c = coefficients(params)
+        self.c, self.control_dt = c, control_dt
+        self.steps_per_cycle = check_control_step(c.t_cycle, control_dt)
+        self.tcpa = isinstance(params.actuator, TCPAActuator)
+        hi = (1.0 if tcpa_action == "duty" else 1e3) if self.tcpa else 1.0
+        if not (0.0 <= level <= hi):
+            raise ValueError(f"level={level} is out of range: must be in [0, {hi:g}]")
+        if not (0.0 < t_on < c.t_cycle):
+            raise ValueError(f"t_on={t_on} is out of range: must be in (0, t_cycle = {c.t_cycle}) s")
+        t_hold = t_on if t_hold is None else t_hold
+        if not (t_on <= t_hold < c.t_cycle):
+            raise ValueError(f"t_hold={t_hold} is out of range: must be in [t_on = {t_on}, t_cycle = {c.t_cycle}) s")
+        if release is not None and not (-1.0 <= release < 0.0):
+            raise ValueError(f"release={release} is out of range: must be in [-1, 0)")
+        self.level, self.release = float(level), release
+        self.k_on = max(1, round(t_on / control_dt))
+        self.k_sys = max(self.k_on, round(t_hold / control_dt))
+        self._release = 0.0
+
+    def __call__(self, readouts: dict[str, float]) -> float:
+        """The action for the control step that starts now (read-outs of the physics)."""
+        k = round(readouts["t"] / self.control_dt) % self.steps_per_cycle
+        if k < self.k_on:
+            return self.level
+        if self.tcpa:
+            return 0.0
+        if k < self.k_sys:
+            return 0.0
+        if self.release is not None:
+            return self.release
+        if k == self.k_sys or self._release == 0.0:
+            v = sea_release(readouts["P"], readouts["V"], readouts["motor_position"], self.c)[0]
+            self._release = -min(1.0, max(v / float(self.c.v_free), 1e-3))
+        return self._release
+
+
+class PaperProtocol(Schedule):
     """The protocol of §2 and Appendix E as a controller, clocked on the physics' time.
 
     SEA: advance at the preset duty for t_advance (1.5 s), hold to the end of systole, then
     retract home in the Eq. E7 release time P_sys,ES/S (the command computed from the
     pressure and motor position read at the end of systole). TCPA: the heating supply on
     (duty 1 at the preset current, or the current itself) during systole, off in diastole.
+    It is the :class:`Schedule` at the paper's values.
 
     Args:
         params: the ventricle.
@@ -32,25 +97,10 @@ class PaperProtocol:
 
     def __init__(self, params: VentricleParams, control_dt: float = 0.01, tcpa_action: str = "duty") -> None:
         c = coefficients(params)
-        self.c = c
-        self.control_dt = control_dt
-        self.steps_per_cycle = check_control_step(c.t_cycle, control_dt)
-        self.k_sys = check_control_step(c.t_sys, control_dt)
-        self.tcpa = isinstance(params.actuator, TCPAActuator)
-        self.k_adv = 0 if self.tcpa else check_control_step(c.t_adv, control_dt)
-        self.on = (1.0 if tcpa_action == "duty" else params.actuator.I) if self.tcpa else float(c.duty)
-        self._release = 0.0
-
-    def __call__(self, readouts: dict[str, float]) -> float:
-        """The action for the control step that starts now (read-outs of the physics)."""
-        k = round(readouts["t"] / self.control_dt) % self.steps_per_cycle
-        if self.tcpa:
-            return self.on if k < self.k_sys else 0.0
-        if k < self.k_adv:
-            return self.on
-        if k < self.k_sys:
-            return 0.0
-        if k == self.k_sys or self._release == 0.0:
-            v = sea_release(readouts["P"], readouts["V"], readouts["motor_position"], self.c)[0]
-            self._release = -min(1.0, v / float(self.c.v_free))
-        return self._release
+        check_control_step(c.t_sys, control_dt)
+        if isinstance(params.actuator, TCPAActuator):
+            level = 1.0 if tcpa_action == "duty" else params.actuator.I
+            super().__init__(params, control_dt, level, c.t_sys, tcpa_action=tcpa_action)
+        else:
+            check_control_step(c.t_adv, control_dt)
+            super().__init__(params, control_dt, float(c.duty), c.t_adv, c.t_sys)

@@ -40,7 +40,10 @@ import math
 from dataclasses import dataclass, replace
 from typing import Any
 
+import numpy as np
+
 from softventricle.models import awk3
+from softventricle.models.awk3 import Coefficients
 from softventricle.models.parameters import TCPAActuator, VentricleParams
 from softventricle.models.solvers import fastest_rate
 
@@ -96,6 +99,137 @@ def check_action(action: Any, lo: float, hi: float, name: str = "action") -> flo
     return a
 
 
+class _ScalarOps:
+    """The few array operations the kernel uses, for plain floats (numpy is the array twin)."""
+
+    @staticmethod
+    def where(cond, a, b):
+        return a if cond else b
+
+    maximum = staticmethod(max)
+    minimum = staticmethod(min)
+
+    @staticmethod
+    def logical_and(a, b):
+        return bool(a and b)
+
+    @staticmethod
+    def logical_not(a):
+        return not a
+
+
+def _drive(c: Coefficients, kind: str, xp, action, u, z):
+    """(x_drive (m), its rate (m/s), dz/dt) of the actuator under the held action."""
+    where, maximum = xp.where, xp.maximum
+    if kind == "sea":
+        x = maximum(0.0, (c.k_s * z - c.F_ext) / (c.k_s + c.k_par))
+        advance = c.v_free * maximum(0.0, action - c.k_s * (z - x) / c.F_stall)
+        dz = where(action > 0.0, where(z < c.x_stop, advance, 0.0),
+                   where(action < 0.0, where(z > 0.0, action * c.v_free, 0.0), 0.0))
+        dx = where(c.k_s * z > c.F_ext, c.k_s / (c.k_s + c.k_par) * dz, 0.0)
+        return x, dx, dz
+    dz = where(action > 0.0, (u - z) / c.tau_h, -z / c.tau_c)
+    span = c.theta_full - c.theta_on
+    x = c.dx1 * maximum(0.0, z - c.theta_on) / span
+    dx = where(z > c.theta_on, c.dx1 * dz / span, 0.0)
+    return x, dx, dz
+
+
+def _rates(c: Coefficients, kind: str, xp, st: dict, P, V, z, t):
+    """(dP/dt, dV/dt, dz/dt, P_wall, Q_in, Q_out): one kernel for floats and arrays alike."""
+    where, maximum = xp.where, xp.maximum
+    x, dx, dz = _drive(c, kind, xp, st["action"], st["u"], z)
+    left = maximum(0.0, 1.0 - (t - st["t_switch"]) / st["t_release"])  # the E7 release's offset
+    off = st["x_offset"] * left
+    doff = where(left > 0.0, st["x_offset"] / st["t_release"], 0.0)
+    sys_ = awk3.hydraulic_rates_systole(P, V, x, c, maximum=maximum)
+    dia_ = awk3.hydraulic_rates_diastole(P, V, x - off, dx + doff, c, maximum=maximum)
+    dP, dV, P_wall, Q_in, Q_out = (where(st["systole"], a, b) for a, b in zip(sys_, dia_, strict=True))
+    return dP, dV, dz, P_wall, Q_in, Q_out
+
+
+def _rk4(c: Coefficients, kind: str, xp, st: dict, n: int, h: float) -> dict:
+    """``n`` RK4 steps of size h with the action held; returns the new (t, P, V, z)."""
+    P, V, z, t = st["P"], st["V"], st["z"], st["t"]
+    for _ in range(n):
+        k1 = _rates(c, kind, xp, st, P, V, z, t)
+        k2 = _rates(c, kind, xp, st, P + 0.5 * h * k1[0], V + 0.5 * h * k1[1], z + 0.5 * h * k1[2], t + 0.5 * h)
+        k3 = _rates(c, kind, xp, st, P + 0.5 * h * k2[0], V + 0.5 * h * k2[1], z + 0.5 * h * k2[2], t + 0.5 * h)
+        k4 = _rates(c, kind, xp, st, P + h * k3[0], V + h * k3[1], z + h * k3[2], t + h)
+        P = P + h / 6.0 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
+        V = V + h / 6.0 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
+        z = z + h / 6.0 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+        if kind == "sea":
+            z = xp.minimum(xp.maximum(z, 0.0), c.x_stop)
+        t = t + h
+    return {"t": t, "P": P, "V": V, "z": z}
+
+
+def _switch(c: Coefficients, kind: str, xp, st: dict, action) -> dict:
+    """The state with the new action held, switching the circuit where the actuator says so.
+
+    Systole begins when the actuator is driven; at the switch to diastole the SEA's E7
+    release is taken from the state (:func:`~softventricle.models.awk3.sea_release`).
+    """
+    where = xp.where
+    old = st["systole"]
+    if kind == "sea":
+        systole = where(action > 0.0, True, where(action < 0.0, False, old))
+    else:
+        systole = action > 0.0
+    started = xp.logical_and(systole, xp.logical_not(old))
+    released = xp.logical_and(old, xp.logical_not(systole))
+    new = dict(st, action=action, systole=systole, cycle_start=where(started, st["t"], st["cycle_start"]))
+    if kind == "sea":
+        _, x_offset, t_release = awk3.sea_release(st["P"], st["V"], st["z"], c)
+        new.update(x_offset=where(released, x_offset, st["x_offset"]),
+                   t_release=where(released, t_release, st["t_release"]),
+                   t_switch=where(released, st["t"], st["t_switch"]))
+    return new
+
+
+def _readouts(c: Coefficients, kind: str, xp, st: dict, duty, current, R_heater) -> dict:
+    """Named quantities at a state (:data:`READOUT_UNITS`)."""
+    maximum, minimum = xp.maximum, xp.minimum
+    dP, dV, dz, P_wall, Q_in, Q_out = _rates(c, kind, xp, st, st["P"], st["V"], st["z"], st["t"])
+    z = st["z"]
+    if kind == "sea":
+        spring = c.k_s * (z - maximum(0.0, (c.k_s * z - c.F_ext) / (c.k_s + c.k_par)))
+        power = maximum(0.0, spring * dz)
+    else:
+        power = duty * current**2 * R_heater
+    zero = 0.0 * z
+    return {
+        "t": st["t"],
+        "P": st["P"],
+        "V": st["V"],
+        "Q_in": Q_in,
+        "Q_out": Q_out,
+        "P_act": maximum(P_wall, 0.0),
+        "P_recoil": minimum(P_wall, 0.0),
+        "plate_position": (c.V_rest - st["V"]) / c.ml_per_m,
+        "plate_velocity": -dV / c.ml_per_m,
+        "motor_position": z if kind == "sea" else zero,
+        "thermal_state": zero if kind == "sea" else z,
+        "systole": 1.0 * st["systole"],
+        "cycle_time": st["t"] - st["cycle_start"],
+        "action": st["action"],
+        "power": power,
+    }
+
+
+def _reduced_coefficients(params: VentricleParams) -> Coefficients:
+    c = awk3.coefficients(params)
+    return replace(c, thermal=True) if c.kind == "tcpa" else c
+
+
+def _check_rate(c: Coefficients, physics_dt: float) -> None:
+    rate = fastest_rate(c)
+    if rate * physics_dt > 1.0:
+        raise ValueError(f"physics_dt={physics_dt} is out of range: must be ≤ {1.0 / rate:.3g} s for these "
+                         f"parameters (fastest rate {rate:.3g} 1/s)")
+
+
 @dataclass(frozen=True)
 class ReducedState:
     """Everything that affects the future of a :class:`ReducedPhysics` (plain data).
@@ -119,7 +253,41 @@ class ReducedState:
     cycle_start: float = 0.0
 
 
-class ReducedPhysics:
+_STATE_FIELDS = ("t", "P", "V", "z", "systole", "action", "x_offset", "t_release", "t_switch", "cycle_start")
+
+
+class _ReducedBase:
+    """What the scalar and the batched reduced physics share: arguments, actions, heating."""
+
+    backend = "reduced"
+
+    def _setup(self, params: VentricleParams, control_dt: float, physics_dt: float, tcpa_action: str,
+               I_max: float) -> None:
+        self.n_sub = check_control_step(control_dt, physics_dt)
+        if tcpa_action not in TCPA_ACTIONS:
+            raise ValueError(f"tcpa_action={tcpa_action!r} is not valid; valid: {', '.join(TCPA_ACTIONS)}")
+        if not (math.isfinite(I_max) and I_max > 0):
+            raise ValueError(f"I_max={I_max} is out of range: must be > 0 A")
+        self.params = params
+        self.control_dt, self.physics_dt = float(control_dt), float(physics_dt)
+        self.kind = params.kind
+        self.tcpa_action = tcpa_action
+        if isinstance(params.actuator, TCPAActuator):
+            self.I_max = float(I_max)
+            self.action_range = (0.0, 1.0) if tcpa_action == "duty" else (0.0, float(I_max))
+        else:
+            self.action_range = (-1.0, 1.0)
+
+    def _heating(self, c: Coefficients, action, I_supply, I_ref):
+        """(heating input u of the thermal state, duty, current (A)) for an action (TCPA)."""
+        if self.kind != "tcpa":
+            return 0.0 * action, 0.0 * action, 0.0 * action
+        if self.tcpa_action == "duty":
+            return action * (I_supply / I_ref) ** 2, action, I_supply + 0.0 * action
+        return (action / I_ref) ** 2, 1.0 * (action > 0.0), action
+
+
+class ReducedPhysics(_ReducedBase):
     """The AWK3 reduced-order model behind the physics interface.
 
     Args:
@@ -133,8 +301,6 @@ class ReducedPhysics:
         ValueError: naming the argument, for a bad step, action convention or stiffness.
     """
 
-    backend = "reduced"
-
     def __init__(
         self,
         params: VentricleParams,
@@ -143,29 +309,14 @@ class ReducedPhysics:
         tcpa_action: str = "duty",
         I_max: float = 0.6,
     ) -> None:
-        self.n_sub = check_control_step(control_dt, physics_dt)
-        if tcpa_action not in TCPA_ACTIONS:
-            raise ValueError(f"tcpa_action={tcpa_action!r} is not valid; valid: {', '.join(TCPA_ACTIONS)}")
-        if not (math.isfinite(I_max) and I_max > 0):
-            raise ValueError(f"I_max={I_max} is out of range: must be > 0 A")
-        c = awk3.coefficients(params)
-        if c.kind == "tcpa":
-            c = replace(c, thermal=True)
-        rate = fastest_rate(c)
-        if rate * physics_dt > 1.0:
-            raise ValueError(f"physics_dt={physics_dt} is out of range: must be ≤ {1.0 / rate:.3g} s for these "
-                             f"parameters (fastest rate {rate:.3g} 1/s)")
-        self.params, self.c = params, c
-        self.control_dt, self.physics_dt = float(control_dt), float(physics_dt)
-        self.kind = c.kind
-        self.tcpa_action = tcpa_action
-        if isinstance(params.actuator, TCPAActuator):
+        self._setup(params, control_dt, physics_dt, tcpa_action, I_max)
+        self.c = _reduced_coefficients(params)
+        _check_rate(self.c, physics_dt)
+        if self.kind == "tcpa":
             a = params.actuator
-            self.I_supply, self.I_ref, self.I_max = a.I, a.I_ref, float(I_max)
-            self.action_range = (0.0, 1.0) if tcpa_action == "duty" else (0.0, float(I_max))
-            self.R_heater = a.phi_M * a.R_heater
+            self._supply = (a.I, a.I_ref, a.phi_M * a.R_heater)
         else:
-            self.action_range = (-1.0, 1.0)
+            self._supply = (0.0, 1.0, 0.0)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -176,9 +327,7 @@ class ReducedPhysics:
         The model is deterministic; ``seed`` is accepted for the common interface.
         """
         c = self.c
-        z = 0.0
-        if self.kind == "tcpa":  # the periodic end-diastolic thermal state of the paper's protocol
-            z = float(c.theta_on * c.u_on)
+        z = float(c.theta_on * c.u_on) if self.kind == "tcpa" else 0.0  # the protocol's periodic ED state
         self._s = ReducedState(t=0.0, P=float(awk3.rest_pressure(c)), V=float(c.V_rest), z=z, systole=False,
                                action=0.0)
 
@@ -197,51 +346,12 @@ class ReducedPhysics:
         """Simulated time (s)."""
         return self._s.t
 
+    def _kernel_state(self, s: ReducedState) -> dict:
+        st = {f: getattr(s, f) for f in _STATE_FIELDS}
+        st["u"] = self._heating(self.c, s.action, self._supply[0], self._supply[1])[0]
+        return st
+
     # ------------------------------------------------------------------ dynamics
-
-    def _input(self, action: float) -> float:
-        """Heating input u of the thermal state (TCPA) for an action."""
-        if self.tcpa_action == "duty":
-            return action * (self.I_supply / self.I_ref) ** 2
-        return (action / self.I_ref) ** 2
-
-    def _rates(self, s: ReducedState, P: float, V: float, z: float, t: float):
-        """(dP/dt, dV/dt, dz/dt, P_wall, Q_in, Q_out) at a state under the held action."""
-        c, a = self.c, s.action
-        if self.kind == "sea":
-            x = max(0.0, (c.k_s * z - c.F_ext) / (c.k_s + c.k_par))
-            if a > 0.0:
-                dz = c.v_free * max(0.0, a - c.k_s * (z - x) / c.F_stall) if z < c.x_stop else 0.0
-            elif a < 0.0:
-                dz = a * c.v_free if z > 0.0 else 0.0
-            else:
-                dz = 0.0
-            dx = c.k_s / (c.k_s + c.k_par) * dz if c.k_s * z > c.F_ext else 0.0
-        else:
-            dz = (self._input(a) - z) / c.tau_h if a > 0.0 else -z / c.tau_c
-            span = c.theta_full - c.theta_on
-            x = c.dx1 * max(0.0, z - c.theta_on) / span
-            dx = c.dx1 * dz / span if z > c.theta_on else 0.0
-        if s.systole:
-            dP, dV, P_wall, Q_in, Q_out = awk3.hydraulic_rates_systole(P, V, x, c, maximum=max)
-        else:
-            off, doff = awk3.release_offset(s.x_offset, s.t_release, t - s.t_switch)
-            dP, dV, P_wall, Q_in, Q_out = awk3.hydraulic_rates_diastole(P, V, x - off, dx + doff, c, maximum=max)
-        return dP, dV, dz, P_wall, Q_in, Q_out
-
-    def _switch(self, s: ReducedState, action: float) -> ReducedState:
-        """The state with the new action held and the circuit switched if the actuator says so."""
-        if self.kind == "sea":
-            systole = True if action > 0.0 else False if action < 0.0 else s.systole
-        else:
-            systole = action > 0.0
-        s = replace(s, action=action)
-        if systole == s.systole:
-            return s
-        if systole:
-            return replace(s, systole=True, cycle_start=s.t)
-        _, x_offset, t_release = awk3.sea_release(s.P, s.V, s.z, self.c) if self.kind == "sea" else awk3.NO_RELEASE
-        return replace(s, systole=False, x_offset=x_offset, t_release=t_release, t_switch=s.t)
 
     def step(self, action: float) -> None:
         """Hold ``action`` for one control step (RK4 sub-steps of physics_dt).
@@ -253,53 +363,136 @@ class ReducedPhysics:
         """
         lo, hi = self.action_range
         action = check_action(action, lo, hi)
-        s = self._switch(self._s, action)
-        c = self.c
-        h = self.physics_dt
-        P, V, z, t = s.P, s.V, s.z, s.t
-        for _ in range(self.n_sub):
-            k1 = self._rates(s, P, V, z, t)
-            k2 = self._rates(s, P + 0.5 * h * k1[0], V + 0.5 * h * k1[1], z + 0.5 * h * k1[2], t + 0.5 * h)
-            k3 = self._rates(s, P + 0.5 * h * k2[0], V + 0.5 * h * k2[1], z + 0.5 * h * k2[2], t + 0.5 * h)
-            k4 = self._rates(s, P + h * k3[0], V + h * k3[1], z + h * k3[2], t + h)
-            P += h / 6.0 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-            V += h / 6.0 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-            z += h / 6.0 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
-            if self.kind == "sea":
-                z = min(max(z, 0.0), float(c.x_stop))
-            t += h
+        st = _switch(self.c, self.kind, _ScalarOps, self._kernel_state(self._s), action)
+        st["u"] = self._heating(self.c, action, self._supply[0], self._supply[1])[0]
+        new = _rk4(self.c, self.kind, _ScalarOps, st, self.n_sub, self.physics_dt)
+        P, V, z, t = new["P"], new["V"], new["z"], new["t"]
         if not (math.isfinite(P) and math.isfinite(V) and math.isfinite(z) and V >= 0.0 and abs(P) <= P_LIMIT_MMHG):
             raise ValueError(f"state left its physical range at t={t:.4g} s (P={P:.4g} mmHg, V={V:.4g} mL): "
                              "check the parameters (|P| ≤ 1e4 mmHg, V ≥ 0 mL)")
-        self._s = replace(s, t=t, P=P, V=V, z=z)
+        st.update(new)
+        self._s = ReducedState(**{f: st[f] for f in _STATE_FIELDS})
 
     # ------------------------------------------------------------------ read-outs
 
     def readouts(self) -> dict[str, float]:
         """Named quantities at the current state (units in :data:`READOUT_UNITS`)."""
-        s, c = self._s, self.c
-        dP, dV, dz, P_wall, Q_in, Q_out = self._rates(s, s.P, s.V, s.z, s.t)
-        sea = self.kind == "sea"
-        if sea:
-            power = max(0.0, c.k_s * (s.z - max(0.0, (c.k_s * s.z - c.F_ext) / (c.k_s + c.k_par))) * dz)
+        st = self._kernel_state(self._s)
+        _, duty, current = self._heating(self.c, st["action"], self._supply[0], self._supply[1])
+        out = _readouts(self.c, self.kind, _ScalarOps, st, duty, current, self._supply[2])
+        return {k: float(v) for k, v in out.items()}
+
+
+class BatchReducedPhysics(_ReducedBase):
+    """N reduced-order ventricles stepped in one numpy call (the vectorised environments' engine).
+
+    Every operation is the one :class:`ReducedPhysics` applies to a float, on arrays, so
+    ventricle k of a batch follows a single ventricle with the same parameters and actions bit
+    for bit.
+
+    Args:
+        params: one parameter set per ventricle (they must share the timing and the kind).
+        control_dt, physics_dt, tcpa_action, I_max: as :class:`ReducedPhysics`.
+
+    Raises:
+        ValueError: naming the argument, as :class:`ReducedPhysics`, or for mixed batches.
+    """
+
+    def __init__(
+        self,
+        params: list[VentricleParams],
+        control_dt: float = 0.1,
+        physics_dt: float = 0.01,
+        tcpa_action: str = "duty",
+        I_max: float = 0.6,
+    ) -> None:
+        if not params:
+            raise ValueError("params is empty: need at least one parameter set")
+        self._setup(params[0], control_dt, physics_dt, tcpa_action, I_max)
+        self.n = len(params)
+        self.set_params(list(params))
+        self._st = {}
+        self.reset()
+
+    def set_params(self, params: list[VentricleParams], mask: np.ndarray | None = None) -> None:
+        """Replace the parameters of the ventricles in ``mask`` (all by default) by ``params``."""
+        if mask is None:
+            self.plist = list(params)
         else:
-            current = self.I_supply if self.tcpa_action == "duty" else s.action
-            duty = s.action if self.tcpa_action == "duty" else float(s.action > 0.0)
-            power = duty * current**2 * self.R_heater
-        return {
-            "t": s.t,
-            "P": s.P,
-            "V": s.V,
-            "Q_in": Q_in,
-            "Q_out": Q_out,
-            "P_act": max(P_wall, 0.0),
-            "P_recoil": min(P_wall, 0.0),
-            "plate_position": float((c.V_rest - s.V) / c.ml_per_m),
-            "plate_velocity": float(-dV / c.ml_per_m),
-            "motor_position": s.z if sea else 0.0,
-            "thermal_state": 0.0 if sea else s.z,
-            "systole": float(s.systole),
-            "cycle_time": s.t - s.cycle_start,
-            "action": s.action,
-            "power": power,
+            idx = np.flatnonzero(mask)
+            if len(params) != idx.size:
+                raise ValueError(f"params has {len(params)} sets for {idx.size} masked ventricles")
+            for i, p in zip(idx, params, strict=True):
+                self.plist[i] = p
+        c = awk3.stack_coefficients(self.plist)
+        self.c = replace(c, thermal=True) if c.kind == "tcpa" else c
+        _check_rate(self.c, self.physics_dt)
+        if self.kind == "tcpa":
+            a = [p.actuator for p in self.plist]
+            self._supply = (np.array([x.I for x in a]), np.array([x.I_ref for x in a]),
+                            np.array([x.phi_M * x.R_heater for x in a]))
+        else:
+            self._supply = (np.zeros(self.n), np.ones(self.n), np.zeros(self.n))
+
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Back to the rest state, for the ventricles in ``mask`` (all by default)."""
+        c, n = self.c, self.n
+        rest = {
+            "t": np.zeros(n), "P": np.asarray(awk3.rest_pressure(c), dtype=float) + np.zeros(n),
+            "V": np.asarray(c.V_rest, dtype=float) + np.zeros(n),
+            "z": (c.theta_on * c.u_on + np.zeros(n)) if self.kind == "tcpa" else np.zeros(n),
+            "systole": np.zeros(n, dtype=bool), "action": np.zeros(n), "x_offset": np.zeros(n),
+            "t_release": np.ones(n), "t_switch": np.zeros(n), "cycle_start": np.zeros(n),
         }
+        if mask is None or not self._st:
+            self._st = rest
+        else:
+            for k in _STATE_FIELDS:
+                self._st[k] = np.where(mask, rest[k], self._st[k])
+
+    def get_state(self) -> dict:
+        """A snapshot (copies of the state arrays) that :meth:`set_state` restores exactly."""
+        return {k: v.copy() for k, v in self._st.items()}
+
+    def set_state(self, state: dict) -> None:
+        """Restore a snapshot from :meth:`get_state`."""
+        self._st = {k: v.copy() for k, v in state.items()}
+
+    @property
+    def time(self):
+        """Simulated time of each ventricle (s)."""
+        return self._st["t"]
+
+    def step(self, actions) -> np.ndarray:
+        """Hold ``actions`` (one per ventricle) for one control step.
+
+        Returns:
+            A boolean mask of the ventricles whose state left its physical range in this step
+            (non-finite, V < 0, |P| > P_LIMIT_MMHG); their state is kept as it was before the
+            step, the others advance.
+
+        Raises:
+            ValueError: for non-finite or out-of-range actions.
+        """
+        a = np.asarray(actions, dtype=float).reshape(self.n)
+        lo, hi = self.action_range
+        bad = ~np.isfinite(a) | (a < lo) | (a > hi)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            check_action(a[i], lo, hi, name=f"actions[{i}]")
+        st = _switch(self.c, self.kind, np, {**self._st, "u": 0.0}, a)
+        st["u"] = self._heating(self.c, a, self._supply[0], self._supply[1])[0]
+        new = _rk4(self.c, self.kind, np, st, self.n_sub, self.physics_dt)
+        failed = ~(np.isfinite(new["P"]) & np.isfinite(new["V"]) & np.isfinite(new["z"]) & (new["V"] >= 0.0)
+                   & (np.abs(new["P"]) <= P_LIMIT_MMHG))
+        for k in ("t", "P", "V", "z"):
+            st[k] = np.where(failed, self._st[k], new[k])
+        self._st = {k: st[k] for k in _STATE_FIELDS}
+        return failed
+
+    def readouts(self) -> dict[str, np.ndarray]:
+        """Named quantities of every ventricle (arrays; units in :data:`READOUT_UNITS`)."""
+        st = dict(self._st)
+        st["u"], duty, current = self._heating(self.c, st["action"], self._supply[0], self._supply[1])
+        out = _readouts(self.c, self.kind, np, st, duty, current, self._supply[2])
+        return {k: np.asarray(v, dtype=float) + np.zeros(self.n) for k, v in out.items()}

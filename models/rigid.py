@@ -171,6 +171,10 @@ class RigidVentricle:
         m = a.muscle
         self.k1 = self.params.chamber.k_c + a.phi_M * m.k_p
         self.d_ed = float(actuation.tcpa_delta_ED(a.F_ext, self.params.chamber.k_c, a.phi_M, m.k_p))
+        c = self.c
+        self._act_consts = (float(c.dx1), self.d_ed, float(self.k1), float(a.F_ext), float(a.phi_M), float(m.F_M0_N),
+                            float(m.k_t))
+        self._theta_consts = (float(c.theta_on), float(c.theta_full - c.theta_on))
         i_max = self.I_supply if self.tcpa_action == "duty" else self.I_max
         s_max = float(self.c.dx1) * max(1.0, (i_max / a.I_ref) ** 2) - self.d_ed
         if not m.F_M0_N - m.k_t * s_max > 0:
@@ -279,16 +283,16 @@ class RigidVentricle:
         """TCPA muscle activation for a normalised stroke T."""
         if self.tcpa_force == "force":
             return T
-        a, m = self.params.actuator, self.params.actuator.muscle
-        s = float(self.c.dx1) * T - self.d_ed  # shortening from free length at equilibrium
-        return max(0.0, (self.k1 * s + a.F_ext) / (a.phi_M * (m.F_M0_N - m.k_t * s)))
+        dx1, d_ed, k1, F_ext, phi, F_M0, k_t = self._act_consts
+        s = dx1 * T - d_ed  # shortening from free length at equilibrium
+        return max(0.0, (k1 * s + F_ext) / (phi * (F_M0 - k_t * s)))
 
     def _set_muscles(self) -> None:
-        c = self.c
-        T = max(0.0, self.theta - c.theta_on) / (c.theta_full - c.theta_on)
-        a = self._activation(T)
+        theta_on, span = self._theta_consts
+        a = self._activation(max(0.0, self.theta - theta_on) / span)
+        ctrl = self._ctrl
         for j in self.muscle_acts:
-            self._ctrl[j] = a
+            ctrl[j] = a
 
     def _switch(self, action: float) -> None:
         """Hold the new action; switch the circuit and the SEA motor mode as the actuator says."""

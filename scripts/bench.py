@@ -99,6 +99,9 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
     except ImportError:  # pragma: no cover - the rigid-body model is optional at import time
         return out
     out.update(run_rigid_bench())
+    from softventricle.scripts.env_bench import run_env_bench
+
+    out.update(run_env_bench(steps=300 if quick else 600))
     return out
 
 
@@ -126,4 +129,8 @@ def format_bench(r: dict[str, Any]) -> str:
         from softventricle.scripts.rigid_cli import format_bench as format_rigid
 
         lines.append(format_rigid(r))
+    if "env_overhead_rigid" in r:
+        from softventricle.scripts.env_bench import format_env_bench
+
+        lines.append(format_env_bench(r))
     return "\n".join(lines)

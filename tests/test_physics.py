@@ -21,15 +21,19 @@ def periodic_rows(sim, protocol, cycles=8):
 
 @pytest.mark.parametrize("preset", ["sea", "tcpa"])
 def test_paper_protocol_through_the_reduced_physics_reproduces_the_periodic_cycle(preset):
+    # the reference is the event-located solver; the physics is fixed-step RK4 sampled every
+    # 10 ms, whose error is first order here (valve kinks, the SEA's end stop): 6.7e-6 (TCPA,
+    # 10 ms) and 3.8e-5 (SEA, 2 ms) in SV, falling with the step
     params = get_preset(preset)
-    sim = ReducedPhysics(params, control_dt=0.01, physics_dt=0.01)
-    rows = periodic_rows(sim, PaperProtocol(params, 0.01))
+    physics_dt = 0.01 if preset == "tcpa" else 0.002
+    sim = ReducedPhysics(params, control_dt=0.01, physics_dt=physics_dt)
+    rows = periodic_rows(sim, PaperProtocol(params, 0.01), cycles=10)
     V = np.array([r["V"] for r in rows])
     P = np.array([r["P"] for r in rows])
     ref = simulate(with_overrides(params, {"drive": "thermal"}) if preset == "tcpa" else params).metrics
-    assert V[0] - V.min() == pytest.approx(ref["SV"], rel=5e-3)
-    assert P.max() == pytest.approx(ref["P_max"], rel=5e-3)
-    assert V[0] == pytest.approx(ref["EDV"], rel=1e-3)
+    assert V[0] - V.min() == pytest.approx(ref["SV"], rel=1e-4)
+    assert P.max() == pytest.approx(ref["P_max"], rel=1e-4)
+    assert V[0] == pytest.approx(ref["EDV"], rel=1e-5)
     # the circuit switched exactly where the paper's clock does: the read-out at t shows the
     # circuit of the control step that ended at t
     sys = np.array([r["systole"] for r in rows]).astype(bool)

@@ -1,0 +1,81 @@
+"""A thin adapter: the native vector env as a stable-baselines3 ``VecEnv``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+from softventricle.envs.vector_env import VectorVentricleEnv
+
+
+class SB3VecEnv(VecEnv):
+    """:class:`~softventricle.envs.vector_env.VectorVentricleEnv` with SB3's conventions.
+
+    SB3 resets finished sub-envs in the step that ends them, returns a list of per-env info
+    dicts with ``terminal_observation`` and ``TimeLimit.truncated``, and seeds through
+    :meth:`seed`. The per-step reward terms and the per-cycle metrics are copied into each
+    info dict (``reward_<name>``, ``cycle``).
+    """
+
+    def __init__(self, env: VectorVentricleEnv) -> None:
+        self.env = env
+        super().__init__(env.num_envs, env.single_observation_space, env.single_action_space)
+        self._actions: np.ndarray | None = None
+        self._seed: int | None = None
+
+    def reset(self) -> np.ndarray:
+        """Reset every sub-env (with the seed of :meth:`seed`, once)."""
+        obs, _ = self.env.reset(seed=self._seed)
+        self._seed = None
+        return obs
+
+    def seed(self, seed: int | None = None):
+        """Seed the next reset: sub-env k gets ``seed + k``."""
+        self._seed = seed
+        return [None if seed is None else seed + k for k in range(self.num_envs)]
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Store the actions for :meth:`step_wait`."""
+        self._actions = actions
+
+    def step_wait(self):
+        """Step every sub-env; SB3's (obs, rewards, dones, infos)."""
+        obs, rewards, terminated, truncated, info = self.env.step(self._actions)
+        dones = terminated | truncated
+        infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        for i, d in enumerate(infos):
+            for k, v in info.items():
+                if k.startswith("reward_"):
+                    d[k] = float(v[i])
+            if "cycle" in info and info["_cycle"][i]:
+                d["cycle"] = {k: float(v[i]) for k, v in info["cycle"].items()}
+            if dones[i]:
+                d["terminal_observation"] = info["final_obs"][i]
+                d["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        return obs, rewards.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+    def get_attr(self, attr_name: str, indices=None) -> list:
+        """The vector env's attribute, once per sub-env."""
+        return [getattr(self.env, attr_name)] * len(self._indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        """Set an attribute of the vector env."""
+        setattr(self.env, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
+        """Call a method of the vector env, once per requested sub-env."""
+        return [getattr(self.env, method_name)(*method_args, **method_kwargs) for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        """The sub-envs are not gymnasium-wrapped."""
+        return [False] * len(self._indices(indices))
+
+    def _indices(self, indices) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        return [indices] if isinstance(indices, int) else list(indices)

@@ -1,0 +1,205 @@
+"""Target pressure–volume loops: a closed curve (P, V) sampled over one cycle's phase.
+
+A target is what a controller should make the pump trace. The library in
+``envs/data/targets.json`` is generated from the reduced-order model itself, on the nominal
+plant of each preset, under open-loop schedules other than the paper's protocol (so every
+target is feasible by construction); train and held-out sets are separate draws of one
+seeded generator (``python -m softventricle.scripts.make_targets`` regenerates the file).
+Users bring their own loop as a CSV with the header ``phase,P,V`` (phase in [0, 1), P in
+mmHg, V in mL), validated row by row.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+TARGET_SETS: tuple[str, ...] = ("train", "held_out")
+"""The library's sets; controllers are trained on ``train`` and evaluated on ``held_out``."""
+
+P_RANGE_MMHG: tuple[float, float] = (-50.0, 300.0)
+"""Pressures a target may ask for (mmHg)."""
+
+V_RANGE_ML: tuple[float, float] = (0.0, 1000.0)
+"""Volumes a target may ask for (mL, exclusive bounds)."""
+
+CLOSURE_TOLERANCE = 0.1
+"""Largest gap between a loop's last and first sample, as a fraction of its P and V spans."""
+
+LIBRARY_FILE = "targets.json"
+
+
+@dataclass(frozen=True)
+class TargetLoop:
+    """A closed P–V curve over one cycle.
+
+    Attributes:
+        name: identifier (library name or file stem).
+        phase: sample phases in [0, 1), strictly increasing (1).
+        P: pressure at each phase (mmHg).
+        V: volume at each phase (mL).
+        t_cycle: the cycle period the phases refer to (s).
+        meta: how it was made (preset, schedule knobs, plant parameters), plain data.
+    """
+
+    name: str
+    phase: np.ndarray
+    P: np.ndarray
+    V: np.ndarray
+    t_cycle: float
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def at(self, phase) -> tuple[np.ndarray, np.ndarray]:
+        """(P, V) at ``phase`` (any real; periodic, linear between samples)."""
+        ph = np.mod(np.asarray(phase, dtype=float), 1.0)
+        xp = np.concatenate([self.phase, [self.phase[0] + 1.0]])
+        return np.interp(ph, xp, np.append(self.P, self.P[0])), np.interp(ph, xp, np.append(self.V, self.V[0]))
+
+    @property
+    def SV(self) -> float:
+        """Stroke volume max V − min V (mL)."""
+        return float(self.V.max() - self.V.min())
+
+    @property
+    def P_max(self) -> float:
+        """Peak pressure (mmHg)."""
+        return float(self.P.max())
+
+    @property
+    def P_span(self) -> float:
+        """Pressure range (mmHg), the scale of the tracking error (at least 1 mmHg)."""
+        return max(float(np.ptp(self.P)), 1.0)
+
+    @property
+    def V_span(self) -> float:
+        """Volume range (mL), the scale of the tracking error (at least 0.1 mL)."""
+        return max(float(np.ptp(self.V)), 0.1)
+
+    @property
+    def V_mean(self) -> float:
+        """Mean volume (mL)."""
+        return float(np.mean(self.V))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data for JSON."""
+        return {"name": self.name, "t_cycle": self.t_cycle, "phase": self.phase.tolist(), "P": self.P.tolist(),
+                "V": self.V.tolist(), "meta": self.meta}
+
+
+def validate_loop(name: str, phase, P, V, t_cycle: float, rows: list[int] | None = None) -> TargetLoop:
+    """A :class:`TargetLoop` from arrays, checked: finite, in range, phases increasing, closed.
+
+    ``rows`` maps samples to the file's line numbers for the messages.
+
+    Raises:
+        ValueError: one line naming the problem and the row.
+    """
+    phase, P, V = (np.asarray(x, dtype=float) for x in (phase, P, V))
+    rows = rows or list(range(1, phase.size + 1))
+    if not (phase.size == P.size == V.size) or phase.size < 4:
+        raise ValueError(f"target {name!r}: need at least 4 samples of phase, P and V (got {phase.size})")
+    for k in range(phase.size):
+        for col, arr in (("phase", phase), ("P", P), ("V", V)):
+            if not math.isfinite(arr[k]):
+                raise ValueError(f"target {name!r} row {rows[k]}: {col}={arr[k]} is not finite")
+        if not 0.0 <= phase[k] < 1.0:
+            raise ValueError(f"target {name!r} row {rows[k]}: phase={phase[k]} is out of range: must be in [0, 1)")
+        if not P_RANGE_MMHG[0] <= P[k] <= P_RANGE_MMHG[1]:
+            raise ValueError(f"target {name!r} row {rows[k]}: P={P[k]} is out of range: must be in "
+                             f"[{P_RANGE_MMHG[0]}, {P_RANGE_MMHG[1]}] mmHg")
+        if not V_RANGE_ML[0] < V[k] < V_RANGE_ML[1]:
+            raise ValueError(f"target {name!r} row {rows[k]}: V={V[k]} is out of range: must be in "
+                             f"({V_RANGE_ML[0]}, {V_RANGE_ML[1]}) mL")
+        if k and phase[k] <= phase[k - 1]:
+            raise ValueError(f"target {name!r} row {rows[k]}: phase={phase[k]} does not increase "
+                             f"(previous {phase[k - 1]})")
+    if not (math.isfinite(t_cycle) and t_cycle > 0):
+        raise ValueError(f"t_cycle={t_cycle} is out of range: must be > 0 s")
+    loop = TargetLoop(name, phase, P, V, float(t_cycle))
+    gap = math.hypot((P[-1] - P[0]) / loop.P_span, (V[-1] - V[0]) / loop.V_span)
+    if gap > CLOSURE_TOLERANCE:
+        raise ValueError(f"target {name!r} row {rows[-1]}: the loop is not closed: the last sample is "
+                         f"{gap:.2f} spans from the first (at most {CLOSURE_TOLERANCE})")
+    return loop
+
+
+def read_target_csv(path: str | Path, t_cycle: float) -> TargetLoop:
+    """Read a user's loop, CSV header ``phase,P,V`` (1, mmHg, mL), for a cycle of ``t_cycle`` s.
+
+    Raises:
+        ValueError: one line naming the file, the problem and the row.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"target={str(path)!r} is not a file")
+    phase, P, V, rows = [], [], [], []
+    with path.open(newline="") as fh:
+        reader = csv.reader(fh)
+        header = next(reader, None)
+        if header is None or [h.strip() for h in header] != ["phase", "P", "V"]:
+            raise ValueError(f"{path} row 1: header must be phase,P,V (got {header})")
+        for line, row in enumerate(reader, start=2):
+            if not row or all(not x.strip() for x in row):
+                continue
+            if len(row) != 3:
+                raise ValueError(f"{path} row {line}: expected 3 values, got {len(row)}")
+            try:
+                vals = [float(x) for x in row]
+            except ValueError:
+                raise ValueError(f"{path} row {line}: {row} is not three numbers") from None
+            phase.append(vals[0])
+            P.append(vals[1])
+            V.append(vals[2])
+            rows.append(line)
+    return validate_loop(path.stem, phase, P, V, t_cycle, rows)
+
+
+def load_library(path: str | Path | None = None) -> dict[str, dict[str, list[TargetLoop]]]:
+    """The target library: ``{preset: {"train": [...], "held_out": [...]}}``."""
+    if path is None:
+        text = resources.files("softventricle.envs").joinpath("data", LIBRARY_FILE).read_text()
+    else:
+        text = Path(path).read_text()
+    doc = json.loads(text)
+    out: dict[str, dict[str, list[TargetLoop]]] = {}
+    for preset, sets in doc["presets"].items():
+        out[preset] = {}
+        for name, loops in sets.items():
+            out[preset][name] = [TargetLoop(d["name"], np.array(d["phase"]), np.array(d["P"]), np.array(d["V"]),
+                                            float(d["t_cycle"]), d.get("meta", {})) for d in loops]
+    return out
+
+
+def library_targets(preset: str, which: str = "train", path: str | Path | None = None) -> list[TargetLoop]:
+    """The library's targets of one preset and set.
+
+    Raises:
+        ValueError: for an unknown preset or set.
+    """
+    if which not in TARGET_SETS:
+        raise ValueError(f"target_set={which!r} is not valid; valid: {', '.join(TARGET_SETS)}")
+    lib = load_library(path)
+    if preset not in lib:
+        raise ValueError(f"preset={preset!r} has no target library; valid: {', '.join(lib)}")
+    return lib[preset][which]
+
+
+def find_target(preset: str, name: str, path: str | Path | None = None) -> TargetLoop:
+    """A library target by name (either set).
+
+    Raises:
+        ValueError: for an unknown name, listing the valid ones.
+    """
+    lib = load_library(path)
+    every = [t for which in TARGET_SETS for t in lib.get(preset, {}).get(which, [])]
+    for t in every:
+        if t.name == name:
+            return t
+    raise ValueError(f"target={name!r} is not in the {preset} library; valid: {', '.join(t.name for t in every)}")

@@ -1,0 +1,212 @@
+"""The tracking task: observation, reward and per-cycle metrics, for N ventricles at once.
+
+The task turns a physics' read-outs into what an agent sees and is paid; it knows nothing of
+the backend. Every quantity is an array over the N ventricles of a batch (N = 1 for a single
+environment), computed by the same numpy operations either way, so a vectorised
+environment's sub-env k and a single environment agree bit for bit.
+
+Reward (per control step), a weighted sum of named, bounded terms, each reported in
+``info`` (see :data:`REWARD_TERMS`):
+
+* ``track``  −w·min(1, e²), e² = ((P − P*)/ΔP*)² + ((V − V*)/ΔV*)², the phase-aligned
+  distance to the target loop (P*, V*) at this step's phase, normalised by the target's
+  pressure and volume spans;
+* ``energy`` −w·p/p_max, the actuator's power (Joule heat of the muscles, or the SEA motor's
+  mechanical power) over its largest value;
+* ``sv`` and ``p_max``, at each cycle's last step, −w·min(1, |x − x*|/x*) for the cycle's
+  stroke volume and peak pressure;
+* ``failure`` −w on the step where the state leaves its physical range (the episode then
+  terminates).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from softventricle.envs.targets import TargetLoop
+
+REWARD_TERMS: tuple[str, ...] = ("track", "energy", "sv", "p_max", "failure")
+"""Names of the reward terms (``info["reward_<name>"]``)."""
+
+DEFAULT_WEIGHTS: dict[str, float] = {"track": 1.0, "energy": 0.05, "sv": 10.0, "p_max": 10.0, "failure": 100.0}
+"""Weights of the reward terms (their sum is the reward)."""
+
+OBS_SCALES: dict[str, float] = {"P": 50.0, "V": 10.0, "plate_position": 0.01, "plate_velocity": 0.01,
+                                "motor_position": 0.015}
+"""Divisors that bring the observations to order one (mmHg, mL, m, m/s, m)."""
+
+OBS_BOUND = 1.0e4
+"""Observations are clipped to ±OBS_BOUND (far beyond any physical state once scaled)."""
+
+CYCLE_METRICS: tuple[str, ...] = ("SV", "P_max", "EDV", "ESV", "loop_error", "SV_error", "P_max_error", "energy_J")
+"""Per-cycle metrics in ``info["cycle"]`` at each cycle's last step (mL, mmHg, mL, mL, 1, 1, 1, J)."""
+
+
+def observation_names(lookahead: int) -> tuple[str, ...]:
+    """Names of the observation vector's entries, in order."""
+    ahead = tuple(f"{q}_target_{k}" for k in range(lookahead) for q in ("P", "V"))
+    return ("P", "V", "plate_position", "plate_velocity", "actuator", "systole", "phase_sin", "phase_cos") + ahead
+
+
+@dataclass
+class CycleAccumulator:
+    """Running sums over the current cycle, one entry per ventricle."""
+
+    sq_error: np.ndarray
+    steps: np.ndarray
+    V_max: np.ndarray
+    V_min: np.ndarray
+    P_max: np.ndarray
+    energy_J: np.ndarray
+
+    @classmethod
+    def empty(cls, n: int) -> CycleAccumulator:
+        """Nothing accumulated yet."""
+        return cls(np.zeros(n), np.zeros(n), np.full(n, -np.inf), np.full(n, np.inf), np.full(n, -np.inf), np.zeros(n))
+
+    def clear(self, mask: np.ndarray) -> None:
+        """Start a new cycle for the ventricles in ``mask``."""
+        fresh = CycleAccumulator.empty(mask.size)
+        for k in vars(self):
+            getattr(self, k)[mask] = getattr(fresh, k)[mask]
+
+
+class TrackingTask:
+    """Observation and reward of the target-tracking task for N ventricles.
+
+    Args:
+        n: the number of ventricles.
+        kind: ``"tcpa"`` or ``"sea"`` (which actuator state is observed).
+        t_cycle: the cycle period the target's phase refers to (s).
+        control_dt: the control step (s); t_cycle must be a whole number of them.
+        power_max: the actuator's largest power (W), the energy term's scale (per ventricle).
+        weights: reward weights (missing names take :data:`DEFAULT_WEIGHTS`).
+        lookahead: target samples ahead in the observation (the current phase included).
+        lookahead_dt: their spacing (s), rounded to whole control steps.
+
+    Raises:
+        ValueError: for unknown weight names, negative weights or a bad lookahead.
+
+    The targets are tabulated at the control steps of one cycle when they are set, so that
+    the per-step work is array indexing.
+    """
+
+    def __init__(self, n: int, kind: str, t_cycle: float, control_dt: float, power_max, weights=None,
+                 lookahead: int = 4, lookahead_dt: float = 0.5) -> None:
+        unknown = set(weights or {}) - set(REWARD_TERMS)
+        if unknown:
+            raise ValueError(f"weights has unknown terms {sorted(unknown)}; valid: {', '.join(REWARD_TERMS)}")
+        self.weights = {**DEFAULT_WEIGHTS, **(weights or {})}
+        for k, w in self.weights.items():
+            if not (np.isfinite(w) and w >= 0):
+                raise ValueError(f"weights[{k!r}]={w} is out of range: must be a finite number ≥ 0")
+        if not (isinstance(lookahead, int) and 1 <= lookahead <= 32):
+            raise ValueError(f"lookahead={lookahead!r} is out of range: must be a whole number in [1, 32]")
+        self.n, self.kind, self.t_cycle, self.control_dt = n, kind, float(t_cycle), float(control_dt)
+        self.steps_per_cycle = round(t_cycle / control_dt)
+        self.lookahead, self.lookahead_dt = lookahead, float(lookahead_dt)
+        self._ahead = max(1, round(lookahead_dt / control_dt)) * np.arange(lookahead)
+        self._rows = np.arange(n)
+        self.power_max = np.broadcast_to(np.asarray(power_max, dtype=float), (n,)).copy()
+        self.names = observation_names(lookahead)
+        self.acc = CycleAccumulator.empty(n)
+        self.targets: list[TargetLoop | None] = [None] * n
+        self._tgt = np.zeros((n, 4))  # P span, V span, SV, P_max
+        self._V_mean = np.zeros(n)
+        self._table = np.zeros((2, n, self.steps_per_cycle))  # P*, V* at each control step of a cycle
+        angle = 2.0 * np.pi * np.arange(self.steps_per_cycle) / self.steps_per_cycle  # one table: the same
+        self._sin, self._cos = np.sin(angle), np.cos(angle)  # floats for every batch size
+
+    # ------------------------------------------------------------------ targets
+
+    def set_target(self, i: int, target: TargetLoop) -> None:
+        """Give ventricle i a target loop (tabulated at the control steps of one cycle)."""
+        self.targets[i] = target
+        self._tgt[i] = (target.P_span, target.V_span, target.SV, target.P_max)
+        self._V_mean[i] = target.V_mean
+        self._table[0, i], self._table[1, i] = target.at(np.arange(self.steps_per_cycle) / self.steps_per_cycle)
+
+    def target_at_step(self, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(P*, V*) of each ventricle's target at cycle step k (arrays of shape (n,) or (n, j))."""
+        rows = self._rows if np.ndim(k) == 1 else self._rows[:, None]
+        return self._table[0, rows, k], self._table[1, rows, k]
+
+    def phase(self, steps: np.ndarray) -> np.ndarray:
+        """The cycle phase in [0, 1) after ``steps`` control steps of the episode."""
+        k = np.mod(np.asarray(steps), self.steps_per_cycle)
+        return k / self.steps_per_cycle
+
+    # ------------------------------------------------------------------ observation
+
+    def observe(self, r: dict[str, np.ndarray], steps: np.ndarray) -> np.ndarray:
+        """The observation of each ventricle (float32, shape (n, len(names)))."""
+        k = np.mod(np.asarray(steps), self.steps_per_cycle)
+        P_t, V_t = self.target_at_step(np.mod(k[:, None] + self._ahead[None, :], self.steps_per_cycle))
+        obs = np.empty((self.n, 8 + 2 * self.lookahead))
+        obs[:, 0] = r["P"] / OBS_SCALES["P"]
+        obs[:, 1] = (r["V"] - self._V_mean) / OBS_SCALES["V"]
+        obs[:, 2] = r["plate_position"] / OBS_SCALES["plate_position"]
+        obs[:, 3] = r["plate_velocity"] / OBS_SCALES["plate_velocity"]
+        obs[:, 4] = r["thermal_state"] if self.kind == "tcpa" else r["motor_position"] / OBS_SCALES["motor_position"]
+        obs[:, 5] = r["systole"]
+        obs[:, 6] = self._sin[k]
+        obs[:, 7] = self._cos[k]
+        obs[:, 8::2] = P_t / OBS_SCALES["P"]
+        obs[:, 9::2] = (V_t - self._V_mean[:, None]) / OBS_SCALES["V"]
+        return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
+
+    # ------------------------------------------------------------------ reward
+
+    def reward(self, r: dict[str, np.ndarray], steps: np.ndarray, failed: np.ndarray):
+        """Reward terms of the step that has just brought each ventricle to ``steps`` steps.
+
+        Returns:
+            ``(reward, terms, cycle_done, metrics)``: the summed reward (n,), the weighted
+            terms ``{name: (n,)}``, which ventricles finished a cycle, and those cycles'
+            metrics ``{name: (n,)}`` (NaN for the others; empty when none finished).
+        """
+        w = self.weights
+        P_t, V_t = self.target_at_step(np.mod(np.asarray(steps), self.steps_per_cycle))
+        e2 = ((r["P"] - P_t) / self._tgt[:, 0]) ** 2 + ((r["V"] - V_t) / self._tgt[:, 1]) ** 2
+        acc = self.acc
+        acc.sq_error += e2
+        acc.steps += 1.0
+        np.maximum(acc.V_max, r["V"], out=acc.V_max)
+        np.minimum(acc.V_min, r["V"], out=acc.V_min)
+        np.maximum(acc.P_max, r["P"], out=acc.P_max)
+        acc.energy_J += r["power"] * self.control_dt
+        done = (np.mod(steps, self.steps_per_cycle) == 0) & (acc.steps > 0)
+        zero = np.zeros(self.n)
+        terms = {
+            "track": -w["track"] * np.minimum(1.0, e2),
+            "energy": -w["energy"] * np.minimum(1.0, r["power"] / self.power_max),
+            "sv": zero,
+            "p_max": zero,
+            "failure": np.where(failed, -w["failure"], zero) if failed.any() else zero,
+        }
+        metrics: dict[str, np.ndarray] = {}
+        if done.any():
+            SV = acc.V_max - acc.V_min
+            sv_err = np.abs(SV - self._tgt[:, 2]) / self._tgt[:, 2]
+            p_err = np.abs(acc.P_max - self._tgt[:, 3]) / self._tgt[:, 3]
+            terms["sv"] = np.where(done, -w["sv"] * np.minimum(1.0, sv_err), zero)
+            terms["p_max"] = np.where(done, -w["p_max"] * np.minimum(1.0, p_err), zero)
+            nan = np.full(self.n, np.nan)
+            metrics = {
+                "SV": np.where(done, SV, nan), "P_max": np.where(done, acc.P_max, nan),
+                "EDV": np.where(done, acc.V_max, nan), "ESV": np.where(done, acc.V_min, nan),
+                "loop_error": np.where(done, np.sqrt(acc.sq_error / np.maximum(acc.steps, 1.0)), nan),
+                "SV_error": np.where(done, sv_err, nan), "P_max_error": np.where(done, p_err, nan),
+                "energy_J": np.where(done, acc.energy_J, nan),
+            }
+        reward = terms["track"] + terms["energy"] + terms["sv"] + terms["p_max"] + terms["failure"]
+        if done.any():
+            acc.clear(done)
+        return reward, terms, done, metrics
+
+    def restart(self, mask: np.ndarray) -> None:
+        """Forget the cycle in progress of the ventricles in ``mask`` (at reset)."""
+        if mask.any():
+            self.acc.clear(mask)

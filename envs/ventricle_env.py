@@ -1,0 +1,394 @@
+"""Gymnasium environment: drive a soft robotic ventricle so that it traces a target P–V loop."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from softventricle.envs import targets as targets_mod
+from softventricle.envs.task import CYCLE_METRICS, OBS_BOUND, REWARD_TERMS, TrackingTask
+from softventricle.models.parameters import PARAMETERS, VentricleParams, get_preset, with_overrides
+from softventricle.models.physics import ReducedPhysics
+
+BACKENDS: tuple[str, ...] = ("rigid", "reduced")
+"""Physics backends: the MuJoCo rigid-body model (default) or the reduced-order AWK3."""
+
+DEFAULT_PHYSICS_DT = {"rigid": 1e-3, "reduced": 0.01}
+"""Physics step of each backend (s)."""
+
+P_SAFE_MMHG = 300.0
+"""Chamber pressure (mmHg) above which an episode terminates (over-pressure)."""
+
+RANDOMIZABLE: tuple[str, ...] = ("R1", "R2", "R3", "R4", "C1", "C2", "P_th", "F_ext", "x_ED", "I", "k_c", "k_s")
+"""Parameters that domain randomisation may scale, each by a factor uniform in [1 − f, 1 + f]."""
+
+
+def build_params(preset: str, params: dict[str, Any] | VentricleParams | None) -> VentricleParams:
+    """The preset with the user's flat ``NAME: VALUE`` overrides (or the user's own parameters)."""
+    if isinstance(params, VentricleParams):
+        return params
+    return with_overrides(get_preset(preset), dict(params or {}))
+
+
+def check_randomize(randomize: dict[str, float] | None, kind: str) -> dict[str, float]:
+    """Validated randomisation ranges ``{name: fraction}``.
+
+    Raises:
+        ValueError: for a name that cannot be randomised or a fraction outside [0, 0.9].
+    """
+    out = {}
+    for name, f in (randomize or {}).items():
+        spec = PARAMETERS.get(name)
+        if name not in RANDOMIZABLE or spec is None or (spec.kinds and kind not in spec.kinds):
+            valid = [n for n in RANDOMIZABLE if not PARAMETERS[n].kinds or kind in PARAMETERS[n].kinds]
+            raise ValueError(f"randomize has {name!r}, which cannot be randomised for a {kind.upper()}; "
+                             f"valid: {', '.join(valid)}")
+        f = float(f)
+        if not (math.isfinite(f) and 0.0 <= f <= 0.9):
+            raise ValueError(f"randomize[{name!r}]={f} is out of range: must be in [0, 0.9]")
+        out[name] = f
+    return out
+
+
+def sample_params(base: VentricleParams, randomize: dict[str, float], rng: np.random.Generator) -> VentricleParams:
+    """``base`` with each randomised parameter scaled by an independent U(1 − f, 1 + f) draw."""
+    if not randomize:
+        return base
+    return with_overrides(base, {n: base.get(n) * rng.uniform(1.0 - f, 1.0 + f) for n, f in sorted(randomize.items())})
+
+
+def resolve_target(target, preset: str, t_cycle: float) -> targets_mod.TargetLoop | None:
+    """A target from a :class:`~softventricle.envs.targets.TargetLoop`, a library name or a CSV path."""
+    if target is None or isinstance(target, targets_mod.TargetLoop):
+        return target
+    text = str(target)
+    if text.endswith(".csv") or Path(text).is_file():
+        return targets_mod.read_target_csv(text, t_cycle)
+    return targets_mod.find_target(preset, text)
+
+
+def power_max(params: VentricleParams, tcpa_action: str, I_max: float) -> float:
+    """The actuator's largest power (W), the scale of the energy term.
+
+    The muscles' Joule heat at full supply, or the SEA motor's largest mechanical power
+    F_stall·v_free/4 (its linear force–velocity law).
+    """
+    a = params.actuator
+    if params.kind == "tcpa":
+        current = a.I if tcpa_action == "duty" else I_max
+        return current**2 * a.phi_M * a.R_heater
+    return a.F_stall * a.v_free / 4.0
+
+
+class VentricleEnv(gym.Env):
+    """Make a soft robotic ventricle trace a target pressure–volume loop.
+
+    ## Description
+
+    A bellows chamber between a reservoir and an outlet, each behind a passive check valve,
+    is compressed by its actuator: twisted-and-coiled polymer muscles heated by a current
+    (TCPA) or a linear motor through a series spring (SEA). The agent commands the actuator
+    every ``control_dt`` seconds; the chamber's pressure P and volume V trace a loop each
+    ``t_cycle`` (30 s). The goal is the target loop (P*, V*) of the task, phase by phase,
+    with little energy. The systolic and diastolic circuits switch with the actuator
+    (systole while it is driven), so the agent chooses the cycle's timing itself. Physics:
+    the MuJoCo rigid-body model (``backend="rigid"``, default) or the reduced-order AWK3
+    (``backend="reduced"``), behind one interface (``softventricle.models.physics``).
+
+    ## Action space
+
+    ``Box(-1, 1, (1,), float32)``; values outside it, NaN or inf raise ``ValueError``.
+
+    | preset | physical command for a ∈ [−1, 1] | unit |
+    |---|---|---|
+    | TCPA, duty | heating PWM duty d = (a + 1)/2 at the preset's current I | 1 |
+    | TCPA, current | heating current (a + 1)/2·I_max | A |
+    | SEA | signed motor command u = a: advance at duty u (App. E's law), retract at −u·v_free, 0 holds | 1 |
+
+    The mean Joule power of the muscles is d·I²·φ_M·R_heater.
+
+    ## Observation space
+
+    ``Box(-1e4, 1e4, (8 + 2·lookahead,), float32)`` (clipped there):
+
+    | index | observation | scaling | unit |
+    |---|---|---|---|
+    | 0 | chamber pressure P | P/50 | mmHg |
+    | 1 | chamber volume V | (V − mean V*)/10 | mL |
+    | 2 | plate position (compression) | /0.01 | m |
+    | 3 | plate velocity | /0.01 | m/s |
+    | 4 | actuator state: TCPA thermal state θ, SEA motor position | θ; x_act/0.015 | 1; m |
+    | 5 | systolic circuit in use | 0 or 1 | 1 |
+    | 6, 7 | cycle phase φ | sin 2πφ, cos 2πφ | 1 |
+    | 8 + 2k | target pressure at φ + k·lookahead_dt/t_cycle | P*/50 | mmHg |
+    | 9 + 2k | target volume there | (V* − mean V*)/10 | mL |
+
+    ## Rewards
+
+    The sum of the named, bounded terms of :mod:`softventricle.envs.task` (weights
+    ``weights``, default :data:`~softventricle.envs.task.DEFAULT_WEIGHTS`): phase-aligned
+    tracking of the target loop, actuator energy, and at each cycle's end the stroke-volume
+    and peak-pressure errors; a failure penalty when the state leaves its physical range.
+    Every term is in ``info["reward_<name>"]``; at each cycle's last step ``info["cycle"]``
+    holds the cycle's metrics (:data:`~softventricle.envs.task.CYCLE_METRICS`: SV, P_max, EDV,
+    ESV in mL and mmHg, the normalised loop error, the relative SV and P_max errors, and the
+    actuator's energy in J).
+
+    ## Starting state
+
+    The chamber at rest at its end-diastolic volume, the actuator off, at the start of a
+    cycle; with ``randomize`` the plant's parameters are drawn anew at each reset from
+    ``reset(seed=...)``'s generator, and the target is drawn from ``target_set`` unless fixed.
+
+    ## Episode end
+
+    ``terminated`` only on physical failure: a non-finite state or V < 0, pressure above
+    300 mmHg, or the rigid model's end-stop breached. The episode length comes from
+    ``max_episode_steps`` (registered: 5 cycles).
+
+    ## Arguments
+
+    ``gymnasium.make("SoftVentricle/TCPA-v0", backend="reduced", target="tcpa-heldout-03",
+    randomize={"R2": 0.3}, ...)``:
+
+    * ``preset`` — ``"tcpa"`` or ``"sea"`` (set by the id).
+    * ``backend`` — ``"rigid"`` (default) or ``"reduced"``; ``coupling`` for the rigid model
+      (``"two-way"`` or ``"one-way"``).
+    * ``params`` — flat ``{NAME: VALUE}`` overrides of the preset (``ventricle simulate
+      --set`` names), or a whole :class:`~softventricle.models.parameters.VentricleParams`.
+    * ``target`` — a library name, a CSV path (header ``phase,P,V``) or a
+      :class:`~softventricle.envs.targets.TargetLoop`; None draws from ``target_set``
+      (``"train"`` or ``"held_out"``) at each reset. ``reset(options={"target": ...})``
+      overrides it for one episode.
+    * ``randomize`` — ``{NAME: f}``: scale each named parameter by U(1 − f, 1 + f) per
+      episode (names in :data:`RANDOMIZABLE`).
+    * ``control_dt`` (0.1 s), ``physics_dt`` (1 ms rigid, 10 ms reduced), ``tcpa_action``,
+      ``I_max`` (A), ``weights``, ``lookahead`` (4), ``lookahead_dt`` (0.5 s).
+    * ``render_mode="rgb_array"`` — the rigid model's 3-D view beside the live P–V panel
+      (``camera``, ``width``, ``height``); the reduced backend renders the panel alone.
+
+    ## Version history
+
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(
+        self,
+        preset: str = "tcpa",
+        backend: str = "rigid",
+        coupling: str = "two-way",
+        params: dict[str, Any] | VentricleParams | None = None,
+        target=None,
+        target_set: str = "train",
+        randomize: dict[str, float] | None = None,
+        control_dt: float = 0.1,
+        physics_dt: float | None = None,
+        tcpa_action: str = "duty",
+        I_max: float = 0.6,
+        weights: dict[str, float] | None = None,
+        lookahead: int = 4,
+        lookahead_dt: float = 0.5,
+        render_mode: str | None = None,
+        camera: str | None = None,
+        width: int = 480,
+        height: int = 480,
+        targets_file: str | None = None,
+    ) -> None:
+        if backend not in BACKENDS:
+            raise ValueError(f"backend={backend!r} is not valid; valid: {', '.join(BACKENDS)}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode={render_mode!r} is not valid; valid: rgb_array or None")
+        if target_set not in targets_mod.TARGET_SETS:
+            raise ValueError(f"target_set={target_set!r} is not valid; valid: {', '.join(targets_mod.TARGET_SETS)}")
+        self.base = build_params(preset, params)
+        self.preset, self.kind = self.base.preset, self.base.kind
+        self.backend, self.coupling = backend, coupling
+        self.randomize = check_randomize(randomize, self.kind)
+        self.control_dt = float(control_dt)
+        self.physics_dt = DEFAULT_PHYSICS_DT[backend] if physics_dt is None else float(physics_dt)
+        self.tcpa_action, self.I_max = tcpa_action, float(I_max)
+        self.t_cycle = self.base.protocol.t_cycle
+        self.fixed_target = resolve_target(target, self.preset, self.t_cycle)
+        self.targets_file = targets_file
+        self.pool = targets_mod.library_targets(self.preset, target_set, targets_file)
+        self.render_mode, self.camera, self.width, self.height = render_mode, camera, width, height
+        self.physics = self._make_physics(self.base)  # validates the steps and the parameters
+        self.task = TrackingTask(1, self.kind, self.t_cycle, self.control_dt,
+                                 power_max(self.base, tcpa_action, self.I_max), weights, lookahead, lookahead_dt)
+        if self.task.steps_per_cycle * self.control_dt != self.t_cycle and abs(
+                self.task.steps_per_cycle * self.control_dt - self.t_cycle) > 1e-9 * self.t_cycle:
+            raise ValueError(f"control_dt={control_dt} does not divide t_cycle={self.t_cycle} s into whole steps")
+        self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (len(self.task.names),), np.float32)
+        self._params = self.base
+        self._steps = 0
+        self._view = None
+        self._panel = None
+
+    # ------------------------------------------------------------------ physics
+
+    def _make_physics(self, params: VentricleParams):
+        if self.backend == "reduced":
+            return ReducedPhysics(params, self.control_dt, self.physics_dt, self.tcpa_action, self.I_max)
+        from softventricle.models.rigid import RigidVentricle
+
+        return RigidVentricle(params, mode=self.coupling, control_dt=self.control_dt, physics_dt=self.physics_dt,
+                              tcpa_action=self.tcpa_action, I_max=self.I_max)
+
+    def native_action(self, action) -> float:
+        """The physical command for an action in [−1, 1] (see the class docstring's table).
+
+        Raises:
+            ValueError: for a non-finite action or one outside [−1, 1].
+        """
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.size != 1:
+            raise ValueError(f"action={action!r} has {a.size} values: must be one")
+        x = float(a[0])
+        if not math.isfinite(x):
+            raise ValueError(f"action={x} is not finite: must be in [-1, 1]")
+        if not -1.0 <= x <= 1.0:
+            raise ValueError(f"action={x} is out of range: must be in [-1, 1]")
+        if self.kind == "sea":
+            return x
+        duty = 0.5 * (x + 1.0)
+        return duty if self.tcpa_action == "duty" else duty * self.I_max
+
+    # ------------------------------------------------------------------ gym API
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode at rest; see the class docstring (options: ``target``)."""
+        super().reset(seed=seed)
+        options = options or {}
+        params = sample_params(self.base, self.randomize, self.np_random)
+        if params is not self._params or self.physics is None:
+            self.physics = self._make_physics(params)
+        self._params = params
+        self.physics.reset()
+        target = resolve_target(options.get("target"), self.preset, self.t_cycle) or self.fixed_target
+        if target is None:
+            target = self.pool[int(self.np_random.integers(len(self.pool)))]
+        self.target = target
+        self.task.set_target(0, target)
+        self.task.restart(np.ones(1, dtype=bool))
+        self._steps = 0
+        r = self.physics.readouts()
+        self._last_obs = self.task.observe(self._arrays(r), np.zeros(1, dtype=int))[0]
+        if self._panel is not None:
+            self._panel.reset()
+            self._panel.add(r["V"], r["P"])
+        info = {"target": target.name, "params": {n: params.get(n) for n in self.randomize}}
+        return self._last_obs.copy(), info
+
+    @staticmethod
+    def _arrays(r: dict[str, float]) -> dict[str, np.ndarray]:
+        return {k: np.array([v], dtype=float) for k, v in r.items()}
+
+    def step(self, action):
+        """One control step; see the class docstring."""
+        native = self.native_action(action)
+        failed = False
+        try:
+            self.physics.step(native)
+        except ValueError as exc:
+            if "action" in str(exc).split("=")[0]:
+                raise
+            failed = True
+            reason = str(exc)
+        r = self.physics.readouts()
+        if not failed:
+            reason = self._breach(r)
+            failed = reason is not None
+        self._steps += 1
+        steps = np.array([self._steps])
+        arrays = self._arrays(r)
+        reward, terms, done, metrics = self.task.reward(arrays, steps, np.array([failed]))
+        obs = self.task.observe(arrays, steps)[0]
+        if failed:
+            obs = self._last_obs
+        self._last_obs = obs
+        info: dict[str, Any] = {f"reward_{k}": float(terms[k][0]) for k in REWARD_TERMS}
+        info["phase"] = (self._steps % self.task.steps_per_cycle) / self.task.steps_per_cycle
+        if done[0]:
+            info["cycle"] = {k: float(metrics[k][0]) for k in CYCLE_METRICS}
+        if failed:
+            info["failure"] = reason
+        if self._panel is not None:
+            self._panel.add(r["V"], r["P"])
+        return obs.copy(), float(reward[0]), bool(failed), False, info
+
+    def _breach(self, r: dict[str, float]) -> str | None:
+        """Why the state is physically unacceptable, or None."""
+        if not all(math.isfinite(v) for v in r.values()):
+            return "non-finite state"
+        if r["P"] > P_SAFE_MMHG:
+            return f"over-pressure: P={r['P']:.4g} mmHg > {P_SAFE_MMHG:g} mmHg"
+        if self.backend == "rigid":
+            c = self.physics.c
+            if self.kind == "sea" and r["motor_position"] > float(c.x_stop) + 1e-3:
+                return f"end stop breached: x_act={r['motor_position']:.4g} m > {float(c.x_stop):.4g} m"
+            if r["plate_position"] > float(self.physics.model.jnt_range[self.physics.plate_qadr, 1]) + 1e-3:
+                return "bellows collapse limit breached"
+        return None
+
+    # ------------------------------------------------------------------ state
+
+    def get_state(self) -> dict[str, Any]:
+        """Everything that affects the future (physics, task, clock, target, RNG)."""
+        t = self.task
+        return {"physics": self.physics.get_state(), "steps": self._steps, "target": self.target,
+                "acc": {k: v.copy() for k, v in vars(t.acc).items()}, "params": self._params,
+                "rng": self.np_random.bit_generator.state, "obs": self._last_obs.copy()}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore a snapshot from :meth:`get_state`."""
+        if state["params"] is not self._params:
+            self.physics = self._make_physics(state["params"])
+            self._params = state["params"]
+        self.physics.set_state(state["physics"])
+        self._steps = state["steps"]
+        self.target = state["target"]
+        self.task.set_target(0, self.target)
+        for k, v in state["acc"].items():
+            getattr(self.task.acc, k)[:] = v
+        self.np_random.bit_generator.state = state["rng"]
+        self._last_obs = state["obs"].copy()
+
+    # ------------------------------------------------------------------ render
+
+    def render(self):
+        """The current frame (``render_mode="rgb_array"``), else None."""
+        if self.render_mode != "rgb_array":
+            return None
+        if self._panel is None:
+            from softventricle.envs.rendering import PVPanel
+
+            tgt = self.target
+            pad_v, pad_p = 0.3 * tgt.V_span + 1.0, 0.3 * tgt.P_span + 5.0
+            self._panel = PVPanel(self.height, self.height, (tgt.V.min() - pad_v, tgt.V.max() + pad_v),
+                                  (tgt.P.min() - pad_p, tgt.P.max() + pad_p), (tgt.V, tgt.P),
+                                  f"{self.preset.upper()} ({self.backend}) vs target {tgt.name}")
+            r = self.physics.readouts()
+            self._panel.add(r["V"], r["P"])
+        if self.backend == "reduced":
+            return self._panel.frame()
+        if self._view is None or self._view.sim is not self.physics:
+            from softventricle.envs.rendering import VentricleRenderer
+
+            if self._view is not None:
+                self._view.close()
+            self._view = VentricleRenderer(self.physics, self.width, self.height, panel=self._panel, camera=self.camera)
+        return self._view.render()
+
+    def close(self) -> None:
+        """Release the renderer."""
+        if self._view is not None:
+            self._view.close()
+            self._view = None
