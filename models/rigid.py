@@ -42,7 +42,7 @@ stroke follows the thermal response); ``"force"`` takes a = T (the force follows
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -59,6 +59,9 @@ MODES: tuple[str, ...] = ("two-way", "one-way")
 
 TCPA_FORCE_MODELS: tuple[str, ...] = ("stroke", "force")
 """How the TCPA activation follows the thermal state (see the module docstring)."""
+
+ENERGY_TERMS: tuple[str, ...] = ("actuator", "damper", "stroke")
+"""The two-way work books (J): actuator on the plate, plate dashpot, stroke work on the fluid."""
 
 SAMPLE_DT = 0.01
 """Control step of the whole-cycle runs (s): 3001 samples per 30 s cycle, as the reference solver."""
@@ -80,7 +83,7 @@ class RigidState:
     cycle_start: float
     n: int
     brake_q: float
-    energy: dict = field(default_factory=dict)
+    energy: dict | None = None
 
 
 class RigidVentricle:
@@ -95,6 +98,8 @@ class RigidVentricle:
         tcpa_force: ``"stroke"`` or ``"force"`` (TCPA only; see the module docstring).
         tcpa_action: ``"duty"`` or ``"current"`` (as :class:`~softventricle.models.physics.ReducedPhysics`).
         I_max: largest current (A) with ``tcpa_action="current"``.
+        energy_books: keep the two-way work books of :meth:`energy` (off by default: they cost
+            about 0.2 µs per physics step).
 
     Raises:
         ValueError: naming the argument or parameter, before the model compiles.
@@ -112,6 +117,7 @@ class RigidVentricle:
         tcpa_force: str = "stroke",
         tcpa_action: str = "duty",
         I_max: float = 0.6,
+        energy_books: bool = False,
     ) -> None:
         if mode not in MODES:
             raise ValueError(f"mode={mode!r} is not valid; valid: {', '.join(MODES)}")
@@ -130,6 +136,7 @@ class RigidVentricle:
         self.c = c
         self.kind = params.kind
         self.two_way = mode == "two-way"
+        self.energy_books = bool(energy_books) and self.two_way
         if isinstance(params.actuator, TCPAActuator):
             a = params.actuator
             self.I_supply, self.I_ref, self.I_max = a.I, a.I_ref, float(I_max)
@@ -152,6 +159,7 @@ class RigidVentricle:
             self.motor_dadr = int(m.jnt_dofadr[m.joint(mjcf.MOTOR_JOINT).id])
             self.motor_act = int(m.actuator(mjcf.MOTOR_ACTUATOR).id)
             self.brake_id = int(m.equality(mjcf.BRAKE).id)
+            self._brake_q = memoryview(m.eq_data[self.brake_id])  # the lock's target position (m)
             self.muscle_acts: list[int] = []
         else:
             self.motor_qadr = -1
@@ -172,9 +180,14 @@ class RigidVentricle:
         self.k1 = self.params.chamber.k_c + a.phi_M * m.k_p
         self.d_ed = float(actuation.tcpa_delta_ED(a.F_ext, self.params.chamber.k_c, a.phi_M, m.k_p))
         c = self.c
-        self._act_consts = (float(c.dx1), self.d_ed, float(self.k1), float(a.F_ext), float(a.phi_M), float(m.F_M0_N),
-                            float(m.k_t))
-        self._theta_consts = (float(c.theta_on), float(c.theta_full - c.theta_on))
+        # the activation law a(θ) of the module docstring as a = max(0, (k1·s + F_ext)/(n0 − n1·s)),
+        # s = (θ − θ_on)·ds − d_ed for θ > θ_on, else −d_ed; the "force" model is a = (θ − θ_on)/span
+        theta_on, span = float(c.theta_on), float(c.theta_full - c.theta_on)
+        if self.tcpa_force == "force":
+            self._muscle_law = (theta_on, 1.0 / span, 0.0, 1.0, 0.0, 1.0, 0.0)
+        else:
+            self._muscle_law = (theta_on, float(c.dx1) / span, self.d_ed, float(self.k1), float(a.F_ext),
+                                float(a.phi_M) * float(m.F_M0_N), float(a.phi_M) * float(m.k_t))
         i_max = self.I_supply if self.tcpa_action == "duty" else self.I_max
         s_max = float(self.c.dx1) * max(1.0, (i_max / a.I_ref) ** 2) - self.d_ed
         if not m.F_M0_N - m.k_t * s_max > 0:
@@ -199,7 +212,7 @@ class RigidVentricle:
         self.systole, self.action = False, 0.0
         self.x_offset, self.t_release, self.t_switch, self.cycle_start = 0.0, 1.0, 0.0, 0.0
         self.n = 0
-        self._energy = {"actuator": 0.0, "damper": 0.0, "stroke": 0.0}
+        self._energy = dict.fromkeys(ENERGY_TERMS, 0.0) if self.energy_books else None
         if self.kind == "sea":
             self._lock(0.0)
         else:
@@ -213,7 +226,8 @@ class RigidVentricle:
         mujoco.mj_getState(self.model, self.data, buf, spec)
         brake = float(self.model.eq_data[self.brake_id, 0]) if self.kind == "sea" else 0.0
         return RigidState(buf, self.P, self.V, self.theta, self.systole, self.action, self.x_offset, self.t_release,
-                          self.t_switch, self.cycle_start, self.n, brake, dict(self._energy))
+                          self.t_switch, self.cycle_start, self.n, brake,
+                          None if self._energy is None else dict(self._energy))
 
     def set_state(self, state: RigidState) -> None:
         """Restore a snapshot from :meth:`get_state` (MuJoCo, hydraulics, actuator and clocks)."""
@@ -223,7 +237,9 @@ class RigidVentricle:
         self.P, self.V, self.theta = state.P, state.V, state.theta
         self.systole, self.action = state.systole, state.action
         self.x_offset, self.t_release, self.t_switch = state.x_offset, state.t_release, state.t_switch
-        self.cycle_start, self.n, self._energy = state.cycle_start, state.n, dict(state.energy)
+        self.cycle_start, self.n = state.cycle_start, state.n
+        if self.energy_books:
+            self._energy = dict(state.energy) if state.energy is not None else dict.fromkeys(ENERGY_TERMS, 0.0)
         if self.kind == "sea":
             self.model.eq_data[self.brake_id, 0] = state.brake_q
         mujoco.mj_forward(self.model, self.data)
@@ -259,11 +275,18 @@ class RigidVentricle:
         return float(self.data.ctrl[self.muscle_acts[0]]) if self.muscle_acts else 0.0
 
     def energy(self) -> dict[str, float]:
-        """Work accumulated since the last reset (J), two-way.
+        """Work accumulated since the last reset (J), two-way, with ``energy_books=True``.
 
         ``actuator``: done on the plate by the actuator; ``damper``: dissipated by the plate's
         dashpot; ``stroke``: delivered to the fluid, −∫P dV.
+
+        Raises:
+            ValueError: when the books are off (the default; like MuJoCo's energy flag, they cost
+                time on every step) or the coupling is one-way.
         """
+        if self._energy is None:
+            raise ValueError(f"energy_books={self.energy_books} with mode={self.mode!r}: the energy books are kept "
+                             "only two-way with energy_books=True")
         return dict(self._energy)
 
     # ------------------------------------------------------------------ actuator
@@ -279,17 +302,15 @@ class RigidVentricle:
             return self.action * (self.I_supply / self.I_ref) ** 2
         return (self.action / self.I_ref) ** 2
 
-    def _activation(self, T: float) -> float:
-        """TCPA muscle activation for a normalised stroke T."""
-        if self.tcpa_force == "force":
-            return T
-        dx1, d_ed, k1, F_ext, phi, F_M0, k_t = self._act_consts
-        s = dx1 * T - d_ed  # shortening from free length at equilibrium
-        return max(0.0, (k1 * s + F_ext) / (phi * (F_M0 - k_t * s)))
+    def _activation(self, theta: float) -> float:
+        """TCPA muscle activation a (1) at the thermal state θ (the hot loops inline this)."""
+        theta_on, ds, d_ed, k1, F_ext, n0, n1 = self._muscle_law
+        s = (theta - theta_on) * ds - d_ed if theta > theta_on else -d_ed  # shortening from free length (m)
+        a = (k1 * s + F_ext) / (n0 - n1 * s)
+        return a if a > 0.0 else 0.0
 
     def _set_muscles(self) -> None:
-        theta_on, span = self._theta_consts
-        a = self._activation(max(0.0, self.theta - theta_on) / span)
+        a = self._activation(self.theta)
         ctrl = self._ctrl
         for j in self.muscle_acts:
             ctrl[j] = a
@@ -358,6 +379,9 @@ class RigidVentricle:
         retract = sea and self.action < 0.0
         speed = -self.action * float(c.v_free) * dt
         u, f = self._thermal_factors() if tcpa else (0.0, 1.0)
+        th_on, ds, d_ed, k1, F_ext, n0, n1 = self._muscle_law if tcpa else (0.0,) * 7
+        ctrl, acts = self._ctrl, self.muscle_acts
+        a_held = ctrl[acts[0]] if tcpa else 0.0
         rates_sys, rates_dia, offset = awk3.hydraulic_rates_systole, awk3.hydraulic_rates_diastole, awk3.release_offset
         P, V, theta, t = self.P, self.V, self.theta, self.time
         for _ in range(n):
@@ -367,9 +391,15 @@ class RigidVentricle:
             else:
                 off, doff = offset(self.x_offset, self.t_release, t - self.t_switch)
                 dP, dV = rates_dia(P, V, q - off, v + doff, c, maximum=max)[:2]
-            if tcpa:
-                self.theta = theta
-                self._set_muscles()
+            if tcpa:  # self._activation(theta), inlined
+                sh = (theta - th_on) * ds - d_ed if theta > th_on else -d_ed
+                a = (k1 * sh + F_ext) / (n0 - n1 * sh)
+                if a < 0.0:
+                    a = 0.0
+                if a != a_held:
+                    for j in acts:
+                        ctrl[j] = a
+                    a_held = a
                 theta = u + (theta - u) * f
             elif retract:
                 self._retract(speed)
@@ -381,8 +411,8 @@ class RigidVentricle:
 
     def _retract(self, speed: float) -> None:
         """Move the SEA lead-screw lock towards home by ``speed`` (m per physics step)."""
-        eq = self.model.eq_data
-        eq[self.brake_id, 0] = max(0.0, eq[self.brake_id, 0] - speed)
+        lock = self._brake_q[0] - speed
+        self._brake_q[0] = lock if lock > 0.0 else 0.0
 
     def _run_two_way(self, n: int) -> None:
         """N physics steps of the physical circuit (fluid load on the plate)."""
@@ -396,31 +426,42 @@ class RigidVentricle:
         P_th, inv_R2, P_ref, inv_R4 = float(c.P_th), 1.0 / float(c.R2), float(c.P_ref), 1.0 / float(c.R4)
         mlpm, inv_C = float(c.ml_per_m), 1.0 / self.compliance
         area, k_c, k_ref, c_plate = self.fluid_area, self.k_c, self.k_ref, self.c_plate
-        j_per = units.J_PER_MMHG_ML
-        w_act, w_damp, w_stroke = self._energy["actuator"], self._energy["damper"], self._energy["stroke"]
+        j_per, books = units.J_PER_MMHG_ML, self._energy is not None
+        w_act, w_damp, w_stroke = (self._energy[k] for k in ENERGY_TERMS) if books else (0.0, 0.0, 0.0)
+        th_on, ds, d_ed, k1, F_ext, n0, n1 = self._muscle_law if tcpa else (0.0,) * 7
+        ctrl, acts = self._ctrl, self.muscle_acts
+        a_held = ctrl[acts[0]] if tcpa else 0.0
         P, V, theta = self.P, self.V, self.theta
         for _ in range(n):
             q = qpos[iq]
             Q = (P - P_th) * inv_R2 if P > P_th else (P - P_ref) * inv_R4 if P < P_ref else 0.0  # Q_out − Q_in
             qfrc[iv] = -area * P
-            if tcpa:
-                self.theta = theta
-                self._set_muscles()
+            if tcpa:  # self._activation(theta), inlined
+                sh = (theta - th_on) * ds - d_ed if theta > th_on else -d_ed
+                a = (k1 * sh + F_ext) / (n0 - n1 * sh)
+                if a < 0.0:
+                    a = 0.0
+                if a != a_held:
+                    for j in acts:
+                        ctrl[j] = a
+                    a_held = a
                 theta = u + (theta - u) * f
             elif retract:
                 self._retract(speed)
             mujoco.mj_step(m, d)
             dq = qpos[iq] - q
-            # the actuator's force on the plate at the start of the step: everything but the joint's
-            # own spring (the chamber), its dashpot and the fluid
-            F = f_act[iv] + f_spring[iv] + k_c * (q - k_ref) - f_bias[iv] + f_grav[iv]
-            w_act += F * dq
-            w_damp += c_plate * qvel[iv] * dq
-            w_stroke += P * Q * dt * j_per
+            if books:
+                # the actuator's force on the plate at the start of the step: everything but the
+                # joint's own spring (the chamber), its dashpot and the fluid
+                F = f_act[iv] + f_spring[iv] + k_c * (q - k_ref) - f_bias[iv] + f_grav[iv]
+                w_act += F * dq
+                w_damp += c_plate * qvel[iv] * dq
+                w_stroke += P * Q * dt * j_per
             P += (mlpm * dq - dt * Q) * inv_C
             V -= dt * Q
         self.P, self.V, self.theta = P, V, theta
-        self._energy = {"actuator": w_act, "damper": w_damp, "stroke": w_stroke}
+        if books:
+            self._energy = dict(zip(ENERGY_TERMS, (w_act, w_damp, w_stroke), strict=True))
 
     # ------------------------------------------------------------------ read-outs
 
@@ -517,6 +558,7 @@ def simulate_rigid(
     config: mjcf.RigidConfig | None = None,
     tcpa_force: str = "stroke",
     return_sim: bool = False,
+    energy_books: bool = False,
 ):
     """Periodic cycle of the rigid-body model under the paper's protocol, like ``simulate``.
 
@@ -534,6 +576,7 @@ def simulate_rigid(
         config: rigid-body numbers (masses, damping, contact, compliance); illustrative defaults.
         tcpa_force: ``"stroke"`` or ``"force"`` (TCPA).
         return_sim: also return the simulator (at the end of the reported cycle) and the rows.
+        energy_books: keep the simulator's two-way work books for the reported cycle.
 
     Returns:
         A :class:`~softventricle.models.simulate.CycleResult` with ``solver="rigid-<mode>"`` (and
@@ -552,7 +595,7 @@ def simulate_rigid(
     if not (math.isfinite(tol) and tol > 0):
         raise ValueError(f"tol={tol} is out of range: must be > 0")
     sim = RigidVentricle(params, mode=mode, control_dt=SAMPLE_DT, physics_dt=physics_dt, config=config,
-                         tcpa_force=tcpa_force)
+                         tcpa_force=tcpa_force, energy_books=energy_books)
     protocol = PaperProtocol(params, SAMPLE_DT)
     n = 0
     if cycles is None:
@@ -571,7 +614,8 @@ def simulate_rigid(
             run_cycle(sim, protocol)
             n += 1
     P0, V0 = sim.P, sim.V
-    sim._energy = {k: 0.0 for k in sim._energy}
+    if sim.energy_books:  # the books of the reported cycle alone
+        sim._energy = dict.fromkeys(ENERGY_TERMS, 0.0)
     rows = run_cycle(sim, protocol, record=True)
     n += 1
     err = max(abs(sim.P - P0), abs(sim.V - V0))

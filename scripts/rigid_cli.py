@@ -18,6 +18,8 @@ import time
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
+
 from softventricle.models.metrics import METRIC_UNITS
 from softventricle.models.mjcf import RigidConfig
 from softventricle.models.parameters import get_preset, parse_assignments, with_overrides
@@ -333,13 +335,59 @@ def cmd_render(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- bench
 
 
+def _cycle_snapshots(sim: RigidVentricle, protocol) -> list[tuple[np.ndarray, float]]:
+    """MuJoCo's integration state at every control step of one cycle from rest.
+
+    Each snapshot holds the controls and applied forces, with the SEA brake's target (m).
+    """
+    import mujoco
+
+    m, d = sim.model, sim.data
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    out = []
+    sim.reset()
+    for _ in range(protocol.steps_per_cycle):
+        sim.step(protocol(sim.readouts()))
+        buf = np.empty(mujoco.mj_stateSize(m, spec))
+        mujoco.mj_getState(m, d, buf, spec)
+        out.append((buf, float(m.eq_data[sim.brake_id, 0]) if sim.kind == "sea" else 0.0))
+    return out
+
+
+def _replay_mj_steps(sim: RigidVentricle, snapshots: list[tuple[np.ndarray, float]]) -> float:
+    """Seconds spent in bare ``mj_step`` calls from a Python loop, ``n_sub`` from each snapshot.
+
+    That is the mechanics of the coupled cycle without the coupling; the restores are not timed.
+    """
+    import mujoco
+
+    m, n_sub = sim.model, sim.n_sub
+    d = mujoco.MjData(m)
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    step, clock = mujoco.mj_step, time.perf_counter
+    brake = sim.brake_id if sim.kind == "sea" else None
+    total = 0.0
+    for buf, lock in snapshots:
+        mujoco.mj_setState(m, d, buf, spec)
+        if brake is not None:
+            m.eq_data[brake, 0] = lock
+        t0 = clock()
+        for _ in range(n_sub):
+            step(m, d)
+        total += clock() - t0
+    return total
+
+
 def run_rigid_bench(repeats: int = 5, render_frames: int = 120, preset: str = "tcpa") -> dict[str, Any]:
     """Rigid-body benchmark, measured side by side in one process (medians of ``repeats``).
 
     Keys: ``rigid_realtime_factor`` (simulated s per wall s, one two-way TCPA cycle under the
     paper's protocol at 1 ms physics, 10 ms control),
-    ``bare_mj_step_per_s`` (the same model's mj_step called from a Python loop, no coupling),
-    ``coupled_step_per_s``, ``coupling_overhead`` (coupled / bare time per step),
+    ``bare_mj_step_trajectory_per_s`` (the same model's mj_step called from a Python loop along
+    the coupled cycle's own trajectory, restored at every control step, no coupling),
+    ``bare_mj_step_per_s`` (the same from rest with nothing driven), ``coupled_step_per_s``,
+    ``coupling_overhead`` (coupled / bare-trajectory time per step; what the coupling adds to
+    the same mechanics) and ``coupling_overhead_vs_rest`` (coupled / bare from rest),
     ``render_fps`` (the video path: 480x480 view of the rig plus the 480x480 P-V panel, 960x480),
     ``bare_render_fps`` and ``render_cost_ratio`` (MuJoCo's bare render of the physics model
     at the same view size, measured side by side), and ``cycle_wall_s``,
@@ -355,10 +403,11 @@ def run_rigid_bench(repeats: int = 5, render_frames: int = 120, preset: str = "t
     protocol = PaperProtocol(params, sim.control_dt)
     m = sim.model
     n = protocol.steps_per_cycle * sim.n_sub
-    bare, bare_c, coupled = [], [], []
+    bare, bare_c, coupled, replay = [], [], [], []
     step = mujoco.mj_step
-    run_cycle(sim, protocol)  # warm-up
+    snapshots = _cycle_snapshots(sim, protocol)  # also the warm-up
     for _ in range(repeats):
+        replay.append(_replay_mj_steps(sim, snapshots))
         d = mujoco.MjData(m)
         t0 = time.perf_counter()
         for _ in range(n):
@@ -392,8 +441,10 @@ def run_rigid_bench(repeats: int = 5, render_frames: int = 120, preset: str = "t
         "cycle_wall_s": t_cyc,
         "bare_mj_step_per_s": n / med(bare),
         "bare_mj_step_nstep_per_s": n / med(bare_c),
+        "bare_mj_step_trajectory_per_s": n / med(replay),
         "coupled_step_per_s": n / t_cyc,
-        "coupling_overhead": t_cyc / med(bare),
+        "coupling_overhead": t_cyc / med(replay),
+        "coupling_overhead_vs_rest": t_cyc / med(bare),
         "sea_realtime_factor": sea.c.t_cycle / med(sea_t),
         "render_size": [480, 960],
     }
@@ -414,9 +465,11 @@ def format_bench(result: dict[str, Any]) -> str:
             f"rigid-body ({r['preset']}, two-way, dt={r['physics_dt'] * 1e3:g} ms, median of {r['repeats']}):",
             f"  one {r['steps_per_cycle'] * r['physics_dt']:g} s cycle in {r['cycle_wall_s'] * 1e3:.1f} ms wall: "
             f"real-time factor {r['rigid_realtime_factor']:.0f}",
-            f"  bare mj_step {r['bare_mj_step_per_s'] / 1e3:.0f} k/s "
+            f"  bare mj_step along the cycle {r['bare_mj_step_trajectory_per_s'] / 1e3:.0f} k/s, "
+            f"from rest {r['bare_mj_step_per_s'] / 1e3:.0f} k/s "
             f"(C loop {r['bare_mj_step_nstep_per_s'] / 1e3:.0f} k/s), "
-            f"coupled {r['coupled_step_per_s'] / 1e3:.0f} k/s: coupling overhead {r['coupling_overhead']:.2f}x",
+            f"coupled {r['coupled_step_per_s'] / 1e3:.0f} k/s: coupling overhead {r['coupling_overhead']:.2f}x "
+            f"({r['coupling_overhead_vs_rest']:.2f}x against the bare step from rest)",
             f"  SEA real-time factor {r['sea_realtime_factor']:.0f}",
             f"  render {r['render_size'][1]}x{r['render_size'][0]} (480x480 view of the rig + P-V panel): "
             f"{r['render_fps']:.0f} frames/s; bare MuJoCo render of the physics model "

@@ -412,5 +412,6 @@ def test_bench_keys_and_render_rate():
     assert r["render_size"] == [480, 960]
     assert r["render_cost_ratio"] == pytest.approx(r["bare_render_fps"] / r["render_fps"])
     assert r["coupled_step_per_s"] == pytest.approx(r["steps_per_cycle"] / r["cycle_wall_s"])
-    assert r["coupling_overhead"] == pytest.approx(r["bare_mj_step_per_s"] / r["coupled_step_per_s"])
+    assert r["coupling_overhead"] == pytest.approx(r["bare_mj_step_trajectory_per_s"] / r["coupled_step_per_s"])
+    assert r["coupling_overhead_vs_rest"] == pytest.approx(r["bare_mj_step_per_s"] / r["coupled_step_per_s"])
     assert "frames/s" in format_bench(r)

@@ -324,7 +324,7 @@ def test_one_way_matches_reduced_order(params):
 def test_two_way_energy_balance(params):
     """Per cycle the actuator's work on the plate is the stroke work −∮P dV plus what the
     plate's dashpot dissipates, within 1 %."""
-    res, sim, rows = simulate_rigid(params, mode="two-way", return_sim=True)
+    res, sim, rows = simulate_rigid(params, mode="two-way", return_sim=True, energy_books=True)
     e = sim.energy()
     assert e["stroke"] == pytest.approx(res.metrics["stroke_work_J"], rel=0.01)
     assert e["actuator"] == pytest.approx(e["stroke"] + e["damper"], rel=0.01)
