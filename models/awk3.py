@@ -39,6 +39,7 @@ of N parameter sets (the batched solver) alike.
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
+from functools import cached_property
 
 import numpy as np
 
@@ -91,6 +92,43 @@ class Coefficients:
     u_on: np.ndarray | float = 0.0  # (I/I_ref)², the heating input
     theta_on: float = 0.0
     theta_full: float = 1.0
+
+    # reciprocals the right-hand side multiplies by (a product is cheaper than a quotient on
+    # the batched solver's arrays); computed once per instance, which is never mutated
+    @cached_property
+    def inv_R1C1(self):
+        """1/(R1·C1) (1/s)."""
+        return 1.0 / (self.R1 * self.C1)
+
+    @cached_property
+    def inv_C1(self):
+        """1/C1 (mmHg/mL)."""
+        return 1.0 / self.C1
+
+    @cached_property
+    def inv_C2(self):
+        """1/C2 (mmHg/mL)."""
+        return 1.0 / self.C2
+
+    @cached_property
+    def G2(self):
+        """Outlet conductance 1/R2 (mL/(s·mmHg))."""
+        return 1.0 / self.R2
+
+    @cached_property
+    def G3(self):
+        """Wall conductance 1/R3 (mL/(s·mmHg))."""
+        return 1.0 / self.R3
+
+    @cached_property
+    def G4(self):
+        """Inlet conductance 1/R4 (mL/(s·mmHg))."""
+        return 1.0 / self.R4
+
+    @cached_property
+    def m_per_ml(self):
+        """1/A_c: plate travel per mL (m/mL)."""
+        return 1.0 / self.ml_per_m
 
     @property
     def size(self) -> int | None:
@@ -318,7 +356,7 @@ def valve_flows(P, c: Coefficients, maximum=np.maximum):
 
     ``maximum`` is ``np.maximum`` for arrays; pass the builtin ``max`` for a fast scalar path.
     """
-    return maximum(0.0, (c.P_ref - P) / c.R4), maximum(0.0, (P - c.P_th) / c.R2)
+    return maximum(0.0, (c.P_ref - P) * c.G4), maximum(0.0, (P - c.P_th) * c.G2)
 
 
 def hydraulic_rates_systole(P, V, x_drive, c: Coefficients, maximum=np.maximum):
@@ -327,9 +365,10 @@ def hydraulic_rates_systole(P, V, x_drive, c: Coefficients, maximum=np.maximum):
     Eq. 7 at the chamber node with both passive valves:
     ``R1·C1·dP/dt = P_wall − P − R1·(Q_out − Q_in)``, ``dV/dt = Q_in − Q_out``.
     """
-    P_wall = c.K * (x_drive - (c.V_rest - V) / c.ml_per_m)
+    P_wall = c.K * (x_drive - (c.V_rest - V) * c.m_per_ml)
     Q_in, Q_out = valve_flows(P, c, maximum)
-    return (P_wall - P) / (c.R1 * c.C1) + (Q_in - Q_out) / c.C1, Q_in - Q_out, P_wall, Q_in, Q_out
+    dV = Q_in - Q_out
+    return (P_wall - P) * c.inv_R1C1 + dV * c.inv_C1, dV, P_wall, Q_in, Q_out
 
 
 def hydraulic_rates_diastole(P, V, x_drive, dx_drive, c: Coefficients, maximum=np.maximum):
@@ -339,11 +378,11 @@ def hydraulic_rates_diastole(P, V, x_drive, dx_drive, c: Coefficients, maximum=n
     with ``dP_wall/dt = (k_c/A_c)·dx_drive/dt + (k_c/A_c²)·dV/dt`` (the plate moving back as
     fluid enters). With the wall at rest (P_wall = 0) this is the paper's Eq. 14.
     """
-    P_wall = c.K * (x_drive - (c.V_rest - V) / c.ml_per_m)
+    P_wall = c.K * (x_drive - (c.V_rest - V) * c.m_per_ml)
     Q_in, Q_out = valve_flows(P, c, maximum)
     dV = Q_in - Q_out
-    dP_wall = c.K * (dx_drive + dV / c.ml_per_m)
-    return dP_wall + (dV - (P - P_wall) / c.R3) / c.C2, dV, P_wall, Q_in, Q_out
+    dP_wall = c.K * (dx_drive + dV * c.m_per_ml)
+    return dP_wall + (dV - (P - P_wall) * c.G3) * c.inv_C2, dV, P_wall, Q_in, Q_out
 
 
 def rhs_systole(tau: float, P, V, z, c: Coefficients, advancing: bool = False):

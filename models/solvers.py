@@ -328,6 +328,19 @@ def _take(c: Coefficients, idx: np.ndarray) -> Coefficients:
     return Coefficients(**out)
 
 
+def _rk4_combine(y, k1, k2, k3, k4, sixth):
+    """The RK4 update y + sixth·(k1 + 2·(k2 + k3) + k4), in place on a temporary for arrays."""
+    if isinstance(k2, np.ndarray) and k2.ndim and isinstance(y, np.ndarray):
+        acc = k2 + k3
+        acc *= 2.0
+        acc += k1
+        acc += k4
+        acc *= sixth
+        acc += y
+        return acc
+    return y + sixth * (k1 + 2.0 * (k2 + k3) + k4)
+
+
 def _rk4_segment(rate, state: list, t0: float, h: float, n: int, clamp, on_step) -> list:
     """``n`` classical RK4 steps of size h for a list of state arrays.
 
@@ -341,10 +354,27 @@ def _rk4_segment(rate, state: list, t0: float, h: float, n: int, clamp, on_step)
         k2 = rate(tau + half, [y + half * d for y, d in zip(state, k1, strict=True)])
         k3 = rate(tau + half, [y + half * d for y, d in zip(state, k2, strict=True)])
         k4 = rate(tau + h, [y + h * d for y, d in zip(state, k3, strict=True)])
-        state = [y + sixth * (a + 2.0 * (b + cc) + d) for y, a, b, cc, d in zip(state, k1, k2, k3, k4, strict=True)]
+        state = [_rk4_combine(y, a, b, cc, d, sixth) for y, a, b, cc, d in zip(state, k1, k2, k3, k4, strict=True)]
         state = clamp(state)
         on_step(tau + h, state)
     return state
+
+
+def _refine_peak(P_max: np.ndarray, last: list, P: np.ndarray) -> None:
+    """Update the running peak pressure with the step's new sample ``P`` (in place).
+
+    A sample that is a local maximum of its neighbours (equal steps, no kink between them) is
+    replaced by the vertex of the parabola through the three, so the peak between step points
+    is found to O(h³) rather than O(h²). ``last`` holds the two previous samples.
+    """
+    p1, p2 = last
+    if p2 is not None:
+        peak = (p1 >= p2) & (p1 > P)
+        if peak.any():
+            curv = np.where(peak, 2.0 * p1 - p2 - P, 1.0)
+            np.maximum(P_max, np.where(peak, p1 + (P - p2) ** 2 / (8.0 * curv), P_max), out=P_max)
+    np.maximum(P_max, P, out=P_max)
+    last[0], last[1] = P, p1
 
 
 def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
@@ -383,8 +413,10 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
             def clamp(y):
                 return y
 
-        def on_step(t, y, z=z):
-            np.maximum(P_max, y[0], out=P_max)
+        last = [P, None]  # P one and two steps back, within one run of equal steps
+
+        def on_step(t, y, z=z, last=last):
+            _refine_peak(P_max, last, y[0])
             np.minimum(V_min, y[1], out=V_min)
             if record:
                 rows.append((t, y[0].copy(), y[1].copy(), (y[2] if len(y) > 2 else z).copy()))
@@ -397,6 +429,7 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
         else:
             parts = [(t0, t1)]
         for a, b in parts:
+            last[0], last[1] = state[0], None
             n = _steps(0.0, float(np.max(b - a)), dt)
             state = _rk4_segment(rate, state, a, (b - a) / n, n, clamp, on_step)
         P, V = state[0], state[1]
@@ -406,7 +439,12 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
 
 
 def fastest_rate(c: Coefficients) -> float:
-    """An upper bound of the model's fastest rate (1/s) over the batch.
+    """An upper bound of the model's fastest rate (1/s) over the batch (see :func:`set_rates`)."""
+    return float(np.max(set_rates(c)))
+
+
+def set_rates(c: Coefficients) -> np.ndarray:
+    """An upper bound of the model's fastest rate (1/s), per parameter set.
 
     The pressure–volume dynamics are linear between switches, with 2×2 Jacobians whose
     eigenvalues are bounded by max(|trace|, √det); E = k_c/A_c² and R_v is the resistance of
@@ -419,7 +457,7 @@ def fastest_rate(c: Coefficients) -> float:
     for R_v in (c.R2, c.R4):
         rates.append(np.maximum((1.0 + c.R1 / R_v) / (c.R1 * c.C1), np.sqrt(E / (c.R1 * c.C1 * R_v))))
         rates.append(np.maximum((E + 1.0 / c.C2) / R_v + 1.0 / (c.R3 * c.C2), np.sqrt(E / (R_v * c.R3 * c.C2))))
-    return float(np.max(np.maximum.reduce(rates)))
+    return np.atleast_1d(np.maximum.reduce(rates))
 
 
 def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycles: int):
@@ -461,7 +499,7 @@ def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycle
             P[active], V[active] = ext[0], ext[1]
             history = []
     warnings.warn(f"{active.size} parameter sets have no periodic state after {max_cycles} cycles; "
-                  "their periodic_error says by how much", RuntimeWarning, stacklevel=3)
+                  "their periodic_error says by how much", RuntimeWarning, stacklevel=5)
     summary[:, active] = np.array([EDV, P_max, V_min])[:, keep]
     return cycles, last_err, summary
 
@@ -479,7 +517,7 @@ def solve_batched(
     Each set iterates whole cycles from :func:`awk3.initial_state` until its end-of-cycle
     pressure (mmHg) and volume (mL) match its start within ``tol`` (:func:`_iterate_periodic`);
     a first pass at the coarse step ``warm_dt`` brings every set close to its periodic
-    state cheaply. Both steps are capped by the stiffness bound :func:`fastest_rate`.
+    state cheaply. Both steps are capped by each set's stiffness bound :func:`set_rates`.
     The reported metrics are those of the converged (last) cycle; with ``record`` that
     cycle is integrated once more and kept as one :class:`CycleTrace` per set, sampled at
     the step points.
@@ -492,13 +530,68 @@ def solve_batched(
     """
     if c.size is None:
         raise ValueError("solve_batched takes a batch; build one with stack_coefficients")
+    # RK4 is stable up to 2.78/rate; the valve kinks need ≤ 0.6/rate for 0.1 % accuracy, and the
+    # SEA's end stop, reached inside a step at a time of each set's own, ≤ 0.3/rate. The steps
+    # run in lockstep, so the sets are grouped by their own bound (steps 1.25× apart) and each
+    # group takes the largest step it allows.
+    rates = set_rates(c) * np.ones(c.size)
+    set_dt = np.minimum(dt, (0.3 if c.kind == "sea" else 0.6) / rates)
+    level = np.ceil(np.log(dt / set_dt) / np.log(DT_LEVEL_RATIO) - 1e-9).astype(int)
+    n_sets = c.size
+    EDV, ESV, P_max, EDP, err = (np.empty(n_sets) for _ in range(5))
+    traces: list = [None] * n_sets
+    cycles = 0
+    for lv, idx in _step_groups(level, max(MIN_GROUP, n_sets // 8)):
+        sub = c if idx.size == n_sets else _take(c, idx)
+        sub_dt = dt / DT_LEVEL_RATIO**lv
+        r = _solve_group(sub, sub_dt, min(warm_dt, 2.5 / float(np.max(rates[idx]))) if warm_dt else 0.0,
+                         tol, max_cycles, record)
+        EDV[idx], ESV[idx], P_max[idx], EDP[idx], err[idx] = r.EDV, r.ESV, r.P_max, r.EDP, r.periodic_error
+        cycles = max(cycles, r.cycles)
+        for j, i in enumerate(idx):
+            traces[i] = r.traces[j] if record else None
+    return BatchResult(EDV=EDV, ESV=ESV, SV=EDV - ESV, P_max=P_max, EDP=EDP, cycles=cycles,
+                       periodic_error=err, traces=traces if record else None)
+
+
+DT_LEVEL_RATIO = 1.25
+"""Ratio between the steps of :func:`solve_batched`'s groups of parameter sets."""
+
+MIN_GROUP = 256
+"""Fewest sets in a group of its own: smaller groups cost more in numpy calls than they save."""
+
+
+def _step_groups(level: np.ndarray, min_size: int) -> list[tuple[int, np.ndarray]]:
+    """Groups of sets (their indices) and the step level each group takes.
+
+    From the finest level up, sets gather until a group holds ``min_size``; a group takes its
+    finest member's level (a set may take a smaller step than it needs, never a larger one),
+    and a small remainder joins the last group.
+    """
+    groups: list[tuple[int, np.ndarray]] = []
+    pending: list[np.ndarray] = []
+    pending_level = None
+    for lv in np.unique(level)[::-1]:
+        pending.append(np.flatnonzero(level == lv))
+        pending_level = lv if pending_level is None else pending_level
+        if sum(p.size for p in pending) >= min_size:
+            groups.append((int(pending_level), np.sort(np.concatenate(pending))))
+            pending, pending_level = [], None
+    if pending:
+        rest = np.concatenate(pending)
+        if groups:
+            lv, idx = groups.pop()
+            groups.append((lv, np.sort(np.concatenate([idx, rest]))))
+        else:
+            groups.append((int(pending_level), np.sort(rest)))
+    return groups
+
+
+def _solve_group(c: Coefficients, dt: float, warm_dt: float, tol: float, max_cycles: int,
+                 record: bool) -> BatchResult:
+    """:func:`solve_batched` for sets that share the step ``dt`` (s)."""
     P, V, z = (np.array(a, dtype=float) for a in awk3.initial_state(c))
     cycles = np.zeros(P.shape[0], dtype=int)
-    rate = fastest_rate(c)
-    # RK4 is stable up to 2.78/rate; the valve kinks need ≤ 0.6/rate for 0.1 % accuracy, and the
-    # SEA's end stop, reached inside a step at a time of each set's own, ≤ 0.3/rate
-    dt = min(dt, (0.3 if c.kind == "sea" else 0.6) / rate)
-    warm_dt = min(warm_dt, 2.5 / rate) if warm_dt else 0.0
     if warm_dt and warm_dt > dt:
         cycles += _iterate_periodic(c, P, V, z, warm_dt, 100 * tol, max_cycles)[0]
     fine, err, (EDV, P_max, V_min) = _iterate_periodic(c, P, V, z, dt, tol, max_cycles)
@@ -521,7 +614,7 @@ def solve_batched(
 
 def _batched_trace(c: Coefficients, rows, i: int, cycles: int, err: float) -> CycleTrace:
     one = Coefficients(**{name: (float(v[i]) if isinstance(v, np.ndarray) else v)
-                          for name, v in vars(c).items()})
+                          for name in Coefficients.__dataclass_fields__ for v in (getattr(c, name),)})
     t = np.array([r[0][i] if np.ndim(r[0]) else r[0] for r in rows])
     Y = np.array([[r[1][i], r[2][i], r[3][i]] for r in rows]).T
     return _trace(one, t, Y, cycles, err)

@@ -89,7 +89,7 @@ def run_reduced_bench(n_sets: int = 10_000, n_check: int = 20, repeats: int = 3,
 
 def run_bench(quick: bool = False) -> dict[str, Any]:
     """All benchmarks: reduced-order solvers, design search throughput, and the rigid-body model."""
-    out: dict[str, Any] = run_reduced_bench(n_sets=1000 if quick else 10_000, n_check=5 if quick else 20,
+    out: dict[str, Any] = run_reduced_bench(n_sets=1000 if quick else 10_000, n_check=5 if quick else 50,
                                             repeats=1 if quick else 3)
     from softventricle.scripts.design_cli import run_design_bench
 

@@ -277,10 +277,11 @@ def test_sea_motor_advance_follows_force_velocity_law():
     ref = solve_reference(awk3.coefficients(p))
     res, sim, rows, _ = _end_systole(p)
     mech = plate_trace(rows)
-    k = int(round(p.actuator.t_advance / 0.01))
-    assert ref.t[k] == pytest.approx(p.actuator.t_advance)
+    k = int(round(p.actuator.t_advance / 0.01))  # the rigid rows are every 10 ms
+    k_ref = int(np.searchsorted(ref.t, p.actuator.t_advance - 1e-9))  # the reference adds event times
+    assert ref.t[k_ref] == pytest.approx(p.actuator.t_advance)
     assert mech["z"][k] < p.actuator.x_stop
-    assert mech["z"][k] == pytest.approx(ref.z[k], rel=0.01)
+    assert mech["z"][k] == pytest.approx(ref.z[k_ref], rel=0.01)
 
 
 @pytest.mark.parametrize("force", ["stroke", "force"])
