@@ -382,21 +382,27 @@ def initial_state(c: Coefficients):
     return P, V, z
 
 
+NO_FLOW_ML_S = 1e-9
+"""Valve flow (mL/s) below which :func:`label_phases` counts a valve as shut: a nanolitre per
+second moves less in a 30 s cycle than the periodic-state tolerance (1e-6 mL), so an outlet of
+enormous resistance that opens without passing anything does not make an ejection phase."""
+
+
 def label_phases(t, Q_in, Q_out, t_sys: float):
     """Phase label of every sample of one cycle, the paper's four phases.
 
     IVC until the outlet valve first opens; ejection from then until the end of systole or,
     if the outlet is still open when the actuator releases, until it closes; IVR — both
     valves shut while the pressure falls — until the inlet valve first opens in diastole;
-    filling from then on.
+    filling from then on. A valve is open where its flow exceeds :data:`NO_FLOW_ML_S`.
     """
     t = np.asarray(t)
     Q_in, Q_out = np.asarray(Q_in), np.asarray(Q_out)
     n = t.size
     dia = t >= t_sys
-    fill = np.flatnonzero(dia & (Q_in > 0))
+    fill = np.flatnonzero(dia & (Q_in > NO_FLOW_ML_S))
     i_fill = int(fill[0]) if fill.size else n
-    opened = np.flatnonzero(Q_out[:i_fill] > 0)
+    opened = np.flatnonzero(Q_out[:i_fill] > NO_FLOW_ML_S)
     labels = np.full(n, "IVR", dtype=object)
     if opened.size:
         i_open = int(opened[0])

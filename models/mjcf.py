@@ -181,6 +181,23 @@ def plate_damping(params: VentricleParams, config: RigidConfig, two_way: bool) -
     return structural + c1
 
 
+def plate_stiffnesses(params: VentricleParams) -> dict[str, float]:
+    """The mechanical stiffnesses (N/m) acting on the plate at most, by name.
+
+    The chamber k_c; the SEA's parallel springs and its series spring (the motor behind it
+    near-rigid, servo or brake); the TCPAs' passive and active stiffness at the largest of
+    γ_I and 1 (the paper's current or more).
+    """
+    a, c = params.actuator, params.chamber
+    parts = {"k_c": c.k_c}
+    if isinstance(a, SEAActuator):
+        parts.update({"k_s": a.k_s, "phi_M·k_p": a.phi_M * a.k_p})
+    else:
+        m = a.muscle
+        parts["phi_M·(k_p + k_t)"] = a.phi_M * (m.k_p + max(1.0, a.gamma_I) * m.k_t)
+    return parts
+
+
 def check_stability(params: VentricleParams, config: RigidConfig, physics_dt: float, two_way: bool) -> None:
     """Refuse a step that cannot resolve the stiffest mass–spring mode (ω·dt ≤ 0.5).
 
@@ -192,26 +209,23 @@ def check_stability(params: VentricleParams, config: RigidConfig, physics_dt: fl
     """
     a, c = params.actuator, params.chamber
     m_plate = config.plate_mass + a.F_ext / GRAVITY
-    k_plate = c.k_c
-    parts = {"k_c": c.k_c}
-    if isinstance(a, SEAActuator):
-        k_plate += a.phi_M * a.k_p + a.k_s
-        parts.update({"k_s": a.k_s, "phi_M·k_p": a.phi_M * a.k_p})
-    else:
-        m = a.muscle
-        k_plate += a.phi_M * (m.k_p + max(1.0, a.gamma_I) * m.k_t)
-        parts["phi_M·(k_p + k_t)"] = a.phi_M * (m.k_p + max(1.0, a.gamma_I) * m.k_t)
+    parts = plate_stiffnesses(params)
     if two_way:
-        k_fluid = c.A_c**2 * units.PA_PER_MMHG / (config.chamber_compliance * units.M3_PER_ML)
-        k_plate += k_fluid
-        parts["A_c²/chamber_compliance"] = k_fluid
-    omega = math.sqrt(k_plate / m_plate)
+        parts["A_c²/chamber_compliance"] = c.A_c**2 * units.PA_PER_MMHG / (config.chamber_compliance * units.M3_PER_ML)
+    total = sum(parts.values())
+    omega = math.sqrt(total / m_plate)
     if isinstance(a, SEAActuator):
         omega = max(omega, math.sqrt(a.k_s / config.motor_mass))
     if omega * physics_dt > 0.5:
         name, value = max(parts.items(), key=lambda kv: kv[1])
+        k_allowed = (0.5 / physics_dt) ** 2  # ω² allowed
+        bound = k_allowed * m_plate - (total - value)
+        if name == "k_s":
+            bound = min(bound, k_allowed * config.motor_mass)
+        valid = f"{name} ≤ {bound:.4g} N/m with the rest as it is" if bound > 0 else f"no value of {name} alone"
         raise ValueError(f"{name}={value:.4g} N/m is out of range for physics_dt={physics_dt} s: the plate's "
-                         f"fastest mode ω = {omega:.4g} rad/s needs ω·dt ≤ 0.5 (lower the stiffness or the step)")
+                         f"fastest mode ω = {omega:.4g} rad/s needs ω·dt ≤ 0.5; valid: {valid} "
+                         "(or a smaller physics_dt)")
 
 
 def build_spec(

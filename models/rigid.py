@@ -52,7 +52,7 @@ from softventricle.models.metrics import compute_metrics
 from softventricle.models.parameters import TCPAActuator, VentricleParams
 from softventricle.models.physics import P_LIMIT_MMHG, TCPA_ACTIONS, check_action, check_control_step
 from softventricle.models.simulate import CycleResult
-from softventricle.models.solvers import CycleTrace, trace_from_samples
+from softventricle.models.solvers import CycleTrace, fill_deficit, trace_from_samples
 
 MODES: tuple[str, ...] = ("two-way", "one-way")
 """Couplings: the physical circuit with the fluid load on the plate, or none (reduced limit)."""
@@ -503,6 +503,59 @@ def plate_trace(rows: list[dict[str, float]]) -> dict[str, np.ndarray]:
             "v": np.array([r["plate_velocity"] for r in rows]), "z": np.array([r[z] for r in rows])}
 
 
+MAX_STEPS_PER_CYCLE = 300_000
+"""Work budget of :func:`simulate_rigid`: physics steps per cycle (a 300 s cycle at 1 ms, about
+1.5 s of wall time per cycle; the paper's 30 s cycle takes 30,000)."""
+
+
+class _Filler:
+    """Tops a cycle that ejected nothing up to its periodic volume (:func:`.solvers.fill_deficit`).
+
+    The deficit of the lowest pressure below P_ref becomes a volume through the chamber's
+    elastance: one-way the wall's, k_c/A_c² (the pressure moves with it); two-way the fluid
+    node's compliance C in series with the plate on its stiffest springs, C + A_c²/k (the
+    volume enters the node, raising P by ΔV/C, and the plate then yields). Unlike the reduced
+    model's, the rigid body's lowest pressure responds to volume with transients (the plate's
+    dashpot) and small jumps (its limits), so a step is taken only from a cycle whose
+    pressure has settled to within half the deficit, and its size halves each time the
+    deficit changes sign (it converges on a jump as on a root).
+    """
+
+    def __init__(self, sim: RigidVentricle, tol: float) -> None:
+        self.sim, self.tol = sim, tol
+        self.topped = False
+        self.factor = 1.0
+        self.last = 0.0
+        c = sim.c
+        self.E_wall = float(c.K / c.ml_per_m)
+        if sim.two_way:
+            k = sum(mjcf.plate_stiffnesses(sim.params).values())
+            self.E = 1.0 / (sim.compliance + float(c.ml_per_m) * sim.params.chamber.A_c * units.PA_PER_MMHG / k)
+        else:
+            self.E = self.E_wall
+
+    def __call__(self, rows: list[dict[str, float]], P0: float) -> bool:
+        """Take a step from one recorded cycle that began at pressure P0; returns whether it did."""
+        sim, tol = self.sim, self.tol
+        t = np.array([r["t"] for r in rows])
+        P = np.array([r["P"] for r in rows])
+        deficit = fill_deficit(t, P, np.array([r["Q_out"] for r in rows]), float(sim.c.P_ref), tol)
+        if not self.topped:
+            deficit = max(deficit, 0.0)
+        if abs(deficit) <= tol or abs(sim.P - P0) > 0.5 * abs(deficit):
+            return False
+        if self.last * deficit < 0.0:
+            self.factor *= 0.5
+        self.last = deficit
+        dV = self.factor * deficit / self.E
+        if abs(dV) <= tol:
+            return False
+        sim.V += dV
+        sim.P += dV / sim.compliance if sim.two_way else self.E_wall * dV
+        self.topped = True
+        return True
+
+
 def simulate_rigid(
     params: VentricleParams,
     mode: str = "two-way",
@@ -543,23 +596,35 @@ def simulate_rigid(
 
     if cycles is not None and (isinstance(cycles, bool) or not isinstance(cycles, int) or not 1 <= cycles <= 10_000):
         raise ValueError(f"cycles={cycles!r} is out of range: must be a whole number in [1, 10000] (or None)")
-    if not (isinstance(max_cycles, int) and 1 <= max_cycles <= 10_000):
+    if isinstance(max_cycles, bool) or not (isinstance(max_cycles, int) and 1 <= max_cycles <= 10_000):
         raise ValueError(f"max_cycles={max_cycles!r} is out of range: must be a whole number in [1, 10000]")
-    if not (math.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol={tol} is out of range: must be > 0")
+    if not (isinstance(tol, int | float) and math.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol={tol!r} is out of range: must be a finite number > 0")
+    mjcf.check_physics_dt(physics_dt)
+    steps = params.protocol.t_cycle / physics_dt
+    if steps > MAX_STEPS_PER_CYCLE:
+        raise ValueError(f"t_cycle={params.protocol.t_cycle:g} s is out of range for the rigid-body model at "
+                         f"physics_dt={physics_dt:g} s: a cycle would take {steps:.3g} physics steps, more than its "
+                         f"budget of {MAX_STEPS_PER_CYCLE:.0e}; valid: t_cycle ≤ "
+                         f"{MAX_STEPS_PER_CYCLE * physics_dt:g} s")
     sim = RigidVentricle(params, mode=mode, control_dt=SAMPLE_DT, physics_dt=physics_dt, config=config,
                          tcpa_force=tcpa_force)
     protocol = PaperProtocol(params, SAMPLE_DT)
     n = 0
     if cycles is None:
         err = math.inf
+        fill, sampled = _Filler(sim, tol), False
         while n < max_cycles:
             P0, V0 = sim.P, sim.V
-            run_cycle(sim, protocol)
+            rows = run_cycle(sim, protocol, record=sampled)
             n += 1
             err = max(abs(sim.P - P0), abs(sim.V - V0))
-            if err < tol:
+            step = fill(rows, P0) if sampled else False
+            if not step and err < tol:
                 break
+            # as the reduced solvers: after a cycle that filled the chamber, or a top-up, the next
+            # cycle is recorded to look for a fill deficit (or surplus)
+            sampled = n >= 2 and (sim.V - V0 > tol or fill.topped)
         else:
             raise ValueError(f"max_cycles={max_cycles} is too few: no periodic state (last change {err:.3g} mmHg/mL)")
     else:

@@ -14,13 +14,14 @@ Both return :class:`CycleTrace` objects over one periodic cycle (0 ≤ t ≤ t_c
 
 from __future__ import annotations
 
+import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from softventricle.models import awk3
+from softventricle.models import awk3, units
 from softventricle.models.awk3 import Coefficients
 
 
@@ -115,11 +116,35 @@ def _switches(c: Coefficients, systole: bool, advancing: bool, release=awk3.NO_R
     return ev
 
 
-def _integrate_segment(c, y0, t0, t1, systole, advancing, rtol, atol, t_eval):
-    """Integrate one segment, restarting at every switch; returns (t, Y) samples and y1."""
+class _BudgetSpent(Exception):
+    """The reference solver's work budget is spent (raised inside the right-hand side)."""
+
+
+class _Budget:
+    """Right-hand-side evaluations left to one reference solve."""
+
+    def __init__(self, evaluations: int) -> None:
+        self.total = self.left = int(evaluations)
+
+    def spend(self) -> None:
+        self.left -= 1
+        if self.left < 0:
+            raise _BudgetSpent
+
+
+def _integrate_segment(c, y0, t0, t1, systole, advancing, rtol, atol, t_eval, budget: _Budget | None = None):
+    """Integrate one segment, restarting at every switch; returns (t, Y) samples and y1.
+
+    Raises:
+        _BudgetSpent: when ``budget`` runs out.
+        ValueError: when the valves switch more than 10,000 times in the segment (chattering)
+            or the integrator fails.
+    """
     release = awk3.NO_RELEASE if systole else awk3.sea_release(y0[0], y0[1], y0[2], c)
 
     def f(t, y):
+        if budget is not None:
+            budget.spend()
         dP, dV, dz = _eval(t, y, c, systole, advancing, release)[:3]
         return [float(dP), float(dV), float(dz)]
 
@@ -158,7 +183,7 @@ def _integrate_segment(c, y0, t0, t1, systole, advancing, rtol, atol, t_eval):
             f, (t, t1), y, method="DOP853", rtol=rtol, atol=atol, events=events, dense_output=t_eval.size > 0
         )
         if sol.status == -1:
-            raise RuntimeError(f"reference solver failed: {sol.message}")
+            raise stiffness_error(c, "reference", f"the reference solver failed ({sol.message})")
         t_end = float(sol.t[-1])
         if t_eval.size:
             grid = t_eval[(t_eval > t) & (t_eval < t_end)]
@@ -189,14 +214,14 @@ def _integrate_segment(c, y0, t0, t1, systole, advancing, rtol, atol, t_eval):
         t, y, last = t_hit, y_hit, (hit, direction)
         if t1 - t < 1e-12:
             return np.concatenate(ts), np.concatenate(ys, axis=1), y
-    raise RuntimeError("reference solver: too many switches in one segment (chattering)")
+    raise stiffness_error(c, "reference", "the valves switched more than 10,000 times in one segment (chattering)")
 
 
-def _cycle_reference(c, y0, rtol, atol, t_eval):
+def _cycle_reference(c, y0, rtol, atol, t_eval, budget: _Budget | None = None):
     ts, ys = [], []
     y = np.asarray(y0, dtype=float)
     for t0, t1, systole, advancing in segments(c):
-        t, Y, y = _integrate_segment(c, y, t0, t1, systole, advancing, rtol, atol, t_eval)
+        t, Y, y = _integrate_segment(c, y, t0, t1, systole, advancing, rtol, atol, t_eval, budget)
         ts.append(t)
         ys.append(Y)
     return np.concatenate(ts), np.concatenate(ys, axis=1), y
@@ -227,6 +252,68 @@ def _periodic_error(y0, y1) -> float:
     return float(max(abs(y1[0] - y0[0]), abs(y1[1] - y0[1])))
 
 
+FILL_SAMPLES = 601
+"""Samples of a cycle in which :func:`fill_deficit` looks for the lowest pressure."""
+
+
+def fill_deficit(t, P, Q_out, P_ref: float, tol: float) -> float:
+    """P_ref minus the lowest pressure (mmHg) of a cycle that ejected nothing; 0 if it ejected.
+
+    A cycle whose outlet passes (next to) nothing has a periodic state only once the inlet
+    valve stops opening: nothing leaves, so the chamber keeps filling from the reservoir until
+    its lowest pressure reaches P_ref. Plain iteration creeps there ever more slowly (the inflow
+    vanishes with the deficit), so the periodic-state iterations of both backends instead add
+    the missing volume at once: a Newton step on min P(V) = P_ref, with the slope the wall
+    elastance (both valves shut, a volume ΔV raises the whole pressure curve by its elastance
+    times ΔV). A negative deficit (the step overshot, e.g. from a cycle whose lowest pressure
+    was still its start transient) takes volume back; every volume above the limit would be
+    periodic as well, with both valves shut, so the iteration must not stop there.
+
+    Args:
+        t: sample times of one cycle (s).
+        P: pressure at those times (mmHg).
+        Q_out: outflow at those times (mL/s).
+        P_ref: the inlet's reference pressure (mmHg).
+        tol: the periodicity tolerance (mL); an outflow of less than tol/1000 per cycle
+            counts as none.
+    """
+    t, P, Q_out = (np.asarray(a, dtype=float) for a in (t, P, Q_out))
+    if float(np.trapezoid(Q_out, t)) > 1e-3 * tol:
+        return 0.0
+    return float(P_ref - np.min(P))
+
+
+def _fill_reference(c: Coefficients, y, t, Y, tol: float, topped: bool):
+    """The start state with the volume of :func:`fill_deficit` added or taken back, or None.
+
+    With both valves shut the periodic pressure follows the wall, P_wall = (k_c/A_c)·(x_drive −
+    x_p): a volume ΔV raises the whole periodic pressure curve by E·ΔV, E = k_c/A_c² the wall
+    elastance, so the start pressure moves by the deficit and the volume by deficit/E. Volume
+    is taken back only after a top-up (``topped``): the iteration starts at the rest volume
+    and fills, so a surplus can only come from a step of its own.
+    """
+    Q_out = np.maximum(0.0, (Y[0] - c.P_th) / c.R2)
+    deficit = fill_deficit(t, Y[0], Q_out, float(c.P_ref), tol)
+    if not topped:
+        deficit = max(deficit, 0.0)
+    if abs(deficit) <= tol:
+        return None
+    E = float(c.K / c.ml_per_m)
+    return np.array([y[0] + deficit, y[1] + deficit / E, y[2]])
+
+
+def _check_iteration(tol: float, max_cycles: int) -> None:
+    if not (isinstance(tol, int | float) and math.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol={tol!r} is out of range: must be a finite number > 0 (mmHg, mL)")
+    if isinstance(max_cycles, bool) or not isinstance(max_cycles, int | np.integer) or not 1 <= max_cycles <= 10_000:
+        raise ValueError(f"max_cycles={max_cycles!r} is out of range: must be a whole number in [1, 10000]")
+
+
+REFERENCE_MAX_EVALUATIONS = 2_000_000
+"""Work budget of one :func:`solve_reference` call: right-hand-side evaluations over all its
+cycles (about 20 s; the presets need 10,000 to 25,000)."""
+
+
 def solve_reference(
     c: Coefficients,
     samples: int = 3001,
@@ -238,27 +325,60 @@ def solve_reference(
     """Periodic cycle of one parameter set with the event-aware reference solver.
 
     Cycles are integrated from :func:`awk3.initial_state` until pressure (mmHg) and
-    volume (mL) at the end of a cycle match its start within ``tol``.
+    volume (mL) at the end of a cycle match its start within ``tol``. A cycle that ejects
+    nothing is topped up to its periodic volume at once (:func:`fill_deficit`).
 
     Raises:
-        ValueError: if ``c`` is a batch.
+        ValueError: if ``c`` is a batch; for a bad argument; before integrating, if the
+            model is too stiff or the cycle too long for the solver (:func:`check_work`); and
+            when the work budget (:data:`REFERENCE_MAX_EVALUATIONS`) is spent. Each names the
+            parameter responsible and its valid range.
 
     Warns:
         RuntimeWarning: if no periodic state is reached within ``max_cycles``.
     """
     if c.size is not None:
         raise ValueError("solve_reference takes one parameter set; use solve_batched for a batch")
+    _check_iteration(tol, max_cycles)
+    if isinstance(samples, bool) or not isinstance(samples, int | np.integer) or not 2 <= samples <= 1_000_000:
+        raise ValueError(f"samples={samples!r} is out of range: must be a whole number in [2, 1000000]")
+    for name, value in (("rtol", rtol), ("atol", atol)):
+        if not (isinstance(value, int | float) and math.isfinite(value) and 0 < value < 1):
+            raise ValueError(f"{name}={value!r} is out of range: must be in (0, 1)")
+    check_work(c, "reference")
+    budget = _Budget(REFERENCE_MAX_EVALUATIONS)
+    try:
+        return _solve_reference(c, samples, tol, max_cycles, rtol, atol, budget)
+    except _BudgetSpent:
+        raise stiffness_error(c, "reference", f"the reference solver spent its work budget of {budget.total:,} "
+                              "right-hand-side evaluations") from None
+
+
+def _solve_reference(c, samples, tol, max_cycles, rtol, atol, budget) -> CycleTrace:
     y = np.array([float(v) for v in awk3.initial_state(c)])
     t_eval = np.linspace(0.0, c.t_cycle, samples)
+    fill_grid = np.linspace(0.0, c.t_cycle, FILL_SAMPLES)
+    no_samples = np.array([])
     err = np.inf
     history = [y]
+    sampled = topped = False
     n = 0
     for n in range(1, max_cycles + 1):  # noqa: B007 - n is reported after the loop
-        y_end = _cycle_reference(c, y, rtol, atol, np.array([]))[2]
+        t_s, Y_s, y_end = _cycle_reference(c, y, rtol, atol, fill_grid if sampled else no_samples, budget)
+        _check_finite(c, y_end, n)
         err = _periodic_error(y, y_end)
+        filled = y_end[1] - y[1]
         y = y_end
-        if err < tol:
+        step = _fill_reference(c, y, t_s, Y_s, tol, topped) if sampled else None
+        if step is None and err < tol:
             break
+        # after a cycle that filled the chamber, or a top-up, the next cycle is sampled to look
+        # for a fill deficit (or a surplus)
+        sampled = n >= 2 and (filled > tol or topped or step is not None)
+        if step is not None:
+            y, topped = step, True
+            history = [y]
+            continue
         history.append(y)
         if len(history) == 3:
             if err > 10.0 * tol:  # near the noise floor of the integration, plain iteration is safer
@@ -267,11 +387,17 @@ def solve_reference(
             history = [y]
     else:
         warnings.warn(f"no periodic state after {max_cycles} cycles (last change {err:.3g} mmHg/mL); "
-                      "the cycle reported is the last one", RuntimeWarning, stacklevel=2)
-    t, Y, _ = _cycle_reference(c, y, rtol, atol, t_eval)
+                      "the cycle reported is the last one", RuntimeWarning, stacklevel=3)
+    t, Y, _ = _cycle_reference(c, y, rtol, atol, t_eval, budget)
     order = np.argsort(t, kind="stable")
     t, Y = t[order], Y[:, order]
     return _trace(c, t, Y, n, err)
+
+
+def _check_finite(c: Coefficients, y, cycle: int) -> None:
+    """Refuse a state that left the numbers (a guard: :func:`check_work` should prevent it)."""
+    if not np.all(np.isfinite(y)):
+        raise stiffness_error(c, "reference", f"the state became non-finite in cycle {cycle}")
 
 
 def _trace(c: Coefficients, t, Y, cycles: int, err: float) -> CycleTrace:
@@ -348,10 +474,11 @@ def _rk4_segment(rate, state: list, t0: float, h: float, n: int, clamp, on_step)
 
 
 def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
-    """One cycle of RK4 for a batch; returns the end state, EDV, P_max, V_min and samples."""
+    """One cycle of RK4 for a batch; returns the end state, EDV, P_max, V_min, P_min and samples."""
     V0 = V.copy()
     P_max = P.copy()
     V_min = V.copy()
+    P_min = P.copy()
     rows = [(0.0, P.copy(), V.copy(), z.copy())] if record else None
     z_static = c.kind == "tcpa" and not c.thermal  # the Eq. F8 template: z plays no part
 
@@ -386,6 +513,7 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
         def on_step(t, y, z=z):
             np.maximum(P_max, y[0], out=P_max)
             np.minimum(V_min, y[1], out=V_min)
+            np.minimum(P_min, y[0], out=P_min)
             if record:
                 rows.append((t, y[0].copy(), y[1].copy(), (y[2] if len(y) > 2 else z).copy()))
 
@@ -402,7 +530,17 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
         P, V = state[0], state[1]
         if not z_static:
             z = state[2]
-    return P, V, z, V0, P_max, V_min, rows
+    return P, V, z, V0, P_max, V_min, P_min, rows
+
+
+def set_rates(c: Coefficients) -> np.ndarray:
+    """:func:`fastest_rate` of each set of a batch (1/s; shape () for a single set)."""
+    E = c.K / c.ml_per_m
+    rates = []
+    for R_v in (c.R2, c.R4):
+        rates.append(np.maximum((1.0 + c.R1 / R_v) / (c.R1 * c.C1), np.sqrt(E / (c.R1 * c.C1 * R_v))))
+        rates.append(np.maximum((E + 1.0 / c.C2) / R_v + 1.0 / (c.R3 * c.C2), np.sqrt(E / (R_v * c.R3 * c.C2))))
+    return np.maximum.reduce(rates)
 
 
 def fastest_rate(c: Coefficients) -> float:
@@ -414,21 +552,127 @@ def fastest_rate(c: Coefficients) -> float:
     −(1 + R1/R_v)/(R1·C1), det = E/(R1·C1·R_v). Diastole: trace = −((E + 1/C2)/R_v + 1/(R3·C2)),
     det = E/(R_v·R3·C2). RK4 is stable for rate·dt < 2.78.
     """
-    E = c.K / c.ml_per_m
-    rates = []
-    for R_v in (c.R2, c.R4):
-        rates.append(np.maximum((1.0 + c.R1 / R_v) / (c.R1 * c.C1), np.sqrt(E / (c.R1 * c.C1 * R_v))))
-        rates.append(np.maximum((E + 1.0 / c.C2) / R_v + 1.0 / (c.R3 * c.C2), np.sqrt(E / (R_v * c.R3 * c.C2))))
-    return float(np.max(np.maximum.reduce(rates)))
+    return float(np.max(set_rates(c)))
 
 
-def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycles: int):
+def batched_step(c: Coefficients, dt: float) -> float:
+    """The RK4 step (s) :func:`solve_batched` takes for a requested ``dt``.
+
+    RK4 is stable up to 2.78/rate; the valve kinks need ≤ 0.6/rate for 0.1 % accuracy, and the
+    SEA's end stop, reached inside a step at a time of each set's own, ≤ 0.3/rate.
+    """
+    return min(dt, (0.3 if c.kind == "sea" else 0.6) / fastest_rate(c))
+
+
+# --------------------------------------------------------------------------- work budget
+
+MAX_WORK: dict[str, float] = {"reference": 1e6, "batched": 5e4}
+"""Largest work per cycle each solver accepts: for the reference solver the cycle in units
+of the model's fastest time scale, rate·t_cycle (an explicit integrator needs at least that
+many steps wherever the fastest mode is active; the presets need 140 and 910), for the
+batched solver its RK4 steps per cycle (the presets need 300 and 3,000). Beyond it a solve
+would take minutes to hours: :func:`check_work` refuses it before integrating."""
+
+
+def cycle_work(c: Coefficients, solver: str, dt: float = 0.1) -> float:
+    """The work of one cycle as :data:`MAX_WORK` counts it (the largest over a batch)."""
+    if solver == "reference":
+        return fastest_rate(c) * float(c.t_cycle)
+    return float(c.t_cycle) / batched_step(c, dt)
+
+
+def _k_c(c: Coefficients) -> float:
+    return float(c.K * units.PA_PER_MMHG * c.ml_per_m * units.M3_PER_ML)
+
+
+def _candidates(c: Coefficients, solver: str) -> dict[str, tuple[float, str, object]]:
+    """The parameters the work depends on: ``{name: (value, unit, set(c, value) -> c)}``."""
+    out: dict[str, tuple[float, str, object]] = {}
+    for name, unit in (("R1", "mmHg·s/mL"), ("R2", "mmHg·s/mL"), ("R3", "mmHg·s/mL"), ("R4", "mmHg·s/mL"),
+                       ("C1", "mL/mmHg"), ("C2", "mL/mmHg")):
+        out[name] = (float(getattr(c, name)), unit, lambda cc, v, name=name: replace(cc, **{name: v}))
+    A_c = float(c.ml_per_m * units.M3_PER_ML)
+    out["k_c"] = (_k_c(c), "N/m", lambda cc, v: replace(cc, K=v / (A_c * units.PA_PER_MMHG)))
+    out["A_c"] = (A_c, "m^2", lambda cc, v: replace(cc, K=_k_c(cc) / (v * units.PA_PER_MMHG),
+                                                    ml_per_m=v / units.M3_PER_ML))
+    out["t_cycle"] = (float(c.t_cycle), "s", lambda cc, v: replace(cc, t_cycle=v, t_sys=cc.t_sys * v / cc.t_cycle))
+    return out
+
+
+def _one(c: Coefficients, i: int) -> Coefficients:
+    """Set ``i`` of a batch as single-set coefficients."""
+    return Coefficients(**{name: (float(v[i]) if isinstance(v, np.ndarray) else v) for name, v in vars(c).items()})
+
+
+def stiffness_error(c: Coefficients, solver: str, lead: str | None = None, dt: float = 0.1,
+                    limit: float | None = None) -> ValueError:
+    """A ``ValueError`` naming the parameter that makes the work of a cycle too large, and its range.
+
+    The parameter is the one whose Table 2 value (or the presets' 30 s cycle) would cut the
+    work most; its valid range is where the work, all else fixed, stays within ``limit``
+    (default :data:`MAX_WORK`; for a spent runtime budget a quarter of the present work).
+    ``lead`` says what happened; by default that the work exceeds the budget.
+    """
+    from softventricle.models.parameters import get_preset
+
+    where = ""
+    if c.size is not None:
+        i = int(np.argmax(set_rates(c)))
+        where, c = f"set {i}: ", _one(c, i)
+    work = cycle_work(c, solver, dt)
+    if limit is None:
+        limit = MAX_WORK[solver] if lead is None else work / 4.0
+    if lead is None:
+        lead = (f"one cycle needs a work of {work:.3g} ({'rate·t_cycle' if solver == 'reference' else 'RK4 steps'}), "
+                f"more than the {solver} solver's budget of {limit:.3g}")
+    ref = awk3.coefficients(get_preset(c.kind))
+    cands = _candidates(c, solver)
+    ref_values = {k: v[0] for k, v in _candidates(ref, solver).items()}
+    if solver == "batched" and dt < batched_step(c, math.inf):
+        cands["dt"] = (float(dt), "s", None)
+        ref_values["dt"] = 0.1
+
+    def work_with(name: str, value: float) -> float:
+        if name == "dt":
+            return cycle_work(c, solver, value)
+        return cycle_work(cands[name][2](c, value), solver, dt)
+
+    best = min(cands, key=lambda k: work_with(k, ref_values[k]) / work)
+    value, unit, _ = cands[best]
+    target = ref_values[best]
+    if work_with(best, target) > limit:
+        valid = f"no value of {best} alone brings it within the budget"
+    else:  # bisection in log(value) between the present value (too much work) and the reference (enough)
+        lo, hi = math.log(value), math.log(target)
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if work_with(best, math.exp(mid)) > limit:
+                lo = mid
+            else:
+                hi = mid
+        bound = math.exp(hi)
+        op = "≥" if target > value else "≤"
+        valid = f"valid with the other parameters as they are: {best} {op} {bound:.3g} {unit}"
+    return ValueError(f"{where}{best}={value:.4g} {unit} is out of range for the {solver} solver: {lead}; {valid}")
+
+
+def check_work(c: Coefficients, solver: str, dt: float = 0.1) -> None:
+    """Refuse, before integrating, a cycle whose work exceeds :data:`MAX_WORK` (see :func:`stiffness_error`)."""
+    if cycle_work(c, solver, dt) > MAX_WORK[solver]:
+        raise stiffness_error(c, solver, dt=dt)
+
+
+def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycles: int, fill: bool = True):
     """Iterate whole cycles of a batch (in place on P, V, z) until each set is periodic.
 
     Converged sets drop out, and every two cycles the slow sets are extrapolated with
-    :func:`aitken` (Steffensen's method). P, V, z are left at the start of each set's last
-    cycle. Returns the cycles each set used, the change over its last cycle, and that
-    cycle's EDV, P_max, V_min (mL, mmHg, mL).
+    :func:`aitken` (Steffensen's method); a set whose cycle ejected nothing and filled the
+    chamber is topped up to its periodic volume at once (:func:`fill_deficit`, here with the
+    step points' lowest pressure and the outflow bound (P_max − P_th)/R2·t_cycle; only with
+    ``fill``: a coarse step's pressures are too rough to top up by, and a volume added beyond
+    the limit would stay, since every larger volume is periodic too). P, V, z are
+    left at the start of each set's last cycle. Returns the cycles each set used, the change
+    over its last cycle, and that cycle's EDV, P_max, V_min (mL, mmHg, mL).
     """
     n_sets = P.shape[0]
     cycles = np.zeros(n_sets, dtype=int)
@@ -436,12 +680,29 @@ def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycle
     summary = np.zeros((3, n_sets))
     active = np.arange(n_sets)
     history: list[tuple[np.ndarray, np.ndarray]] = []
+    topped = np.zeros(n_sets, dtype=bool)  # topped up at least once (may take volume back)
+    fresh = np.zeros(n_sets, dtype=bool)  # topped up since the history window began: no Aitken step
     for _ in range(max_cycles):
         ca = _take(c, active)
         P0, V0 = P[active], V[active]
-        P1, V1, z1, EDV, P_max, V_min, _ = _cycle_batched(ca, P0, V0, z[active], dt, False)
+        P1, V1, z1, EDV, P_max, V_min, P_min, _ = _cycle_batched(ca, P0, V0, z[active], dt, False)
         err = np.maximum(np.abs(P1 - P0), np.abs(V1 - V0))
         keep = err >= tol
+        # sets that ejected nothing: add (or, after a top-up, take back) the volume that brings
+        # P_min to P_ref; such a set has not converged until that is done
+        if fill:
+            outflow = np.maximum(0.0, P_max - ca.P_th) / ca.R2 * ca.t_cycle
+            was = topped[active]
+            look = (outflow <= 1e-3 * tol) & ((V1 - V0 > tol) | was)
+            deficit = np.where(look, ca.P_ref - P_min, 0.0)
+            deficit = np.where(was, deficit, np.maximum(deficit, 0.0))
+            deficit = np.where(np.abs(deficit) > tol, deficit, 0.0)
+            step = deficit != 0.0
+            P1 = P1 + deficit
+            V1 = V1 + deficit / (ca.K / ca.ml_per_m)
+            topped[active[step]] = True
+            fresh[active[step]] = True
+            keep = keep | step
         done = active[~keep]
         summary[:, done] = np.array([EDV, P_max, V_min])[:, ~keep]
         last_err[active] = err
@@ -458,8 +719,10 @@ def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycle
             return cycles, last_err, summary
         if len(history) == 3:
             ext = aitken(*(np.stack(h) for h in history))
-            P[active], V[active] = ext[0], ext[1]
+            free = ~fresh[active]
+            P[active[free]], V[active[free]] = ext[0][free], ext[1][free]
             history = []
+            fresh[:] = False
     warnings.warn(f"{active.size} parameter sets have no periodic state after {max_cycles} cycles; "
                   "their periodic_error says by how much", RuntimeWarning, stacklevel=3)
     summary[:, active] = np.array([EDV, P_max, V_min])[:, keep]
@@ -479,30 +742,39 @@ def solve_batched(
     Each set iterates whole cycles from :func:`awk3.initial_state` until its end-of-cycle
     pressure (mmHg) and volume (mL) match its start within ``tol`` (:func:`_iterate_periodic`);
     a first pass at the coarse step ``warm_dt`` brings every set close to its periodic
-    state cheaply. Both steps are capped by the stiffness bound :func:`fastest_rate`.
+    state cheaply. Both steps are capped by the stiffness bound :func:`fastest_rate`
+    (:func:`batched_step`).
     The reported metrics are those of the converged (last) cycle; with ``record`` that
     cycle is integrated once more and kept as one :class:`CycleTrace` per set, sampled at
     the step points.
 
     Raises:
-        ValueError: if ``c`` is a single parameter set.
+        ValueError: if ``c`` is a single parameter set; for a bad argument; and, before
+            integrating, if the stiffest set needs more RK4 steps per cycle than
+            :data:`MAX_WORK` allows, naming the parameter responsible and its valid range.
 
     Warns:
         RuntimeWarning: if some set has no periodic state after ``max_cycles``.
     """
     if c.size is None:
         raise ValueError("solve_batched takes a batch; build one with stack_coefficients")
+    _check_iteration(tol, max_cycles)
+    if not (isinstance(dt, int | float) and math.isfinite(dt) and 0 < dt <= c.t_cycle):
+        raise ValueError(f"dt={dt!r} is out of range: must be in (0, t_cycle = {c.t_cycle:g}] s")
+    if not (isinstance(warm_dt, int | float) and math.isfinite(warm_dt) and 0 <= warm_dt <= c.t_cycle):
+        raise ValueError(f"warm_dt={warm_dt!r} is out of range: must be in [0, t_cycle = {c.t_cycle:g}] s (0: none)")
+    check_work(c, "batched", dt)
     P, V, z = (np.array(a, dtype=float) for a in awk3.initial_state(c))
     cycles = np.zeros(P.shape[0], dtype=int)
     rate = fastest_rate(c)
-    # RK4 is stable up to 2.78/rate; the valve kinks need ≤ 0.6/rate for 0.1 % accuracy, and the
-    # SEA's end stop, reached inside a step at a time of each set's own, ≤ 0.3/rate
-    dt = min(dt, (0.3 if c.kind == "sea" else 0.6) / rate)
+    dt = batched_step(c, dt)
     warm_dt = min(warm_dt, 2.5 / rate) if warm_dt else 0.0
     if warm_dt and warm_dt > dt:
-        cycles += _iterate_periodic(c, P, V, z, warm_dt, 100 * tol, max_cycles)[0]
+        cycles += _iterate_periodic(c, P, V, z, warm_dt, 100 * tol, max_cycles, fill=False)[0]
     fine, err, (EDV, P_max, V_min) = _iterate_periodic(c, P, V, z, dt, tol, max_cycles)
     cycles += fine
+    if not (np.all(np.isfinite(P)) and np.all(np.isfinite(V))):
+        raise stiffness_error(c, "batched", "the state became non-finite", dt=dt)
     traces = None
     if record:
         rows = _cycle_batched(c, P, V, z, dt, True)[-1]
@@ -520,8 +792,7 @@ def solve_batched(
 
 
 def _batched_trace(c: Coefficients, rows, i: int, cycles: int, err: float) -> CycleTrace:
-    one = Coefficients(**{name: (float(v[i]) if isinstance(v, np.ndarray) else v)
-                          for name, v in vars(c).items()})
+    one = _one(c, i)
     t = np.array([r[0][i] if np.ndim(r[0]) else r[0] for r in rows])
     Y = np.array([[r[1][i], r[2][i], r[3][i]] for r in rows]).T
     return _trace(one, t, Y, cycles, err)

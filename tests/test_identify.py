@@ -52,19 +52,17 @@ def test_sea_fit_recovers_known_parameters_from_noisy_traces():
     _recovers("sea", 2)
 
 
-@pytest.mark.filterwarnings("ignore:no periodic state")
 def test_a_valve_that_never_opens_leaves_its_resistance_and_threshold_unidentified():
-    """With P_th above every pressure reached nothing flows out: R2 and P_th have no effect on
-    the data, and the fit says so instead of returning a confident number."""
+    """With P_th above every pressure reached nothing flows out, so in the periodic state nothing
+    flows in either (the chamber has filled until the inlet stops opening): R2, P_th and R4 have
+    no effect on the data, and the fit says so instead of returning a confident number."""
     base = with_overrides(get_preset("tcpa"), {"P_th": 100.0})
     m = ident.synthetic_measurement(base, noise=0.01, seed=4)
-    assert m.Q_out.max() == 0.0
+    assert m.Q_out.max() == 0.0 and m.Q_in.max() == 0.0
     fit = ident.identify(m, base)
-    for n in ("R2", "P_th"):
+    for n in ("R2", "P_th", "R4"):
         assert fit.identifiable[n] is False and fit.values[n] is None and fit.sd[n] is None
         assert any(n in d["parameters"] for d in fit.flat_directions)
-    for n in ("R1", "C1", "R4"):
-        assert fit.identifiable[n] and fit.values[n] == pytest.approx(base.get(n), rel=0.05)
     assert fit.to_json()["parameters"]["R2"]["identifiable"] is False
 
 

@@ -278,9 +278,10 @@ def test_sea_motor_advance_follows_force_velocity_law():
     res, sim, rows, _ = _end_systole(p)
     mech = plate_trace(rows)
     k = int(round(p.actuator.t_advance / 0.01))
-    assert ref.t[k] == pytest.approx(p.actuator.t_advance)
+    j = int(np.argmin(np.abs(ref.t - p.actuator.t_advance)))  # the reference trace also holds its switch times
+    assert ref.t[j] == pytest.approx(p.actuator.t_advance)
     assert mech["z"][k] < p.actuator.x_stop
-    assert mech["z"][k] == pytest.approx(ref.z[k], rel=0.01)
+    assert mech["z"][k] == pytest.approx(ref.z[j], rel=0.01)
 
 
 @pytest.mark.parametrize("force", ["stroke", "force"])
