@@ -72,6 +72,7 @@ class Coefficients:
     K: np.ndarray  # k_c/A_c in mmHg per m of wall compression
     ml_per_m: np.ndarray  # A_c in mL per m of plate travel
     V_rest: np.ndarray  # end-diastolic rest volume (mL)
+    V_free: np.ndarray | float = float("nan")  # volume at the free length (mL), for the messages of check_volume
     # SEA
     t_adv: float = 0.0
     k_s: np.ndarray | float = 0.0
@@ -142,8 +143,28 @@ def actuator_stroke(params: VentricleParams) -> tuple[float, float]:
     return x, x / m.length_m
 
 
+def check_volume(V_min, c: Coefficients, where: str = "") -> None:
+    """Refuse a chamber volume ``V_min`` (mL) ≤ 0: the chamber would have emptied.
+
+    V_free shifts every volume of the cycle alike (nothing in the dynamics depends on it but
+    through V − V_rest), so the message gives the V_free that keeps ``V_min`` above zero.
+
+    Raises:
+        ValueError: naming V_free, its value and its valid range.
+    """
+    if V_min > 0:
+        return
+    raise ValueError(f"{where}V_free={float(c.V_free):.4g} mL is out of range: the chamber would empty (its volume "
+                     f"reaches {float(V_min):.4g} mL); with the other parameters as they are, V_free > "
+                     f"{float(c.V_free) - float(V_min):.4g} mL")
+
+
 def coefficients(params: VentricleParams) -> Coefficients:
-    """Flatten one parameter set into the numbers the right-hand side uses."""
+    """Flatten one parameter set into the numbers the right-hand side uses.
+
+    Raises:
+        ValueError: if the chamber's rest volume is not positive (:func:`check_volume`).
+    """
     h, c, pr, a = params.hydraulics, params.chamber, params.protocol, params.actuator
     base = dict(
         kind=params.kind,
@@ -160,7 +181,9 @@ def coefficients(params: VentricleParams) -> Coefficients:
         K=c.pressure_per_m,
         ml_per_m=units.displacement_to_ml(1.0, c.A_c),
         V_rest=v_rest_ml(params),
+        V_free=c.V_free,
     )
+    check_volume(base["V_rest"], Coefficients(**base))
     if isinstance(a, SEAActuator):
         k_par = c.k_c + a.phi_M * a.k_p
         return Coefficients(

@@ -13,11 +13,11 @@ Parameters are addressed by flat names (``R2``, ``x_ED``, ``phi_M``, ...) throug
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from typing import Any, Literal
 
 from softventricle.models import units
-from softventricle.models.tcpa_types import TCPA_TYPES, get_tcpa_type
+from softventricle.models.tcpa_types import AMBIENT_C, NYLON_MELT_C, TCPA_TYPES, get_tcpa_type
 
 # --------------------------------------------------------------------------- groups
 
@@ -235,15 +235,33 @@ class VentricleParams:
 
 
 def from_dict(d: dict[str, Any]) -> VentricleParams:
-    """Inverse of :meth:`VentricleParams.to_dict`."""
-    act_cls = SEAActuator if d["kind"] == "sea" else TCPAActuator
-    return VentricleParams(
-        preset=d["preset"],
-        hydraulics=Hydraulics(**d["hydraulics"]),
-        chamber=Chamber(**d["chamber"]),
-        protocol=Protocol(**d["protocol"]),
-        actuator=act_cls(**d["actuator"]),
-    )
+    """Inverse of :meth:`VentricleParams.to_dict`.
+
+    Raises:
+        ValueError: naming the key, for a document that is not a ``to_dict`` form: a missing or
+            unknown key, an unknown ``kind``, a value of the wrong type, or a value out of range.
+    """
+    if not isinstance(d, dict):
+        raise ValueError(f"params={d!r} is not a dict (expected the form of VentricleParams.to_dict)")
+    kinds = {"sea": SEAActuator, "tcpa": TCPAActuator}
+    keys = ("kind", "preset", "hydraulics", "chamber", "protocol", "actuator")
+    missing = [k for k in keys if k not in d]
+    if missing or set(d) - set(keys):
+        raise ValueError(f"params keys {sorted(d)} are not valid: expected exactly {', '.join(keys)}")
+    if d["kind"] not in kinds:
+        raise ValueError(f"kind={d['kind']!r} is not valid; valid: {', '.join(kinds)}")
+    if not isinstance(d["preset"], str):
+        raise ValueError(f"preset={d['preset']!r} is not a name")
+    groups = {}
+    for key, cls in (("hydraulics", Hydraulics), ("chamber", Chamber), ("protocol", Protocol),
+                     ("actuator", kinds[d["kind"]])):
+        given = d[key]
+        names = [f.name for f in fields(cls) if f.init]
+        required = [f.name for f in fields(cls) if f.init and f.default is MISSING]
+        if not isinstance(given, dict) or set(given) - set(names) or set(required) - set(given):
+            raise ValueError(f"{key}={given!r} is not valid: expected a dict with the keys {', '.join(names)}")
+        groups[key] = cls(**given)
+    return VentricleParams(preset=d["preset"], **groups)
 
 
 # --------------------------------------------------------------------------- presets
@@ -311,6 +329,12 @@ ILLUSTRATIVE: dict[str, tuple[str, str]] = {
         "heating-wire resistance, for the Joule energy per cycle: 0.1 mm wire (Table 1) twisted "
         "into a 0.15 m supercoil, about 0.3 m of wire at ~70 Ω/m. At 0.45 A one muscle "
         "dissipates 4 W. It sets only the energy read-outs, not the mechanics.",
+    ),
+    "I (TCPA), upper limit": (
+        "I_ref·√((260 − 25)/(T_act − 25)): 0.62 A for S-0.47-0.75",
+        "the largest heating current accepted: Joule heating raises the steady temperature above the 25 °C "
+        "ambient ∝ I², each type reaches its Table 1 temperature at I_ref, and the limit is where that would "
+        "reach 260 °C, the melting point of nylon 6,6 (the paper says only nylon; nylon 6 melts at 220 °C).",
     ),
     "TCPA isometric data": (
         "see models/tcpa_types.py",
@@ -499,8 +523,44 @@ def _within(
         raise ValueError(f"{name}={value} is out of range: must be in {left}{lo}, {hi}{right} {unit}".rstrip())
 
 
+def _check_types(p: VentricleParams) -> None:
+    """Every field holds a value of its declared kind (a number, a whole number, a name)."""
+    if not isinstance(p.preset, str):
+        raise ValueError(f"preset={p.preset!r} is not a name")
+    for group in (p.hydraulics, p.chamber, p.protocol, p.actuator):
+        if not isinstance(group, Hydraulics | Chamber | Protocol | SEAActuator | TCPAActuator):
+            raise ValueError(f"{group!r} is not a parameter group")
+        for f in fields(group):
+            value = getattr(group, f.name)
+            spec = PARAMETERS.get(f.name)
+            target = spec.kind_of_value if spec is not None else (str if f.name == "kind" else float)
+            if target is str:
+                ok = isinstance(value, str)
+            elif target is int:
+                ok = isinstance(value, int) and not isinstance(value, bool)
+            else:
+                ok = isinstance(value, int | float) and not isinstance(value, bool)
+            if not ok:
+                what = {str: "a name", int: "a whole number"}.get(target, "a number")
+                raise ValueError(f"{f.name}={value!r} is not {what}")
+
+
+def max_current(a: TCPAActuator) -> float:
+    """Largest heating current (A) the muscles of ``a`` survive.
+
+    Joule heating raises the muscle's steady temperature above ambient in proportion to I²
+    (the same scaling as γ_I, Eq. F9); the type reaches its actuation temperature T_act at
+    I_ref. The current is capped where that temperature would reach nylon 6,6's melting point
+    (:data:`~softventricle.models.tcpa_types.NYLON_MELT_C`, illustrative):
+    I_ref·√((T_melt − T_amb)/(T_act − T_amb)), 0.62 A for S-0.47-0.75 (150 °C at 0.45 A).
+    """
+    m = a.muscle
+    return a.I_ref * math.sqrt((NYLON_MELT_C - AMBIENT_C) / (m.T_act_C - AMBIENT_C))
+
+
 def validate(p: VentricleParams) -> None:
     """Check every parameter; raise ``ValueError`` naming the first bad one and its range."""
+    _check_types(p)
     h, c, pr, a = p.hydraulics, p.chamber, p.protocol, p.actuator
     for f in fields(h):
         if f.name not in ("P_th", "P_ref"):
@@ -527,6 +587,11 @@ def validate(p: VentricleParams) -> None:
         _within("phi_M", a.phi_M, 1, 1000, "muscles")
         for name in ("I", "I_ref", "tau_h", "tau_c", "R_heater"):
             _positive(name, getattr(a, name), PARAMETERS[name].unit)
+        i_max = max_current(a)
+        if a.I > i_max:
+            raise ValueError(f"I={a.I} A is out of range: must be in (0, {i_max:.3g}] A for {a.tcpa_type} (at "
+                             f"{i_max:.3g} A its Joule heating, ∝ I², would reach nylon's melting point, "
+                             f"{NYLON_MELT_C:g} °C; {a.muscle.T_act_C:g} °C at I_ref = {a.I_ref} A)")
         _within("F_ext", a.F_ext, 0.0, math.inf, "N", hi_open=True)
         if a.drive not in ("template", "thermal"):
             raise ValueError(f"drive={a.drive!r} is not valid; valid: template, thermal")

@@ -331,8 +331,9 @@ def solve_reference(
     Raises:
         ValueError: if ``c`` is a batch; for a bad argument; before integrating, if the
             model is too stiff or the cycle too long for the solver (:func:`check_work`); and
-            when the work budget (:data:`REFERENCE_MAX_EVALUATIONS`) is spent. Each names the
-            parameter responsible and its valid range.
+            when the work budget (:data:`REFERENCE_MAX_EVALUATIONS`) is spent; if the chamber
+            would empty (:func:`awk3.check_volume`). Each names the parameter responsible and
+            its valid range.
 
     Warns:
         RuntimeWarning: if no periodic state is reached within ``max_cycles``.
@@ -391,6 +392,7 @@ def _solve_reference(c, samples, tol, max_cycles, rtol, atol, budget) -> CycleTr
     t, Y, _ = _cycle_reference(c, y, rtol, atol, t_eval, budget)
     order = np.argsort(t, kind="stable")
     t, Y = t[order], Y[:, order]
+    awk3.check_volume(float(np.min(Y[1])), c)
     return _trace(c, t, Y, n, err)
 
 
@@ -749,9 +751,10 @@ def solve_batched(
     the step points.
 
     Raises:
-        ValueError: if ``c`` is a single parameter set; for a bad argument; and, before
+        ValueError: if ``c`` is a single parameter set; for a bad argument; before
             integrating, if the stiffest set needs more RK4 steps per cycle than
-            :data:`MAX_WORK` allows, naming the parameter responsible and its valid range.
+            :data:`MAX_WORK` allows, naming the parameter responsible and its valid range;
+            and if a set's chamber would empty (:func:`awk3.check_volume`).
 
     Warns:
         RuntimeWarning: if some set has no periodic state after ``max_cycles``.
@@ -775,6 +778,8 @@ def solve_batched(
     cycles += fine
     if not (np.all(np.isfinite(P)) and np.all(np.isfinite(V))):
         raise stiffness_error(c, "batched", "the state became non-finite", dt=dt)
+    i = int(np.argmin(V_min))
+    awk3.check_volume(float(V_min[i]), _one(c, i), f"set {i}: " if V_min.size > 1 else "")
     traces = None
     if record:
         rows = _cycle_batched(c, P, V, z, dt, True)[-1]

@@ -82,6 +82,10 @@ MUSCLE_LENGTH_M = 0.15
 AMBIENT_C = 25.0
 """Room temperature (°C), the 'RT' of Fig. 1 from which the TCPAs are heated."""
 
+NYLON_MELT_C = 260.0
+"""Melting point (°C) of the muscles' polymer, the limit of any heating; illustrative: the paper
+says only "nylon" (fishing line); this is nylon 6,6's (nylon 6 melts at 220 °C)."""
+
 APPENDIX_C = {"k_p_per_strain_N": 15.66, "k_t_per_strain_N": 18.38, "T_C": 80.0}
 """S-0.47-0.75 passive and total force–strain slopes of the isometric test at 80 °C (App. C)."""
 
