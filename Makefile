@@ -28,7 +28,7 @@ $(FLOORS_STAMP): pyproject.toml constraints/floors.txt
 	touch $(FLOORS_STAMP)
 
 demo: $(STAMP)
-	$(BIN)/ventricle demo --out out
+	$(BIN)/ventricle demo --out out --mkdir
 
 test: $(STAMP)
 	MUJOCO_GL=egl $(BIN)/python -m pytest -q
@@ -44,7 +44,7 @@ bench: $(STAMP)
 	MUJOCO_GL=egl $(BIN)/ventricle bench
 
 figures: $(STAMP)
-	$(BIN)/ventricle figures --out out/figures
+	$(BIN)/ventricle figures --out out/figures --mkdir
 
 clean:
 	rm -rf $(VENV) $(FLOORS) out .pytest_cache

@@ -37,6 +37,7 @@ import numpy as np  # noqa: E402
 from softventricle.controllers.open_loop import PaperProtocol  # noqa: E402
 from softventricle.envs import scenery  # noqa: E402
 from softventricle.models import awk3, mjcf  # noqa: E402
+from softventricle.models.datafiles import atomic_write, check_output_path  # noqa: E402
 from softventricle.models.rigid import RigidVentricle, simulate_rigid  # noqa: E402
 
 _COLD = np.array([0.20, 0.40, 0.95, 1.0], dtype=np.float32)
@@ -87,30 +88,20 @@ def check_option(name: str, value) -> None:
 
 
 def check_output(out: str | Path, mkdir: bool = False) -> Path:
-    """The output path, checked: a .mp4 or .gif file in an existing directory (created with ``mkdir``).
+    """The output path, checked: a .mp4 or .gif file in an existing, writable directory.
+
+    With ``mkdir`` a missing directory is allowed (:func:`render_video` creates it just
+    before writing); nothing is created here.
 
     Raises:
-        ValueError: for another suffix, a directory as output, or a missing directory without ``mkdir``.
+        ValueError: for another suffix, a directory as output, or a missing or read-only directory.
     """
-    path = Path(out)
-    if path.suffix.lower() not in SUFFIXES:
-        raise ValueError(f"out={str(out)!r} has an unsupported suffix: use .mp4 or .gif")
-    return _check_dir(path, mkdir, "out")
+    return check_output_path(out, SUFFIXES, mkdir, "out")
 
 
-def _check_dir(path: Path, mkdir: bool, name: str) -> Path:
-    parent = path.parent if name == "out" else path
-    if path.is_dir() and name == "out":
-        raise ValueError(f"out={str(path)!r} is a directory: give a file name ending in .mp4 or .gif")
-    if not parent.is_dir():
-        if parent.exists():
-            raise ValueError(f"{name}={str(path)!r}: {str(parent)!r} is not a directory")
-        if not mkdir:
-            raise ValueError(
-                f"{name}={str(path)!r}: directory {str(parent)!r} does not exist (create it or pass --mkdir)"
-            )
-        parent.mkdir(parents=True, exist_ok=True)
-    return path
+def check_stills_dir(out_dir: str | Path, mkdir: bool = False) -> Path:
+    """The stills' directory, checked like :func:`check_output`'s (nothing is created)."""
+    return check_output_path(out_dir, None, mkdir, "stills")
 
 
 def temperature_rgba(level: float) -> np.ndarray:
@@ -1083,6 +1074,8 @@ def render_video(
     frames = CycleFrames(sim, view, result.trace.phase, per_cycle)
     t0 = time.perf_counter()
     total = cycles * per_cycle
+    if mkdir:
+        out.parent.mkdir(parents=True, exist_ok=True)
     try:
         with VideoWriter(out, fps=fps) as writer:
             bar = tqdm(total=total, desc="render", unit="frame", disable=not progress)
@@ -1126,10 +1119,12 @@ def render_stills(
 
     End-diastole is the end of the periodic cycle (the loop closed), end-systole t = t_sys.
     The SEA stills use :data:`STILLS_SEA_PHI_M` parallel springs so that they show them.
-    Each PNG is quantised to 256 colours (small files for the docs).
+    Each PNG is quantised to 256 colours (small files for the docs). All five are rendered
+    before the first is written, each atomically: an interrupted run leaves none.
 
     Raises:
-        ValueError: for invalid sizes or a missing directory without ``mkdir``.
+        ValueError: for invalid sizes or a missing or read-only directory (missing is allowed
+            with ``mkdir``).
     """
     import imageio.v2 as imageio
     from PIL import Image
@@ -1138,8 +1133,8 @@ def render_stills(
 
     check_option("width", width)
     check_option("height", height)
-    out_dir = _check_dir(Path(out_dir), mkdir, "stills")
-    written = []
+    out_dir = check_stills_dir(out_dir, mkdir)
+    images = []
     for preset in ("tcpa", "sea"):
         params = get_preset(preset)
         if preset == "sea":
@@ -1159,11 +1154,14 @@ def render_stills(
                 frames.step()
             img = view.render()
             view.close()
-            path = out_dir / name
             pal = Image.fromarray(img).quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
-            imageio.imwrite(path, np.asarray(pal.convert("RGB")), optimize=True)
-            written.append(path)
-    return written
+            images.append((out_dir / name, np.asarray(pal.convert("RGB"))))
+    if mkdir:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    for path, img in images:
+        with atomic_write(path) as tmp:
+            imageio.imwrite(tmp, img, optimize=True, extension=".png")
+    return [path for path, _ in images]
 
 
 def measure_render_fps(

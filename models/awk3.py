@@ -109,8 +109,8 @@ def sea_preload_compression(params: VentricleParams) -> float:
     sits at k_s·L_max/(k_s + k_c + φ_M·k_p) − F_ext/(…) from the free length whatever
     x_ED is: the loops converge at end-systole.
     """
-    c, a = params.chamber, params.actuator
-    return float(a.k_s * a.x_ED / (a.k_s + c.k_c + a.phi_M * a.k_p))
+    a = params.actuator
+    return float(a.k_s * a.x_ED / (a.k_s + params.k_par))
 
 
 def v_rest_ml(params: VentricleParams) -> float:
@@ -136,7 +136,7 @@ def actuator_stroke(params: VentricleParams) -> tuple[float, float]:
     """
     c, a = params.chamber, params.actuator
     if isinstance(a, SEAActuator):
-        x = float(actuation.sea_compression_from_position(a.x_stop, a.F_ext, a.k_s, c.k_c + a.phi_M * a.k_p))
+        x = float(actuation.sea_compression_from_position(a.x_stop, a.F_ext, a.k_s, params.k_par))
         return x, x / (units.ml_to_m3(v_rest_ml(params)) / c.A_c)
     m = a.muscle
     x = float(actuation.tcpa_stroke(a.F_ext, c.k_c, a.phi_M, m.k_p, m.k_t, m.F_M0_N, a.gamma_I))
@@ -185,12 +185,11 @@ def coefficients(params: VentricleParams) -> Coefficients:
     )
     check_volume(base["V_rest"], Coefficients(**base))
     if isinstance(a, SEAActuator):
-        k_par = c.k_c + a.phi_M * a.k_p
         return Coefficients(
             **base,
             t_adv=a.t_advance,
             k_s=a.k_s,
-            k_par=k_par,
+            k_par=params.k_par,
             F_ext=a.F_ext,
             x_stop=a.x_stop,
             v_free=a.v_free,
@@ -228,7 +227,6 @@ def stack_coefficients(batch: list[VentricleParams]) -> Coefficients:
     if not batch:
         raise ValueError("batch is empty: need at least one parameter set")
     each = [coefficients(p) for p in batch]
-    first = each[0]
     out = {}
     for f in fields(Coefficients):
         values = [getattr(c, f.name) for c in each]
@@ -238,7 +236,6 @@ def stack_coefficients(batch: list[VentricleParams]) -> Coefficients:
             out[f.name] = values[0]
         else:
             out[f.name] = np.asarray(values, dtype=float)
-    del first
     return Coefficients(**out)
 
 

@@ -114,15 +114,67 @@ def non_negative(name: str, unit: str, why: str) -> Check:
     return check
 
 
+def _writable(directory: Path, name: str, path: Path) -> None:
+    """Refuse a directory in which no file can be created (read-only, no permission)."""
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".softventricle-write-check-", dir=directory)
+    except OSError as exc:
+        raise ValueError(f"{name}={str(path)!r}: directory {str(directory)!r} is not writable "
+                         f"({exc.strerror or exc})") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
+def check_output_path(path: str | Path, suffixes: Sequence[str] | None, mkdir: bool = False,
+                      name: str = "out") -> Path:
+    """Check an output path before anything is computed; nothing is created.
+
+    With ``suffixes`` the path is a file: its suffix must be one of them (any case), it must
+    not be a directory, and its directory must exist and be writable. Without, the path is an
+    output directory that must exist and be writable. With ``mkdir`` a missing directory is
+    allowed if its nearest existing ancestor is a writable directory (the caller creates it
+    just before writing).
+
+    Raises:
+        ValueError: ``"NAME='PATH': ..."`` for the first problem.
+    """
+    path = Path(path)
+    if suffixes is not None:
+        if path.suffix.lower() not in suffixes:
+            raise ValueError(f"{name}={str(path)!r} has an unsupported suffix: use {', '.join(suffixes)}")
+        if path.is_dir():
+            raise ValueError(f"{name}={str(path)!r} is a directory: give a file name ending in {suffixes[0]}")
+        directory = path.parent
+    else:
+        directory = path
+    if directory.is_dir():
+        _writable(directory, name, path)
+        return path
+    if directory.exists():
+        raise ValueError(f"{name}={str(path)!r}: {str(directory)!r} is not a directory")
+    if not mkdir:
+        raise ValueError(f"{name}={str(path)!r}: directory {str(directory)!r} does not exist "
+                         "(create it or pass --mkdir)")
+    ancestor = directory.parent
+    while not ancestor.exists() and ancestor != ancestor.parent:
+        ancestor = ancestor.parent
+    if not ancestor.is_dir():
+        raise ValueError(f"{name}={str(path)!r}: {str(ancestor)!r} is not a directory")
+    _writable(ancestor, name, path)
+    return path
+
+
 @contextlib.contextmanager
-def atomic_write(path: str | Path) -> Iterator[Path]:
+def atomic_write(path: str | Path, mkdir: bool = False) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it replaces ``path`` in one step.
 
     The temporary file keeps the target's suffix (matplotlib picks the format from it). On
-    an exception the temporary file is removed and ``path`` is left as it was.
+    an exception the temporary file is removed and ``path`` is left as it was. The directory
+    must exist unless ``mkdir``.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    if mkdir:
+        path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{path.suffix}", dir=path.parent)
     os.close(fd)
     try:
@@ -134,9 +186,9 @@ def atomic_write(path: str | Path) -> Iterator[Path]:
         raise
 
 
-def write_text_atomic(path: str | Path, text: str) -> Path:
+def write_text_atomic(path: str | Path, text: str, mkdir: bool = False) -> Path:
     """Write ``text`` to ``path`` atomically (see :func:`atomic_write`)."""
-    with atomic_write(path) as tmp:
+    with atomic_write(path, mkdir) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return Path(path)
 

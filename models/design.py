@@ -32,9 +32,12 @@ from scipy.integrate import quad
 
 from softventricle.models import actuation
 from softventricle.models.datafiles import increasing, read_csv_table
-from softventricle.models.parameters import PARAMETERS, VentricleParams, with_overrides
+from softventricle.models.parameters import PARAMETERS, VentricleParams, parse_values, with_overrides
 from softventricle.models.scaleout import SUMMARY, EvalOptions, TargetLoop, evaluate_sets
 from softventricle.models.tcpa_types import TCPA_TYPES, load_user_types
+
+MAX_AXIS_VALUES = 10_000
+"""Most values one ``--axis`` may hold (a LO:HI:STEP typo must not allocate billions)."""
 
 
 def _steps(lo: float, hi: float, step: float) -> list[float]:
@@ -72,25 +75,30 @@ def parse_axis(text: str) -> tuple[str, list]:
         raise ValueError(f"--axis {text!r} is malformed: expected NAME=v1,v2 or NAME=LO:HI:STEP")
     if name not in PARAMETERS:
         raise ValueError(f"--axis {name!r} is not a parameter name; valid: {', '.join(PARAMETERS)}")
-    if PARAMETERS[name].kind_of_value is str:
-        values = [v.strip() for v in spec.split(",") if v.strip()]
+    kind = PARAMETERS[name].kind_of_value
+    if kind is str:
+        values = parse_values(spec, f"--axis {name}")
     elif ":" in spec:
         try:
             lo, hi, step = (float(v) for v in spec.split(":"))
         except ValueError:
             raise ValueError(f"--axis {text!r} is malformed: LO:HI:STEP must be three numbers") from None
-        if not (step > 0 and hi >= lo):
-            raise ValueError(f"--axis {text!r} is out of range: need STEP > 0 and HI ≥ LO")
+        if not (all(math.isfinite(v) for v in (lo, hi, step)) and step > 0 and hi >= lo):
+            raise ValueError(f"--axis {text!r} is out of range: need finite numbers, STEP > 0 and HI ≥ LO")
+        if (hi - lo) / step > MAX_AXIS_VALUES:
+            raise ValueError(f"--axis {text!r} is out of range: {(hi - lo) / step + 1:.3g} values, at most "
+                             f"{MAX_AXIS_VALUES} per axis")
         values = _steps(lo, hi, step)
     else:
+        items = parse_values(spec, f"--axis {name}")
         try:
-            values = [float(v) for v in spec.split(",") if v.strip()]
+            values = [float(v) for v in items]
         except ValueError:
             raise ValueError(f"--axis {text!r} is malformed: values must be numbers") from None
-    if PARAMETERS[name].kind_of_value is int:
+    if kind is int:
+        if not all(float(v).is_integer() for v in values):
+            raise ValueError(f"--axis {text!r} is malformed: {name} takes whole numbers")
         values = [int(v) for v in values]
-    if not values:
-        raise ValueError(f"--axis {text!r} has no values")
     return name, values
 
 
@@ -165,8 +173,7 @@ def motor_work_J(params: VentricleParams, travel_m: float) -> float:
     F_motor(x) = k_s·(x − x_c(x)) with x_c of Eqs. 16–18; the motor holds still for the rest
     of systole and the spring's energy is not recovered in the release.
     """
-    a, c = params.actuator, params.chamber
-    k_par = c.k_c + a.phi_M * a.k_p
+    a, k_par = params.actuator, params.k_par
 
     def force(x: float) -> float:
         x_c = actuation.sea_compression_from_position(x, a.F_ext, a.k_s, k_par)

@@ -172,7 +172,7 @@ def plate_damping(params: VentricleParams, config: RigidConfig, two_way: bool) -
     mechanical analogue of R1): the plate is the actuator's contact with the fluid.
     """
     a, c = params.actuator, params.chamber
-    stiff_ed = c.k_c + a.phi_M * (a.k_p if isinstance(a, SEAActuator) else a.muscle.k_p)
+    stiff_ed = params.k_par
     if isinstance(a, SEAActuator):
         stiff_ed += a.k_s  # the motor is near-rigid (servo or brake) behind the series spring
     m_weight = a.F_ext / GRAVITY
@@ -342,9 +342,9 @@ def build_spec(
         plate.add_site(name=PLATE_SITE.format(i), pos=[x, y, 0.002], size=[0.002, 0, 0])
 
     if isinstance(a, SEAActuator):
-        _build_sea(spec, world, plate, params, config, solref, solimp, top)
+        _build_sea(spec, world, params, config, solref, solimp, top)
     else:
-        _build_tcpa(spec, params, top)
+        _build_tcpa(spec, params)
 
     # end stop marker at the plate's collapse limit (TCPA) or on the motor's travel (SEA, in _build_sea)
     if isinstance(a, TCPAActuator):
@@ -364,7 +364,7 @@ def build_spec(
     return spec
 
 
-def _build_sea(spec, world, plate, params, config, solref, solimp, top) -> None:
+def _build_sea(spec, world, params, config, solref, solimp, top) -> None:
     a: SEAActuator = params.actuator
     z0 = -0.045  # carriage rest height below the plate (geometry only)
     motor = world.add_body(name=MOTOR_BODY, pos=[0, 0, z0], gravcomp=1.0)
@@ -450,7 +450,7 @@ def _add_spring_tendon(spec, name: str, i: int, k: float, length: float, rgba: l
     return t
 
 
-def _build_tcpa(spec, params, top) -> None:
+def _build_tcpa(spec, params) -> None:
     a: TCPAActuator = params.actuator
     m = a.muscle
     for i in range(a.phi_M):

@@ -184,6 +184,16 @@ class TCPAActuator:
 Actuator = SEAActuator | TCPAActuator
 
 
+def parallel_stiffness(chamber: Chamber, actuator: Actuator) -> float:
+    """k_par = k_c + φ_M·k_p (N/m): the chamber and the passive elements in parallel with it.
+
+    The SEA's parallel springs or the TCPAs at their passive stiffness: what the actuator
+    compresses (Eqs. 16–18) and what a load elongates at end-diastole (Eq. 20).
+    """
+    k_p = actuator.k_p if isinstance(actuator, SEAActuator) else actuator.muscle.k_p
+    return chamber.k_c + actuator.phi_M * k_p
+
+
 @dataclass(frozen=True)
 class VentricleParams:
     """Everything one simulation needs.
@@ -209,6 +219,11 @@ class VentricleParams:
     def kind(self) -> str:
         """``"sea"`` or ``"tcpa"``."""
         return self.actuator.kind
+
+    @property
+    def k_par(self) -> float:
+        """k_c + φ_M·k_p (N/m), see :func:`parallel_stiffness`."""
+        return parallel_stiffness(self.chamber, self.actuator)
 
     def get(self, name: str) -> Any:
         """Value of a parameter by its flat name (see :data:`PARAMETERS`)."""
@@ -487,23 +502,41 @@ def _preload_setting(params: VentricleParams, edv_ml: float, groups: dict) -> tu
     a = replace(params.actuator, **groups["actuator"])
     dx = units.ml_to_m3(edv_ml - c.V_free) / c.A_c
     if isinstance(a, SEAActuator):
-        return "x_ED", -dx * (a.k_s + c.k_c + a.phi_M * a.k_p) / a.k_s
-    return "F_ext", dx * (c.k_c + a.phi_M * a.muscle.k_p)
+        return "x_ED", -dx * (a.k_s + parallel_stiffness(c, a)) / a.k_s
+    return "F_ext", dx * parallel_stiffness(c, a)
 
 
 def parse_assignments(items: list[str]) -> dict[str, str]:
     """``["R2=3", "x_ED=0.02"]`` -> ``{"R2": "3", "x_ED": "0.02"}``.
 
     Raises:
-        ValueError: for an item that is not ``NAME=VALUE``.
+        ValueError: for an item that is not ``NAME=VALUE``, or a name given twice.
     """
     out: dict[str, str] = {}
     for item in items:
         name, sep, value = item.partition("=")
         if not sep or not name.strip() or not value.strip():
             raise ValueError(f"--set {item!r} is malformed: expected NAME=VALUE, e.g. R2=3.0")
-        out[name.strip()] = value.strip()
+        name = name.strip()
+        if name in out:
+            raise ValueError(f"--set {name} is given twice ({name}={out[name]}, {name}={value.strip()}): give each "
+                             "name once")
+        out[name] = value.strip()
     return out
+
+
+def parse_values(text: str, option: str = "--values") -> list[str]:
+    """``"1, 2,4"`` -> ``["1", "2", "4"]``: a comma-separated list with no empty item.
+
+    Raises:
+        ValueError: naming ``option`` for an empty list or an empty item (``1,,2``).
+    """
+    items = [v.strip() for v in str(text).split(",")]
+    if not any(items):
+        raise ValueError(f"{option} {text!r} is malformed: expected a comma-separated list, e.g. 1,2,4")
+    if not all(items):
+        raise ValueError(f"{option} {text!r} is malformed: item {items.index('') + 1} is empty (expected e.g. 1,2,4)")
+    return items
 
 
 # --------------------------------------------------------------------------- validation
@@ -580,7 +613,8 @@ def validate(p: VentricleParams) -> None:
         _within("phi_M", a.phi_M, 0, 1000, "springs")
         _within("F_ext", a.F_ext, 0.0, math.inf, "N", hi_open=True)
         if a.t_advance > pr.t_sys:
-            raise ValueError(f"t_advance={a.t_advance} is out of range: must be ≤ t_sys = {pr.t_sys} s")
+            raise ValueError(f"t_advance={a.t_advance} is out of range: must be ≤ t_sys = t_cycle·systole_fraction = "
+                             f"{pr.t_sys:g} s (or lengthen t_cycle = {pr.t_cycle:g} s or systole_fraction)")
     elif isinstance(a, TCPAActuator):
         if a.tcpa_type not in TCPA_TYPES:
             get_tcpa_type(a.tcpa_type)

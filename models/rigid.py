@@ -60,6 +60,18 @@ MODES: tuple[str, ...] = ("two-way", "one-way")
 TCPA_FORCE_MODELS: tuple[str, ...] = ("stroke", "force")
 """How the TCPA activation follows the thermal state (see the module docstring)."""
 
+PHYSICS_WARNINGS: dict = {
+    mujoco.mjtWarning.mjWARN_INERTIA: "bad inertia",
+    mujoco.mjtWarning.mjWARN_CONTACTFULL: "contact buffer full",
+    mujoco.mjtWarning.mjWARN_CNSTRFULL: "constraint buffer full",
+    mujoco.mjtWarning.mjWARN_BADQPOS: "bad position",
+    mujoco.mjtWarning.mjWARN_BADQVEL: "bad velocity",
+    mujoco.mjtWarning.mjWARN_BADQACC: "bad acceleration",
+    mujoco.mjtWarning.mjWARN_BADCTRL: "bad control",
+}
+"""MuJoCo's warnings about the physics (not the renderer's buffers): each is a ``ValueError`` from
+:meth:`RigidVentricle.step`, so the ``ventricle`` CLI silences MuJoCo's own printing of them."""
+
 SAMPLE_DT = 0.01
 """Control step of the whole-cycle runs (s): 3001 samples per 30 s cycle, as the reference solver."""
 
@@ -169,7 +181,7 @@ class RigidVentricle:
     def _check_tcpa(self) -> None:
         a = self.params.actuator
         m = a.muscle
-        self.k1 = self.params.chamber.k_c + a.phi_M * m.k_p
+        self.k1 = self.params.k_par
         self.d_ed = float(actuation.tcpa_delta_ED(a.F_ext, self.params.chamber.k_c, a.phi_M, m.k_p))
         i_max = self.I_supply if self.tcpa_action == "duty" else self.I_max
         s_max = float(self.c.dx1) * max(1.0, (i_max / a.I_ref) ** 2) - self.d_ed
@@ -319,25 +331,29 @@ class RigidVentricle:
 
         Raises:
             ValueError: for a non-finite or out-of-range action, or when the state leaves its
-                physical range (non-finite, V < 0, |P| > 1e4 mmHg, MuJoCo's instability
-                warnings); the simulator must then be reset.
+                physical range (non-finite, V < 0, |P| > 1e4 mmHg, any of MuJoCo's
+                :data:`PHYSICS_WARNINGS`); the simulator must then be reset.
         """
         lo, hi = self.action_range
         action = check_action(action, lo, hi)
         self._switch(action)
-        nwarn = int(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+        warned = self._warnings()
         if self.two_way:
             self._run_two_way(self.n_sub)
         else:
             self._run_one_way(self.n_sub)
         self.n += self.n_sub
-        bad = int(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number) > nwarn
+        new = [PHYSICS_WARNINGS[w] for w, n in self._warnings().items() if n > warned[w]]
         P, V = self.P, self.V
-        if bad or not (math.isfinite(P) and math.isfinite(V) and V >= 0.0 and abs(P) <= P_LIMIT_MMHG
+        if new or not (math.isfinite(P) and math.isfinite(V) and V >= 0.0 and abs(P) <= P_LIMIT_MMHG
                        and all(math.isfinite(x) for x in self._qpos)):
+            said = f", MuJoCo: {', '.join(new)}" if new else ""
             raise ValueError(f"rigid-body state left its physical range at t={self.time:.4g} s (P={P:.4g} mmHg, "
-                             f"V={V:.4g} mL{', MuJoCo: bad acceleration' if bad else ''}): check the stiffnesses, "
-                             "masses and physics_dt")
+                             f"V={V:.4g} mL{said}): check the stiffnesses, masses and physics_dt")
+
+    def _warnings(self) -> dict:
+        """MuJoCo's counters of the :data:`PHYSICS_WARNINGS` for this simulator's data."""
+        return {w: int(self.data.warning[w].number) for w in PHYSICS_WARNINGS}
 
     def _thermal_factors(self) -> tuple[float, float]:
         """Exact per-step update θ ← u + (θ − u)·f of the thermal state (TCPA)."""
@@ -508,6 +524,30 @@ MAX_STEPS_PER_CYCLE = 300_000
 1.5 s of wall time per cycle; the paper's 30 s cycle takes 30,000)."""
 
 
+class _FillSteps:
+    """The damping of the rigid model's fill steps (:func:`~softventricle.models.solvers.fill_deficit`).
+
+    A step is taken only from a cycle whose pressure has settled to within half the deficit
+    (a transient still in the lowest pressure would misplace it), and its size halves each time
+    the deficit changes sign: the plate's dashpot delays the pressure's response to volume and
+    its limits make the lowest pressure jump a little, and a full Newton step would swing about
+    the limit for ever.
+    """
+
+    def __init__(self) -> None:
+        self.last, self.factor = 0.0, 1.0
+
+    def volume(self, deficit: float, dP: float, E: float, V: float, V_rest: float, tol: float) -> float:
+        """The volume (mL) to add for a deficit (mmHg), a cycle's pressure change dP and elastance E; 0 for none."""
+        if abs(deficit) <= tol or abs(dP) > 0.5 * abs(deficit):
+            return 0.0
+        if self.last * deficit < 0.0:
+            self.factor *= 0.5
+        self.last = deficit
+        dV = max(self.factor * deficit / E, min(0.0, V_rest - V))  # never below the rest volume
+        return dV if abs(E * dV) > tol else 0.0
+
+
 class _Filler:
     """Tops a cycle that ejected nothing up to its periodic volume (:func:`.solvers.fill_deficit`).
 
@@ -515,17 +555,14 @@ class _Filler:
     elastance: one-way the wall's, k_c/A_c² (the pressure moves with it); two-way the fluid
     node's compliance C in series with the plate on its stiffest springs, C + A_c²/k (the
     volume enters the node, raising P by ΔV/C, and the plate then yields). Unlike the reduced
-    model's, the rigid body's lowest pressure responds to volume with transients (the plate's
-    dashpot) and small jumps (its limits), so a step is taken only from a cycle whose
-    pressure has settled to within half the deficit, and its size halves each time the
-    deficit changes sign (it converges on a jump as on a root).
+    solvers, which solve the shut-valve cycle for the limit in one step, the steps here are
+    damped (:class:`_FillSteps`).
     """
 
     def __init__(self, sim: RigidVentricle, tol: float) -> None:
         self.sim, self.tol = sim, tol
         self.topped = False
-        self.factor = 1.0
-        self.last = 0.0
+        self.steps = _FillSteps()
         c = sim.c
         self.E_wall = float(c.K / c.ml_per_m)
         if sim.two_way:
@@ -540,15 +577,8 @@ class _Filler:
         t = np.array([r["t"] for r in rows])
         P = np.array([r["P"] for r in rows])
         deficit = fill_deficit(t, P, np.array([r["Q_out"] for r in rows]), float(sim.c.P_ref), tol)
-        if not self.topped:
-            deficit = max(deficit, 0.0)
-        if abs(deficit) <= tol or abs(sim.P - P0) > 0.5 * abs(deficit):
-            return False
-        if self.last * deficit < 0.0:
-            self.factor *= 0.5
-        self.last = deficit
-        dV = self.factor * deficit / self.E
-        if abs(dV) <= tol:
+        dV = self.steps.volume(deficit, sim.P - P0, self.E, sim.V, float(sim.c.V_rest), tol)
+        if dV == 0.0:
             return False
         sim.V += dV
         sim.P += dV / sim.compliance if sim.two_way else self.E_wall * dV

@@ -263,11 +263,13 @@ def fill_deficit(t, P, Q_out, P_ref: float, tol: float) -> float:
     valve stops opening: nothing leaves, so the chamber keeps filling from the reservoir until
     its lowest pressure reaches P_ref. Plain iteration creeps there ever more slowly (the inflow
     vanishes with the deficit), so the periodic-state iterations of both backends instead add
-    the missing volume at once: a Newton step on min P(V) = P_ref, with the slope the wall
-    elastance (both valves shut, a volume ΔV raises the whole pressure curve by its elastance
-    times ΔV). A negative deficit (the step overshot, e.g. from a cycle whose lowest pressure
-    was still its start transient) takes volume back; every volume above the limit would be
-    periodic as well, with both valves shut, so the iteration must not stop there.
+    the missing volume at once (:func:`_fill_reference`, the rigid model's ``_Filler``): a
+    Newton step on min P(V) = P_ref, whose slope is the chamber's elastance (both valves shut, a
+    volume ΔV raises the whole pressure curve by the elastance times ΔV). A negative deficit
+    (an Aitken extrapolation, or a step, overshot) takes volume back, down to the rest volume
+    at most: with nothing leaving, the chamber never holds less than it started with, and
+    every volume above the limit would be periodic as well (both valves shut), so the
+    iteration must not stop there.
 
     Args:
         t: sample times of one cycle (s).
@@ -278,28 +280,68 @@ def fill_deficit(t, P, Q_out, P_ref: float, tol: float) -> float:
             counts as none.
     """
     t, P, Q_out = (np.asarray(a, dtype=float) for a in (t, P, Q_out))
-    if float(np.trapezoid(Q_out, t)) > 1e-3 * tol:
+    if ejected(t, P, Q_out, tol):
         return 0.0
     return float(P_ref - np.min(P))
 
 
-def _fill_reference(c: Coefficients, y, t, Y, tol: float, topped: bool):
-    """The start state with the volume of :func:`fill_deficit` added or taken back, or None.
+def ejected(t, P, Q_out, tol: float) -> bool:
+    """Whether a cycle's samples show an outflow of more than tol/1000 (mL); see :func:`fill_deficit`."""
+    return float(np.trapezoid(np.asarray(Q_out, dtype=float), np.asarray(t, dtype=float))) > 1e-3 * tol
 
-    With both valves shut the periodic pressure follows the wall, P_wall = (k_c/A_c)·(x_drive −
-    x_p): a volume ΔV raises the whole periodic pressure curve by E·ΔV, E = k_c/A_c² the wall
-    elastance, so the start pressure moves by the deficit and the volume by deficit/E. Volume
-    is taken back only after a top-up (``topped``): the iteration starts at the rest volume
-    and fills, so a surplus can only come from a step of its own.
+
+def _outlet_quiet(c: Coefficients, P, tol: float) -> bool:
+    """Whether pressures of a cycle that include its every valve switch show no outflow worth a volume.
+
+    If the outlet opened, its opening is among the points (P = P_th); twice the largest excess
+    over P_th, through R2 for a whole cycle, bounds what it can have passed.
+    """
+    excess = float(np.max(P)) - float(c.P_th)
+    return excess <= 0.0 or 2.0 * excess / float(c.R2) * float(c.t_cycle) <= 1e-3 * tol
+
+
+def closed_valves(c: Coefficients) -> Coefficients:
+    """The same coefficients with both valves shut (R2 = R4 = ∞): no flow, so V stays constant."""
+    inf = math.inf if c.size is None else np.full(c.size, math.inf)
+    return replace(c, R2=inf, R4=inf)
+
+
+CLOSED_MAX_CYCLES = 8
+"""Most cycles :func:`_fill_reference` and the batched top-up spend on the shut-valve periodic pressure
+(it contracts by 10⁻² or more a cycle; the batched SEA can instead alternate between two
+cycles, whose higher lowest pressure is then taken: the step falls short rather than beyond)."""
+
+
+def _fill_reference(c: Coefficients, y, filled: float, t, Y, tol: float, rtol: float, atol: float,
+                    budget: _Budget | None):
+    """The start state topped up (or taken back) to the periodic volume of a cycle that ejected nothing.
+
+    With both valves shut the model is linear in the volume: a volume ΔV raises the wall stress,
+    P_wall = (k_c/A_c)·(x_drive − x_p), and with it the whole periodic pressure curve by E·ΔV,
+    E = k_c/A_c² the wall elastance. So the shut-valve periodic cycle at the present volume
+    (:func:`closed_valves`, iterated until its pressure repeats) gives the limit at once: its
+    lowest pressure m must rise to P_ref, ΔV = (P_ref − m)/E, never below the rest volume where
+    the iteration began (:func:`fill_deficit`), and never taking back what the cycle just drew
+    in (``filled``, mL): a cycle that still fills is below the limit whatever the shut-valve
+    estimate says. Returns None if no step is due (``|E·ΔV| ≤ tol``).
     """
     Q_out = np.maximum(0.0, (Y[0] - c.P_th) / c.R2)
-    deficit = fill_deficit(t, Y[0], Q_out, float(c.P_ref), tol)
-    if not topped:
-        deficit = max(deficit, 0.0)
-    if abs(deficit) <= tol:
+    if ejected(t, Y[0], Q_out, tol):
         return None
+    shut = closed_valves(c)
+    grid = np.linspace(0.0, c.t_cycle, FILL_SAMPLES)
+    yc = np.asarray(y, dtype=float)
+    for _ in range(CLOSED_MAX_CYCLES):
+        _, Yc, y_next = _cycle_reference(shut, yc, rtol, atol, grid, budget)
+        settled = abs(y_next[0] - yc[0]) <= 1e-3 * tol
+        yc = y_next
+        if settled:
+            break
     E = float(c.K / c.ml_per_m)
-    return np.array([y[0] + deficit, y[1] + deficit / E, y[2]])
+    dV = max((float(c.P_ref) - float(np.min(Yc[0]))) / E, float(c.V_rest) - y[1], 0.0 if filled > tol else -math.inf)
+    if abs(E * dV) <= tol:
+        return None
+    return np.array([yc[0] + E * dV, y[1] + dV, yc[2]])
 
 
 def _check_iteration(tol: float, max_cycles: int) -> None:
@@ -370,12 +412,13 @@ def _solve_reference(c, samples, tol, max_cycles, rtol, atol, budget) -> CycleTr
         err = _periodic_error(y, y_end)
         filled = y_end[1] - y[1]
         y = y_end
-        step = _fill_reference(c, y, t_s, Y_s, tol, topped) if sampled else None
+        step = _fill_reference(c, y, filled, t_s, Y_s, tol, rtol, atol, budget) if sampled else None
         if step is None and err < tol:
             break
-        # after a cycle that filled the chamber, or a top-up, the next cycle is sampled to look
-        # for a fill deficit (or a surplus)
-        sampled = n >= 2 and (filled > tol or topped or step is not None)
+        # a cycle that filled the chamber or ejected nothing (the points of a cycle include every
+        # valve switch, so an opening outlet shows), or a top-up: the next cycle is sampled to look
+        # for a fill deficit (or surplus)
+        sampled = n >= 2 and (filled > tol or topped or _outlet_quiet(c, Y_s[0], tol) or step is not None)
         if step is not None:
             y, topped = step, True
             history = [y]
@@ -475,8 +518,12 @@ def _rk4_segment(rate, state: list, t0: float, h: float, n: int, clamp, on_step)
     return state
 
 
-def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
-    """One cycle of RK4 for a batch; returns the end state, EDV, P_max, V_min, P_min and samples."""
+def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bool = False):
+    """One cycle of RK4 for a batch; returns the end state, EDV, P_max, V_min, P_min and samples.
+
+    P_min is the lowest pressure at the step points, or with ``stages`` at every RK4 stage
+    (where the inlet valve may open within a step).
+    """
     V0 = V.copy()
     P_max = P.copy()
     V_min = V.copy()
@@ -490,6 +537,8 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
         if z_static:
 
             def rate(tau, y, systole=systole, advancing=advancing, z=z):
+                if stages:
+                    np.minimum(P_min, y[0], out=P_min)
                 r = _eval(tau, (y[0], y[1], z), c, systole, advancing)
                 return [r[0], r[1]]
 
@@ -497,6 +546,8 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool):
         else:
 
             def rate(tau, y, systole=systole, advancing=advancing, release=release):
+                if stages:
+                    np.minimum(P_min, y[0], out=P_min)
                 r = _eval(tau, y, c, systole, advancing, release)
                 return [r[0], r[1], r[2]]
 
@@ -587,7 +638,7 @@ def _k_c(c: Coefficients) -> float:
     return float(c.K * units.PA_PER_MMHG * c.ml_per_m * units.M3_PER_ML)
 
 
-def _candidates(c: Coefficients, solver: str) -> dict[str, tuple[float, str, object]]:
+def _candidates(c: Coefficients) -> dict[str, tuple[float, str, object]]:
     """The parameters the work depends on: ``{name: (value, unit, set(c, value) -> c)}``."""
     out: dict[str, tuple[float, str, object]] = {}
     for name, unit in (("R1", "mmHg·s/mL"), ("R2", "mmHg·s/mL"), ("R3", "mmHg·s/mL"), ("R4", "mmHg·s/mL"),
@@ -628,8 +679,8 @@ def stiffness_error(c: Coefficients, solver: str, lead: str | None = None, dt: f
         lead = (f"one cycle needs a work of {work:.3g} ({'rate·t_cycle' if solver == 'reference' else 'RK4 steps'}), "
                 f"more than the {solver} solver's budget of {limit:.3g}")
     ref = awk3.coefficients(get_preset(c.kind))
-    cands = _candidates(c, solver)
-    ref_values = {k: v[0] for k, v in _candidates(ref, solver).items()}
+    cands = _candidates(c)
+    ref_values = {k: v[0] for k, v in _candidates(ref).items()}
     if solver == "batched" and dt < batched_step(c, math.inf):
         cands["dt"] = (float(dt), "s", None)
         ref_values["dt"] = 0.1
@@ -664,12 +715,43 @@ def check_work(c: Coefficients, solver: str, dt: float = 0.1) -> None:
         raise stiffness_error(c, solver, dt=dt)
 
 
+def _fill_batched(c: Coefficients, quiet: np.ndarray, P, V, z, filled, dt: float, tol: float) -> np.ndarray:
+    """Top the sets ``quiet`` (that ejected nothing) up to their periodic volume, in place on P, V, z.
+
+    ``filled`` is the volume (mL) each set of the batch drew in over its last cycle.
+
+    As :func:`_fill_reference`, with the shut-valve cycle integrated by RK4 and its lowest
+    pressure taken over every RK4 stage (a step may dip below P_ref between its ends, and the
+    inlet then opens within it). Returns a mask over the batch of the sets it moved.
+    """
+    cq = closed_valves(_take(c, quiet))
+    Pq, Vq, zq = P[quiet], V[quiet], z[quiet]
+    lowest = np.full(quiet.size, -np.inf)
+    for _ in range(CLOSED_MAX_CYCLES):
+        Pn, _, zn, _, _, _, P_min, _ = _cycle_batched(cq, Pq.copy(), Vq.copy(), zq.copy(), dt, False, stages=True)
+        settled = np.max(np.abs(Pn - Pq)) <= 0.1 * tol
+        Pq, zq, lowest, P_min = Pn, zn, P_min, np.maximum(P_min, lowest)
+        if settled:
+            break
+    E = cq.K / cq.ml_per_m
+    dV = np.maximum((cq.P_ref - P_min) / E, cq.V_rest - Vq)
+    dV = np.where(filled[quiet] > tol, np.maximum(dV, 0.0), dV)
+    moved = np.abs(E * dV) > tol
+    idx = quiet[moved]
+    P[idx] = Pq[moved] + (E * dV)[moved]
+    V[idx] = Vq[moved] + dV[moved]
+    z[idx] = zq[moved]
+    mask = np.zeros(P.shape[0], dtype=bool)
+    mask[idx] = True
+    return mask
+
+
 def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycles: int, fill: bool = True):
     """Iterate whole cycles of a batch (in place on P, V, z) until each set is periodic.
 
     Converged sets drop out, and every two cycles the slow sets are extrapolated with
-    :func:`aitken` (Steffensen's method); a set whose cycle ejected nothing and filled the
-    chamber is topped up to its periodic volume at once (:func:`fill_deficit`, here with the
+    :func:`aitken` (Steffensen's method); a set whose cycle ejected nothing is topped up to
+    (or taken back to) its periodic volume at once (:func:`fill_deficit`, here with the
     step points' lowest pressure and the outflow bound (P_max − P_th)/R2·t_cycle; only with
     ``fill``: a coarse step's pressures are too rough to top up by, and a volume added beyond
     the limit would stay, since every larger volume is periodic too). P, V, z are
@@ -682,7 +764,6 @@ def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycle
     summary = np.zeros((3, n_sets))
     active = np.arange(n_sets)
     history: list[tuple[np.ndarray, np.ndarray]] = []
-    topped = np.zeros(n_sets, dtype=bool)  # topped up at least once (may take volume back)
     fresh = np.zeros(n_sets, dtype=bool)  # topped up since the history window began: no Aitken step
     for _ in range(max_cycles):
         ca = _take(c, active)
@@ -693,18 +774,11 @@ def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycle
         # sets that ejected nothing: add (or, after a top-up, take back) the volume that brings
         # P_min to P_ref; such a set has not converged until that is done
         if fill:
-            outflow = np.maximum(0.0, P_max - ca.P_th) / ca.R2 * ca.t_cycle
-            was = topped[active]
-            look = (outflow <= 1e-3 * tol) & ((V1 - V0 > tol) | was)
-            deficit = np.where(look, ca.P_ref - P_min, 0.0)
-            deficit = np.where(was, deficit, np.maximum(deficit, 0.0))
-            deficit = np.where(np.abs(deficit) > tol, deficit, 0.0)
-            step = deficit != 0.0
-            P1 = P1 + deficit
-            V1 = V1 + deficit / (ca.K / ca.ml_per_m)
-            topped[active[step]] = True
-            fresh[active[step]] = True
-            keep = keep | step
+            quiet = np.flatnonzero(np.maximum(0.0, P_max - ca.P_th) / ca.R2 * ca.t_cycle <= 1e-3 * tol)
+            if quiet.size:
+                step = _fill_batched(ca, quiet, P1, V1, z1, V1 - V0, dt, tol)
+                fresh[active[step]] = True
+                keep = keep | step
         done = active[~keep]
         summary[:, done] = np.array([EDV, P_max, V_min])[:, ~keep]
         last_err[active] = err

@@ -303,7 +303,7 @@ def save_user_type(t: TCPAType, path: str | Path | None = None, replace: bool = 
     entries = {n: {**asdict(v), **old_extras.get(n, {})} for n, v in types.items()}
     entries[t.name] = {**asdict(t), **(extras or {})}
     doc = {"format": "softventricle TCPA types, version 1", "types": list(entries.values())}
-    write_text_atomic(path, json.dumps(doc, indent=1) + "\n")
+    write_text_atomic(path, json.dumps(doc, indent=1) + "\n", mkdir=True)
     return path
 
 

@@ -21,19 +21,9 @@ def mmhg_to_pa(p_mmhg: float) -> float:
     return p_mmhg * PA_PER_MMHG
 
 
-def pa_to_mmhg(p_pa: float) -> float:
-    """Pressure in Pa -> mmHg."""
-    return p_pa / PA_PER_MMHG
-
-
 def ml_to_m3(v_ml: float) -> float:
     """Volume in mL -> m³."""
     return v_ml * M3_PER_ML
-
-
-def m3_to_ml(v_m3: float) -> float:
-    """Volume in m³ -> mL."""
-    return v_m3 / M3_PER_ML
 
 
 def force_to_mmhg(force_n: float, area_m2: float) -> float:

@@ -92,12 +92,9 @@ def run_bench(quick: bool = False) -> dict[str, Any]:
     out: dict[str, Any] = run_reduced_bench(n_sets=1000 if quick else 10_000, n_check=5 if quick else 20,
                                             repeats=1 if quick else 3)
     from softventricle.scripts.design_cli import run_design_bench
+    from softventricle.scripts.rigid_cli import run_rigid_bench
 
     out.update(run_design_bench(quick=quick))
-    try:
-        from softventricle.scripts.rigid_cli import run_rigid_bench
-    except ImportError:  # pragma: no cover - the rigid-body model is optional at import time
-        return out
     out.update(run_rigid_bench())
     return out
 

@@ -3,7 +3,8 @@
 Subcommands: ``simulate``, ``sweep``, ``figures``, ``bench``, ``demo`` (and ``compare``,
 ``render`` from the rigid-body model; ``isometric``, ``fit``, ``design`` from the design
 framework, scripts/design_cli.py). Library errors (``ValueError``) become one line on
-stderr and exit code 2, never a traceback.
+stderr and exit code 2, never a traceback; Ctrl-C exits with 130 and one line. The options
+every subcommand shares are in scripts/common.py.
 """
 
 from __future__ import annotations
@@ -11,24 +12,34 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
+import threading
+import warnings
 
 # offscreen rendering by default (EGL works on CPU machines through Mesa); before mujoco loads
 os.environ.setdefault("MUJOCO_GL", "egl")
-from pathlib import Path
-from typing import Any
+from tqdm import tqdm  # noqa: E402
 
-from tqdm import tqdm
-
-from softventricle.models.metrics import METRIC_UNITS
-from softventricle.models.parameters import PARAMETERS, get_preset, parse_assignments, with_overrides
+from softventricle.models.parameters import get_preset, with_overrides
 from softventricle.models.simulate import SOLVERS, CycleResult, simulate
+from softventricle.scripts.common import (
+    UsageError,
+    add_coupling_option,
+    add_model_options,
+    add_output_options,
+    add_sweep_options,
+    check_out_dir,
+    check_plot,
+    make_parent,
+    metrics_table,
+    number,
+    params_from_args,
+    resolve_backend,
+    sweep_points,
+)
 
 BACKENDS = ("reduced", "rigid")
-
-
-class UsageError(ValueError):
-    """Bad command-line usage (reported like a ValueError: one line, exit code 2)."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -36,41 +47,29 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{self.prog}: {message}")
 
 
-def _params_from_args(args: argparse.Namespace):
-    return with_overrides(get_preset(args.preset), parse_assignments(args.set or []))
-
-
 def _run(params, args: argparse.Namespace) -> CycleResult:
-    if getattr(args, "backend", "reduced") == "rigid":
+    if args.backend == "rigid":
         from softventricle.models.rigid import simulate_rigid
 
         return simulate_rigid(params, mode=args.coupling)
     return simulate(params, solver=args.solver)
 
 
-def _metrics_table(rows: list[tuple[str, dict[str, float]]]) -> str:
-    keys = ["EDV", "ESV", "SV", "EF", "EDP", "ESP", "P_max", "stroke_work", "t_IVC", "t_ejection", "t_IVR",
-            "t_filling", "closure_error"]
-    head = f"{'':>14}" + "".join(f"{k:>14}" for k in keys)
-    units = f"{'':>14}" + "".join(f"{METRIC_UNITS[k]:>14}" for k in keys)
-    lines = [head, units]
-    for label, m in rows:
-        lines.append(f"{label:>14}" + "".join(f"{m[k]:>14.4g}" for k in keys))
-    return "\n".join(lines)
-
-
 def cmd_simulate(args: argparse.Namespace) -> int:
     """``ventricle simulate``: one periodic cycle."""
-    params = _params_from_args(args)
+    resolve_backend(args)
+    params = params_from_args(args)
+    plot = check_plot(args)
     result = _run(params, args)
-    if args.plot:
+    if plot:
         from softventricle.scripts import plots
 
-        plots.plot_cycle(result.trace, args.plot, f"{params.preset.upper()} ({result.solver})")
+        make_parent(plot, args)
+        plots.plot_cycle(result.trace, plot, f"{params.preset.upper()} ({result.solver})")
     if args.json:
         print(json.dumps(result.to_json(with_trace=args.trace)))
     else:
-        print(_metrics_table([(params.preset, result.metrics)]))
+        print(metrics_table([(params.preset, result.metrics)]))
         if args.trace:
             print("t_s,P_mmHg,V_mL,Q_in_mL_s,Q_out_mL_s,P_act_mmHg,P_recoil_mmHg,phase")
             tr = result.trace
@@ -80,51 +79,40 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _parse_values(text: str) -> list[str]:
-    values = [v.strip() for v in text.split(",") if v.strip()]
-    if not values:
-        raise UsageError(f"--values {text!r} is malformed: expected a comma-separated list, e.g. 1,2,4")
-    return values
-
-
 def cmd_sweep(args: argparse.Namespace) -> int:
-    """``ventricle sweep``: one cycle per value of one parameter."""
-    base = _params_from_args(args)
-    values = _parse_values(args.values)
+    """``ventricle sweep``: one cycle per value of one parameter (every value checked first)."""
+    resolve_backend(args)
+    base = params_from_args(args)
+    points = sweep_points(base, args.param, args.values)
+    plot = check_plot(args)
     results = []
-    for v in tqdm(values, desc=f"sweep {args.param}", disable=args.quiet or not sys.stderr.isatty()):
-        p = with_overrides(base, {args.param: v})
+    for v, p in tqdm(points, desc=f"sweep {args.param}", disable=args.quiet or not sys.stderr.isatty()):
         results.append((v, _run(p, args)))
-    if args.plot:
+    if plot:
         from softventricle.scripts import plots
 
-        plots.plot_loops([(str(v), r.trace) for v, r in results], args.plot,
+        make_parent(plot, args)
+        plots.plot_loops([(str(v), r.trace) for v, r in results], plot,
                          f"{base.preset.upper()} sweep of {args.param}", args.param)
     if args.json:
         out = []
         for v, r in results:
             d = r.to_json()
-            d["sweep"] = {"param": args.param, "value": _number(v)}
+            d["sweep"] = {"param": args.param, "value": number(v)}
             out.append(d)
         print(json.dumps(out))
     else:
-        print(_metrics_table([(f"{args.param}={v}", r.metrics) for v, r in results]))
+        print(metrics_table([(f"{args.param}={v}", r.metrics) for v, r in results]))
     return 0
-
-
-def _number(v: str) -> Any:
-    try:
-        f = float(v)
-    except ValueError:
-        return v
-    return int(f) if f.is_integer() and "." not in v else f
 
 
 def cmd_figures(args: argparse.Namespace) -> int:
     """``ventricle figures``: the paper's panels as PNGs."""
     from softventricle.scripts.figures import make_figures
 
-    for path in make_figures(args.out, progress=sys.stderr.isatty()):
+    out = check_out_dir(args)
+    make_parent(out, args, is_dir=True)
+    for path in make_figures(out, progress=sys.stderr.isatty() and not args.quiet):
         print(path)
     return 0
 
@@ -139,87 +127,125 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """The TCPA baseline cycle and the SEA preload sweep: a metrics table and PNGs."""
+    """The TCPA baseline cycle and the SEA preload sweep: a metrics table and PNGs (written last)."""
     from softventricle.scripts import plots
 
-    out = Path(args.out)
+    out = check_out_dir(args)
     tcpa = simulate(get_preset("tcpa"))
-    plots.plot_cycle(tcpa.trace, out / "tcpa_baseline.png", "TCPA baseline (S-0.47-0.75, φ_M = 4, 0.45 A)")
     rows = [("TCPA baseline", tcpa.metrics)]
     loops = []
     for x in (0.015, 0.0175, 0.020):
         r = simulate(with_overrides(get_preset("sea"), {"x_ED": x}))
         rows.append((f"SEA x_ED={x * 1e3:g}mm", r.metrics))
         loops.append((f"{x * 1e3:g} mm", r.trace))
+    make_parent(out, args, is_dir=True)
+    plots.plot_cycle(tcpa.trace, out / "tcpa_baseline.png", "TCPA baseline (S-0.47-0.75, φ_M = 4, 0.45 A)")
     plots.plot_loops(loops, out / "sea_preload_sweep.png", "SEA preload sweep (Fig. 4b)", "x_ED")
-    print(_metrics_table(rows))
+    print(metrics_table(rows))
     print(f"\nwrote {out / 'tcpa_baseline.png'} and {out / 'sea_preload_sweep.png'}")
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``ventricle``."""
-    p = _Parser(prog="ventricle", description="Soft robotic ventricle simulator (AWK3 reduced-order model).")
+    p = _Parser(prog="ventricle", description="Soft robotic ventricle simulator (AWK3 reduced-order model and "
+                "MuJoCo rigid-body model).")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    names = ", ".join(PARAMETERS)
 
-    def common(sp: argparse.ArgumentParser) -> None:
-        sp.add_argument("--preset", required=True, help="sea or tcpa")
-        sp.add_argument("--set", action="append", metavar="NAME=VALUE",
-                        help=f"override a parameter (SI mechanics, mmHg/mL/s hydraulics); names: {names}, "
-                             "R2_scale, PWM")
-        sp.add_argument("--json", action="store_true", help="print one JSON object to stdout")
-        sp.add_argument("--plot", metavar="FILE.png", help="write a PNG")
+    def model(sp: argparse.ArgumentParser, quiet: bool = False) -> None:
+        add_model_options(sp)
+        add_output_options(sp, quiet=quiet)
         sp.add_argument("--backend", default="reduced", choices=BACKENDS, help="reduced-order or rigid-body")
-        sp.add_argument("--coupling", default="two-way", choices=("two-way", "one-way"),
-                        help="rigid-body coupling: fluid load on the plate (two-way) or not (one-way)")
-        sp.add_argument("--solver", default="reference", choices=SOLVERS, help="reduced-order solver")
+        add_coupling_option(sp)
+        sp.add_argument("--solver", default=None, choices=SOLVERS,
+                        help="reduced-order solver (default reference; --backend reduced only)")
 
     s = sub.add_parser("simulate", help="one periodic cycle and its P–V metrics")
-    common(s)
+    model(s)
     s.add_argument("--trace", action="store_true", help="include the cycle's arrays (t, P, V, Q, P_act, phase)")
     s.set_defaults(func=cmd_simulate)
 
     w = sub.add_parser("sweep", help="metrics over values of one parameter")
-    common(w)
-    w.add_argument("--param", required=True, help="parameter to sweep (e.g. x_ED, R2_scale, phi_M, F_ext, PWM, I)")
-    w.add_argument("--values", required=True, help="comma-separated values")
-    w.add_argument("--quiet", action="store_true", help="no progress bar")
+    model(w, quiet=True)
+    add_sweep_options(w)
     w.set_defaults(func=cmd_sweep)
 
     f = sub.add_parser("figures", help="the paper's P–V panels as PNGs")
-    f.add_argument("--out", default="out/figures", help="output folder")
+    f.add_argument("--out", default="out/figures", help="output folder (must exist unless --mkdir)")
+    add_output_options(f, json=False, plot=False, quiet=True)
     f.set_defaults(func=cmd_figures)
 
     b = sub.add_parser("bench", help="solver speed and accuracy")
-    b.add_argument("--json", action="store_true")
+    add_output_options(b, plot=False, mkdir=False)
     b.add_argument("--quick", action="store_true", help="1,000 sets instead of 10,000 (smoke run)")
     b.set_defaults(func=cmd_bench)
 
     d = sub.add_parser("demo", help="TCPA baseline and SEA preload sweep, table and PNGs")
-    d.add_argument("--out", default="out")
+    d.add_argument("--out", default="out", help="output folder (must exist unless --mkdir)")
+    add_output_options(d, json=False, plot=False)
     d.set_defaults(func=cmd_demo)
 
-    try:
-        from softventricle.scripts.rigid_cli import add_commands
-    except ImportError:
-        pass
-    else:
-        add_commands(sub)
     from softventricle.scripts.design_cli import add_commands as add_design_commands
+    from softventricle.scripts.rigid_cli import add_commands as add_rigid_commands
 
+    add_rigid_commands(sub)
     add_design_commands(sub)
     return p
 
 
+class _Terminated(BaseException):
+    """SIGTERM (handled like Ctrl-C: atomic writers leave nothing at the output path)."""
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise _Terminated
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    print(f"warning: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``ventricle`` console script."""
+    """Entry point of the ``ventricle`` console script.
+
+    Exit codes: 0 done; 2 a library or usage error (one line on stderr, no traceback);
+    130 Ctrl-C and 143 SIGTERM (one line; no output file is left behind, every writer being
+    atomic); 141 a closed stdout pipe. Warnings print as one line each.
+    """
+    import mujoco  # loaded with the rigid-body commands anyway
+
+    command = "ventricle"
+    # MuJoCo's physics warnings are ValueErrors from RigidVentricle.step (one line); not printed twice
+    mujoco_warning = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda message: None)
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
     try:
-        args = build_parser().parse_args(argv)
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning
+            args = build_parser().parse_args(argv)
+            command = f"ventricle {args.command}"
+            return int(args.func(args) or 0)
     except ValueError as exc:  # library errors and usage errors: one line, exit 2
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # a file that cannot be read or written, a full disk
+        if isinstance(exc, BrokenPipeError):  # `ventricle ... | head`: stop quietly
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - stdout stays open to the end
+            return 141
+        where = f" {exc.filename!r}" if exc.filename else ""
+        print(f"error: {command}:{where} {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{command}: interrupted; no file written", file=sys.stderr)
+        return 130
+    except _Terminated:
+        print(f"{command}: terminated; no file written", file=sys.stderr)
+        return 143
+    finally:
+        mujoco.set_mju_user_warning(mujoco_warning)
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

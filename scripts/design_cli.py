@@ -34,9 +34,20 @@ from softventricle.models.uncertainty import (
     propagate,
     uniform_draws,
 )
+from softventricle.scripts.common import (
+    UsageError,
+    add_model_options,
+    add_output_options,
+    check_plot,
+    make_parent,
+    params_from_args,
+)
 
 BAND_GRID = 200
 """Times per cycle at which sampled loops are kept for the uncertainty band."""
+
+MAX_SAMPLES = 1_000_000
+"""Most uncertainty draws ``--samples`` accepts."""
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
@@ -60,8 +71,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     i.add_argument("--replace", action="store_true", help="with --write-type: replace a saved type of that name")
     i.add_argument("--types-file", help="saved-types JSON file (default $SOFTVENTRICLE_TCPA_TYPES or "
                    "~/.config/softventricle/tcpa_types.json)")
-    i.add_argument("--json", action="store_true", help="print one JSON object")
-    i.add_argument("--plot", metavar="FILE.png", help="force-strain plot and the antagonistic construction")
+    add_output_options(i)
     i.set_defaults(func=cmd_isometric)
 
     f = subparsers.add_parser(
@@ -69,7 +79,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         description="Fit the AWK3 circulation to one measured cycle (CSV header t,P,Q_out,Q_in[,x]: s, mmHg, "
         "mL/s, mL/s, m; t = 0 at the onset of systole) and sample its uncertainty through the batched solver.")
     f.add_argument("data", help="CSV file")
-    _model_args(f)
+    add_model_options(f)
     f.add_argument("--params", help=f"comma-separated subset to fit (default {','.join(ident.FIT_NAMES)})")
     f.add_argument("--solver", default="reference", choices=("reference", "batched"),
                    help="model evaluations of the fit (default reference: event-aware)")
@@ -80,7 +90,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "design", help="search actuator designs for a target SV, P_max and/or P-V loop",
         description="Search TCPA type x phi_M x I x F_ext (SEA: k_s x phi_M x x_ED x duty) with the batched "
         "solver; rank by loop error, with energy per cycle and the Pareto front.")
-    _model_args(d)
+    add_model_options(d)
     d.add_argument("--target-sv", type=float, help="target stroke volume (mL)")
     d.add_argument("--target-pmax", type=float, help="target peak pressure (mmHg)")
     d.add_argument("--target-loop", metavar="FILE.csv", help="target loop, CSV header V,P[,t] (mL, mmHg, s)")
@@ -99,27 +109,23 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     d.set_defaults(func=cmd_design)
 
 
-def _model_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--preset", required=True, help="sea or tcpa")
-    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="override a parameter")
-
-
 def _sampling_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", type=int, default=DEFAULT_SAMPLES, help=f"uncertainty draws (default "
                    f"{DEFAULT_SAMPLES})")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler (e.g. tcp://host:8786); default in-process")
-    p.add_argument("--json", action="store_true", help="print JSON")
-    p.add_argument("--plot", metavar="FILE.png", help="write a PNG")
-    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_output_options(p, quiet=True)
 
 
 def _progress(args: argparse.Namespace) -> bool:
     return not getattr(args, "quiet", False) and sys.stderr.isatty()
 
 
-def _base(args: argparse.Namespace):
-    return with_overrides(get_preset(args.preset), parse_assignments(args.set))
+def _check_sampling(args: argparse.Namespace) -> None:
+    if not 1 <= args.samples <= MAX_SAMPLES:
+        raise ValueError(f"--samples={args.samples} is out of range: must be in [1, {MAX_SAMPLES}]")
+    if args.seed < 0:
+        raise ValueError(f"--seed={args.seed} is out of range: must be ≥ 0")
 
 
 def _vs(value, sd, unit: str) -> dict[str, Any]:
@@ -178,6 +184,9 @@ def isometric_report(data, fit, base_type=None, coils: float | None = None,
 
 def cmd_isometric(args: argparse.Namespace) -> int:
     """``ventricle isometric``: fit, report, optionally plot and save a type."""
+    if args.replace and not args.write_type:
+        raise UsageError("ventricle isometric: --replace applies with --write-type only")
+    plot = check_plot(args)
     with types_file(args.types_file):
         data = iso.read_isometric_csv(args.data)
         fit = iso.fit_isometric(data, args.length)
@@ -189,10 +198,11 @@ def cmd_isometric(args: argparse.Namespace) -> int:
             temp = None if data.temperature is None else float(data.temperature.max())
             new_type = iso.fitted_type(fit, args.write_type, base_type, temp)
             check_new_type_name(new_type.name, replace=args.replace)
-        if args.plot:
+        if plot:
             from softventricle.scripts.design_plots import plot_isometric
 
-            plot_isometric(data, fit, doc["antagonistic"], fit.length_m, args.plot, Path(args.data).name)
+            make_parent(plot, args)
+            plot_isometric(data, fit, doc["antagonistic"], fit.length_m, plot, Path(args.data).name)
         if new_type is not None:
             extras = {"fit": {k: doc[k] for k in ("k_p_per_strain_sd", "k_t_per_strain_sd", "F_M0_sd")},
                       "data_file": str(Path(args.data).resolve())}
@@ -243,22 +253,25 @@ def _band_of(prop, t_cycle: float) -> dict[str, np.ndarray]:
 
 def cmd_fit(args: argparse.Namespace) -> int:
     """``ventricle fit``: identification, uncertainty, plot."""
-    base = _base(args)
+    _check_sampling(args)
+    base = params_from_args(args)
+    plot = check_plot(args)
     measured = ident.read_measured_csv(args.data, base.protocol.t_cycle)
     names = ident.FIT_NAMES if not args.params else tuple(n.strip() for n in args.params.split(",") if n.strip())
     fit = ident.identify(measured, base, names, solver=args.solver)
-    prop = ident.propagate_fit(fit, args.samples, args.seed, grid=BAND_GRID if args.plot else 0,
+    prop = ident.propagate_fit(fit, args.samples, args.seed, grid=BAND_GRID if plot else 0,
                                scheduler=args.scheduler, progress=_progress(args))
     result = simulate(fit.params)
     doc = {"preset": base.preset, "file": str(args.data), "n_samples_measured": int(measured.t.size),
            **fit.to_json(), "metrics": result.metrics, "metric_units": METRIC_UNITS, **prop.intervals,
            "uncertainty": prop.to_json()}
-    if args.plot:
+    if plot:
         from softventricle.scripts.design_plots import plot_fit
 
+        make_parent(plot, args)
         V_meas = ident.measured_volume(measured, result.metrics["EDV"], base.chamber.A_c)
         plot_fit(measured, V_meas, result.trace, ident.predicted(result.trace, measured.t),
-                 _band_of(prop, base.protocol.t_cycle), args.plot, f"{base.preset.upper()} fit: {Path(args.data).name}")
+                 _band_of(prop, base.protocol.t_cycle), plot, f"{base.preset.upper()} fit: {Path(args.data).name}")
     if args.json:
         print(json.dumps(doc))
         return 0
@@ -334,8 +347,10 @@ def cmd_design(args: argparse.Namespace) -> int:
     """``ventricle design``: search, rank, uncertainty for the best, plot."""
     if args.top < 1:
         raise ValueError(f"--top={args.top} is out of range: must be ≥ 1")
+    _check_sampling(args)
+    plot = check_plot(args)
     with types_file(args.types_file):
-        base = _base(args)
+        base = params_from_args(args)
         fit = load_fit_json(args.hydraulics) if args.hydraulics else None
         if fit is not None:
             base = with_overrides(base, fit["values"])
@@ -356,15 +371,16 @@ def cmd_design(args: argparse.Namespace) -> int:
                                  scheduler=args.scheduler, progress=_progress(args), chunk_size=args.chunk_size)
                 row.update(prop.intervals)
                 row["uncertainty"] = prop.to_json()
-                if k == 0 and args.plot:
+                if k == 0 and plot:
                     band = _band_of(prop, base.protocol.t_cycle)
-        if args.plot:
+        if plot:
             from softventricle.scripts.design_plots import plot_design
 
             loops = [(f"#{r['rank']} " + ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
                                                    for k, v in r["design"].items()), simulate(p).trace)
                      for r, p in zip(rows[:3], result.params[:3], strict=False)]
-            plot_design(result.rows, loops, target, band, args.plot,
+            make_parent(plot, args)
+            plot_design(result.rows, loops, target, band, plot,
                         f"{base.preset.upper()}: {result.n_evaluated} designs of {result.n_grid}")
     if args.json:
         print(json.dumps(rows))

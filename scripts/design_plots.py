@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from softventricle.scripts.plots import _save, plt
+from softventricle.scripts.plots import plt, save_figure
 
 
 def plot_isometric(data, fit, antagonistic: dict | None, length_m: float | None, path: str | Path,
@@ -42,7 +42,7 @@ def plot_isometric(data, fit, antagonistic: dict | None, length_m: float | None,
         ax2.set_title("antagonistic pair (App. D)")
         ax2.grid(alpha=0.3)
         ax2.legend(fontsize=7)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _band(ax, t, grid_values, colour, label):
@@ -85,7 +85,7 @@ def plot_fit(measured, V_measured, fitted_trace, predicted, band: dict | None, p
         axr.set_xlabel("t (s)")
         axr.grid(alpha=0.3)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_design(rows: list[dict], loops: list[tuple[str, object]], target, band: dict | None, path: str | Path,
@@ -121,4 +121,4 @@ def plot_design(rows: list[dict], loops: list[tuple[str, object]], target, band:
     ax2.set_title(f"best designs (target SV {target.SV:.3g} mL)")
     ax2.grid(alpha=0.3)
     ax2.legend(fontsize=7, loc="center")
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -46,11 +46,15 @@ PANELS: tuple[Panel, ...] = (
 )
 
 
-def make_figures(out_dir: str | Path, progress: bool = True) -> list[Path]:
-    """Write every panel of :data:`PANELS` and Fig. 3c as PNGs into ``out_dir``."""
+def make_figures(out_dir: str | Path, progress: bool = True, panels: tuple[Panel, ...] = PANELS,
+                 wk3: bool = True) -> list[Path]:
+    """Write ``panels`` (default every panel of :data:`PANELS`) and, with ``wk3``, Fig. 3c as PNGs into ``out_dir``.
+
+    The directory must exist; each PNG is written atomically once its simulations are done.
+    """
     out = Path(out_dir)
     written: list[Path] = []
-    for panel in tqdm(PANELS, desc="figures", disable=not progress):
+    for panel in tqdm(panels, desc="figures", disable=not progress):
         base = with_overrides(get_preset(panel.preset), panel.base)
         loops = []
         for v in panel.values:
@@ -60,6 +64,8 @@ def make_figures(out_dir: str | Path, progress: bool = True) -> list[Path]:
         unit = PARAMETERS[panel.param].unit if panel.param in PARAMETERS else ""
         legend = f"{panel.param} ({panel.label_unit or unit})" if (panel.label_unit or unit) else panel.param
         written.append(plots.plot_loops(loops, out / f"{panel.name}.png", panel.title, legend))
+    if not wk3:
+        return written
     r = simulate(get_preset("sea"))
     comp = compare_volume(r.trace, r.params.hydraulics)
     written.append(plots.plot_wk3(comp, out / "fig3c_wk3_vs_awk3.png", "Fig. 3c WK3 (pressure in) vs AWK3 (SEA)"))

@@ -16,7 +16,7 @@ from softventricle.models.datafiles import atomic_write  # noqa: E402
 PHASE_COLOURS = {"IVC": "#fde0dd", "ejection": "#fa9fb5", "IVR": "#c6dbef", "filling": "#e5f5e0"}
 
 
-def _save(fig, path: str | Path) -> Path:
+def save_figure(fig, path: str | Path) -> Path:
     """Write the figure in one step (a failed write leaves no partial file) and close it."""
     path = Path(path)
     try:
@@ -41,7 +41,7 @@ def plot_loops(loops: Sequence[tuple[str, object]], path: str | Path, title: str
     ax.grid(alpha=0.3)
     if loops:
         ax.legend(title=legend_title, fontsize=8, title_fontsize=8)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_cycle(trace, path: str | Path, title: str = "") -> Path:
@@ -81,7 +81,7 @@ def plot_cycle(trace, path: str | Path, title: str = "") -> Path:
     ax_q.set_ylabel("Q (mL/s)")
     ax_q.legend(fontsize=7, loc="upper right")
     ax_q.set_xlabel("time in cycle t (s)")
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_wk3(comparison, path: str | Path, title: str = "") -> Path:
@@ -101,17 +101,4 @@ def plot_wk3(comparison, path: str | Path, title: str = "") -> Path:
     ax_v.set_ylabel("V (mL)")
     ax_v.legend(fontsize=8)
     ax_v.grid(alpha=0.3)
-    return _save(fig, path)
-
-
-def plot_sweep_metrics(param: str, values: Sequence[float], metrics: Sequence[dict], path: str | Path,
-                       unit: str = "") -> Path:
-    """SV, P_max and stroke work against the swept parameter."""
-    fig, axes = plt.subplots(1, 3, figsize=(11, 3.2))
-    for ax, (key, label) in zip(axes, (("SV", "SV (mL)"), ("P_max", "P_max (mmHg)"),
-                                       ("stroke_work", "stroke work (mmHg·mL)")), strict=True):
-        ax.plot(values, [m[key] for m in metrics], "o-")
-        ax.set_xlabel(f"{param} ({unit})" if unit else param)
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -18,11 +18,24 @@ import time
 from dataclasses import replace
 from typing import Any
 
+from softventricle.models import mjcf
 from softventricle.models.metrics import METRIC_UNITS
 from softventricle.models.mjcf import RigidConfig
-from softventricle.models.parameters import get_preset, parse_assignments, with_overrides
-from softventricle.models.rigid import MODES, RigidVentricle, run_cycle, simulate_rigid
+from softventricle.models.parameters import get_preset, parse_values, with_overrides
+from softventricle.models.rigid import RigidVentricle, run_cycle, simulate_rigid
 from softventricle.models.simulate import simulate
+from softventricle.scripts.common import (
+    TABLE_KEYS,
+    add_coupling_option,
+    add_model_options,
+    add_output_options,
+    add_sweep_options,
+    check_plot,
+    make_parent,
+    not_with,
+    params_from_args,
+    resolve_backend,
+)
 
 
 def add_commands(subparsers: argparse._SubParsersAction) -> None:
@@ -33,14 +46,11 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         description="Run the same scenarios in the reduced-order and the rigid-body model; "
         "print the metric differences (or --json) and optionally plot the P-V loops overlaid.",
     )
-    p.add_argument("--preset", default="tcpa", help="sea or tcpa")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE")
-    p.add_argument("--param", help="parameter to vary (flat name, e.g. I, x_ED, R2_scale)")
-    p.add_argument("--values", default=None, help="comma-separated values of --param, e.g. 1,2,4")
-    p.add_argument("--mode", choices=MODES, default="two-way", help="rigid-body coupling")
+    add_model_options(p)
+    add_sweep_options(p, required=False)
+    add_coupling_option(p)
     p.add_argument("--physics-dt", type=float, default=1e-3, help="rigid-body physics step (s)")
-    p.add_argument("--json", action="store_true", help="print JSON on stdout")
-    p.add_argument("--plot", metavar="FILE.png", help="write the overlaid P-V loops")
+    add_output_options(p)
     p.set_defaults(func=cmd_compare, handler=cmd_compare)
 
     from softventricle.envs import scenery
@@ -69,50 +79,35 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "traced. The SEA preset has no parallel springs: add them with --set phi_M=2. The file appears "
         "at --out only once it is complete; Ctrl-C stops with exit code 130 and leaves nothing there.",
     )
-    r.add_argument("--preset", default="tcpa", help="sea or tcpa")
-    r.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="NAME=VALUE",
-        help="override a parameter, e.g. phi_M=2 to show SEA parallel springs",
-    )
+    add_model_options(r, preset_required=False)
     lo, hi, _ = LIMITS["cycles"]
-    r.add_argument("--cycles", type=limited("cycles", int), default=1, help=f"cycles to render ({lo}-{hi})")
+    r.add_argument("--cycles", type=limited("cycles", int), default=None,
+                   help=f"cycles to render ({lo:g}-{hi:g}; default 1)")
     out = r.add_mutually_exclusive_group(required=True)
-    out.add_argument("--out", help="output file, .mp4 or .gif")
+    out.add_argument("--out", help="output file, .mp4 or .gif (with --preset)")
     out.add_argument(
         "--stills",
         metavar="DIR",
         help="instead, write the five PNG stills of docs/rigid.md to DIR (presets and cameras are fixed; "
-        "--width, --height and --mode apply)",
+        "only --width, --height, --coupling, --mkdir and --json apply)",
     )
-    r.add_argument("--mkdir", action="store_true", help="create the output directory if it does not exist")
-    r.add_argument("--mode", choices=MODES, default="two-way", help="rigid-body coupling")
+    add_output_options(r, plot=False, quiet=True)
+    add_coupling_option(r)
     r.add_argument(
         "--camera",
         choices=scenery.CAMERAS,
-        default=scenery.DEFAULT_CAMERA,
-        help="named camera: front (three-quarter view), side, end_stop (close-up)",
+        default=None,
+        help=f"named camera: front (three-quarter view), side, end_stop (close-up); default {scenery.DEFAULT_CAMERA}",
     )
     r.add_argument("--traces", action="store_true", help="add P(t) and V(t) traces below the P-V loop")
     r.add_argument("--width", type=limited("width", int), default=480, help="3-D view width (pixels, even)")
     r.add_argument(
         "--height", type=limited("height", int), default=480, help="3-D view and panel height (pixels, even)"
     )
-    r.add_argument("--fps", type=limited("fps", float), default=30.0, help="video frames per second")
-    r.add_argument("--speed", type=limited("speed", float), default=5.0, help="simulated seconds per video second")
-    r.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    r.add_argument("--json", action="store_true", help="print a JSON summary on stdout")
+    r.add_argument("--fps", type=limited("fps", float), default=None, help="video frames per second (default 30)")
+    r.add_argument("--speed", type=limited("speed", float), default=None,
+                   help="simulated seconds per video second (default 5)")
     r.set_defaults(func=cmd_render, handler=cmd_render)
-
-
-def _params(args: argparse.Namespace):
-    params = get_preset(args.preset)
-    if args.overrides:
-        params = with_overrides(params, parse_assignments(args.overrides))
-    return params
 
 
 DAMPING_RATIOS: tuple[float, ...] = (0.2, 0.5, 1.0)
@@ -187,11 +182,8 @@ def compare_scenarios(
     return doc, loops
 
 
-def _plot(loops: list, path: str, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+def _plot(loops: list, path, title: str) -> None:
+    from softventricle.scripts.plots import plt, save_figure
 
     fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=120)
     for i, (name, value, red, rig) in enumerate(loops):
@@ -205,46 +197,29 @@ def _plot(loops: list, path: str, title: str) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-
-
-_TABLE = (
-    "EDV",
-    "ESV",
-    "SV",
-    "EF",
-    "EDP",
-    "ESP",
-    "P_max",
-    "stroke_work",
-    "dPdt_max",
-    "dPdt_min",
-    "t_IVC",
-    "t_ejection",
-    "t_IVR",
-    "t_filling",
-)
+    save_figure(fig, path)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """``ventricle compare``: prints a table (or --json); exit code 0."""
-    params = _params(args)
-    values = None if args.values is None else [v for v in args.values.replace(" ", ",").split(",") if v]
-    if args.values is not None and not values:
-        raise ValueError(f"--values {args.values!r} is malformed: expected a comma-separated list, e.g. 1,2,4")
-    doc, loops = compare_scenarios(params, args.param, values, args.mode, args.physics_dt)
-    if args.plot:
-        _plot(loops, args.plot, f"{params.preset.upper()}: reduced-order (solid) vs rigid-body {args.mode} (dashed)")
+    resolve_backend(args)
+    params = params_from_args(args)
+    mjcf.check_physics_dt(args.physics_dt)
+    values = None if args.values is None else parse_values(args.values)
+    plot = check_plot(args)
+    doc, loops = compare_scenarios(params, args.param, values, args.coupling, args.physics_dt)
+    if plot:
+        make_parent(plot, args)
+        _plot(loops, plot, f"{params.preset.upper()}: reduced-order (solid) vs rigid-body {args.coupling} (dashed)")
     if args.json:
         json.dump(doc, sys.stdout)
         sys.stdout.write("\n")
         return 0
     for sc in doc["scenarios"]:
         head = "preset" if sc["param"] is None else f"{sc['param']} = {sc['value']}"
-        print(f"{params.preset.upper()} {head}: reduced-order vs rigid-body ({args.mode})")
+        print(f"{params.preset.upper()} {head}: reduced-order vs rigid-body ({args.coupling})")
         print(f"  {'metric':12s} {'unit':8s} {'reduced':>11s} {'rigid':>11s} {'rigid-red':>11s} {'rel':>8s}")
-        for k in _TABLE:
+        for k in TABLE_KEYS:
             a, b = sc["reduced"][k], sc["rigid"][k]
             rel = f"{(b - a) / abs(a) * 100:+7.2f}%" if abs(a) > 1e-12 else "     n/a"
             cols = ""
@@ -257,68 +232,50 @@ def cmd_compare(args: argparse.Namespace) -> int:
         print(f"  [min, max] of the rigid model over the plate's damping ratio ζ ∈ {{{zs}}}"
               + (f" and the node compliance C ∈ {{{cs}}} mL/mmHg" if "compliance_spread" in sc else "")
               + " (neither is in the paper)")
-    if args.plot:
-        print(f"wrote {args.plot}")
+    if plot:
+        print(f"wrote {plot}")
     return 0
 
 
-class _Terminated(BaseException):
-    """SIGTERM during a render (handled like Ctrl-C: nothing is left at the output path)."""
-
-
-def _raise_terminated(signum, frame) -> None:
-    raise _Terminated
-
-
 def cmd_render(args: argparse.Namespace) -> int:
-    """``ventricle render``: writes the video (or the stills); exit code 0, 130 on Ctrl-C, 143 on SIGTERM.
+    """``ventricle render``: writes the video (or the stills); exit code 0.
 
-    An interrupted render leaves no file at ``--out`` (see ``VideoWriter``) and prints one
-    line on stderr.
+    Every option and the output path are checked before anything is simulated. An
+    interrupted render leaves no file at ``--out`` (see ``VideoWriter``); the ``ventricle``
+    entry point turns Ctrl-C into exit code 130 and SIGTERM into 143, with one line.
     """
-    import signal
-    import threading
+    from softventricle.envs import scenery
+    from softventricle.envs.rendering import check_output, check_stills_dir, render_stills, render_video
 
-    from softventricle.envs.rendering import check_output, render_stills, render_video
-
-    if args.out is not None:
-        check_output(args.out, args.mkdir)  # before anything is simulated
-    params = _params(args)
-    main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
-    try:
-        if args.stills is not None:
-            paths = render_stills(args.stills, width=args.width, height=args.height, mode=args.mode, mkdir=args.mkdir)
-            if args.json:
-                json.dump({"stills": [str(p) for p in paths]}, sys.stdout)
-                sys.stdout.write("\n")
-            else:
-                for path in paths:
-                    print(f"wrote {path}")
-            return 0
-        info = render_video(
-            params,
-            args.out,
-            cycles=args.cycles,
-            mode=args.mode,
-            width=args.width,
-            height=args.height,
-            fps=args.fps,
-            speed=args.speed,
-            progress=not args.no_progress and not args.json,
-            camera=args.camera,
-            traces=args.traces,
-            mkdir=args.mkdir,
-        )
-    except KeyboardInterrupt:
-        print("ventricle render: interrupted; no file written", file=sys.stderr)
-        return 130
-    except _Terminated:
-        print("ventricle render: terminated; no file written", file=sys.stderr)
-        return 143
-    finally:
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
+    resolve_backend(args)
+    if args.stills is not None:
+        not_with(args, "--stills", {"preset": None, "set": [], "cycles": None, "camera": None, "traces": False,
+                                    "fps": None, "speed": None})
+        check_stills_dir(args.stills, args.mkdir)
+        paths = render_stills(args.stills, width=args.width, height=args.height, mode=args.coupling, mkdir=args.mkdir)
+        if args.json:
+            json.dump({"stills": [str(p) for p in paths]}, sys.stdout)
+            sys.stdout.write("\n")
+        else:
+            for path in paths:
+                print(f"wrote {path}")
+        return 0
+    check_output(args.out, args.mkdir)  # before anything is simulated
+    params = params_from_args(args)
+    info = render_video(
+        params,
+        args.out,
+        cycles=1 if args.cycles is None else args.cycles,
+        mode=args.coupling,
+        width=args.width,
+        height=args.height,
+        fps=30.0 if args.fps is None else args.fps,
+        speed=5.0 if args.speed is None else args.speed,
+        progress=not args.quiet and not args.json,
+        camera=scenery.DEFAULT_CAMERA if args.camera is None else args.camera,
+        traces=args.traces,
+        mkdir=args.mkdir,
+    )
     if args.json:
         json.dump(info, sys.stdout)
         sys.stdout.write("\n")

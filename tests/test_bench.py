@@ -1,17 +1,38 @@
-"""The benchmark runs and measures what it says (timing goals are checked by `ventricle bench`)."""
+"""The benchmark runs and measures what it says (timing goals are checked by `ventricle bench`, not here)."""
 
+import math
+
+import numpy as np
 import pytest
 
-from softventricle.scripts.bench import format_bench, run_reduced_bench
+from softventricle.models.parameters import get_preset
+from softventricle.scripts.bench import format_bench, random_tcpa_sets, run_reduced_bench
 
 
-def test_reduced_bench_keys_and_accuracy():
+def test_random_sets_are_seeded_and_span_the_documented_ranges():
+    a, b, c = random_tcpa_sets(300, seed=0), random_tcpa_sets(300, seed=0), random_tcpa_sets(300, seed=1)
+    assert a == b and a != c
+    base = get_preset("tcpa")
+    r2 = np.array([p.get("R2") / base.get("R2") for p in a])
+    assert 0.5 <= r2.min() < 0.6 and 1.9 < r2.max() <= 2.0  # R2 × 0.5–2
+    assert {p.get("phi_M") for p in a} == set(range(3, 9))
+    current = np.array([p.get("I") for p in a])
+    assert 0.40 <= current.min() and current.max() <= 0.47
+    # a batch shares its timing: only the circuit and the actuator vary
+    assert {(p.protocol, p.get("tau_h"), p.get("tau_c")) for p in a} == {(base.protocol, base.get("tau_h"),
+                                                                         base.get("tau_c"))}
+
+
+def test_reduced_bench_measures_every_key_and_its_accuracy_holds():
     r = run_reduced_bench(n_sets=200, n_check=3, repeats=1)
-    for key in ("batched_s_10000", "reference_s_per_cycle", "speedup", "max_rel_err_SV", "max_rel_err_P_max"):
-        assert key in r and r[key] >= 0
-    assert r["max_rel_err_SV"] < 1e-3 and r["max_rel_err_P_max"] < 1e-3
-    assert r["speedup"] > 1
-    assert "batched solver" in format_bench(r)
+    for key in ("batched_s_10000", "plain_rk4_one_cycle_s", "reference_s_per_cycle", "reference_s_per_periodic_set"):
+        assert math.isfinite(r[key]) and r[key] > 0, key  # a skipped measurement would read 0 or nan
+    assert r["n_checked"] == 3 and r["batched_cycles_max"] >= 2
+    # the batched solver against the reference on the checked sets: the accuracy the bench reports
+    assert 0 < r["max_rel_err_SV"] < r["goal_max_rel_err"] and 0 < r["max_rel_err_P_max"] < r["goal_max_rel_err"]
+    text = format_bench(r)
+    assert f"{r['speedup']:.0f}x" in text and f"{r['max_rel_err_SV']:.2e}" in text
+    assert "[scaled from 200 sets" in text
 
 
 @pytest.mark.slow

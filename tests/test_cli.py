@@ -77,10 +77,52 @@ def test_console_script_exit_code_and_no_traceback():
     assert p.stderr.startswith("error: C1=0.0 is out of range") and "Traceback" not in p.stderr
 
 
-def test_figures_and_demo(tmp_path, capsys):
-    assert main(["demo", "--out", str(tmp_path / "demo")]) == 0
+def _drawn_colours(png) -> int:
+    """Distinct colours in a PNG: a blank or text-only figure has a handful, a drawn loop dozens."""
+    import matplotlib.image
+
+    img = (matplotlib.image.imread(png)[..., :3] * 255).astype(int)
+    return len({tuple(p) for p in img.reshape(-1, 3)[::7]})
+
+
+def test_a_figure_panel_draws_its_loops(tmp_path):
+    """One panel of `ventricle figures` (Fig. 6d, three afterloads): a PNG with three loops."""
+    import matplotlib.image
+    import numpy as np
+
+    from softventricle.scripts.figures import PANELS, make_figures
+
+    panel = next(p for p in PANELS if p.name == "fig6d_tcpa_afterload")
+    [png] = make_figures(tmp_path, progress=False, panels=(panel,), wk3=False)
+    assert png == tmp_path / "fig6d_tcpa_afterload.png" and list(tmp_path.iterdir()) == [png]
+    img = matplotlib.image.imread(png)[..., :3]
+    assert img.shape[0] > 300 and img.shape[1] > 300
+    # the three loops in their viridis colours (the legend's line samples alone are a few pixels)
+    import matplotlib.pyplot as plt
+
+    for colour in plt.cm.viridis(np.linspace(0.0, 0.85, len(panel.values)))[:, :3]:
+        assert np.sum(np.all(np.abs(img - colour) < 0.02, axis=-1)) > 200
+    assert _drawn_colours(png) > 20
+
+
+@pytest.mark.slow
+def test_every_figure_is_written(tmp_path):
+    """All of `ventricle figures`: every panel of PANELS and Fig. 3c, each a drawn PNG."""
+    from softventricle.scripts.figures import PANELS
+
+    assert main(["figures", "--out", str(tmp_path / "f"), "--mkdir", "--quiet"]) == 0
+    names = sorted(p.name for p in (tmp_path / "f").iterdir())
+    assert names == sorted([f"{p.name}.png" for p in PANELS] + ["fig3c_wk3_vs_awk3.png"])
+    assert all(_drawn_colours(tmp_path / "f" / n) > 20 for n in names)
+
+
+def test_demo_writes_its_table_and_two_drawn_figures(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "demo"), "--mkdir"]) == 0
     out = capsys.readouterr().out
-    assert "TCPA baseline" in out and (tmp_path / "demo" / "sea_preload_sweep.png").exists()
+    assert "TCPA baseline" in out and out.count("SEA x_ED=") == 3
+    pngs = sorted((tmp_path / "demo").iterdir())
+    assert [p.name for p in pngs] == ["sea_preload_sweep.png", "tcpa_baseline.png"]
+    assert all(_drawn_colours(p) > 20 for p in pngs)
 
 
 def test_simulate_rigid_backend_keeps_the_contract(capsys):

@@ -58,7 +58,7 @@ def test_a_valve_that_never_opens_leaves_its_resistance_and_threshold_unidentifi
     no effect on the data, and the fit says so instead of returning a confident number."""
     base = with_overrides(get_preset("tcpa"), {"P_th": 100.0})
     m = ident.synthetic_measurement(base, noise=0.01, seed=4)
-    assert m.Q_out.max() == 0.0 and m.Q_in.max() == 0.0
+    assert m.Q_out.max() == 0.0 and m.Q_in.max() < 1e-9  # the periodic pressure touches P_ref, no more
     fit = ident.identify(m, base)
     for n in ("R2", "P_th", "R4"):
         assert fit.identifiable[n] is False and fit.values[n] is None and fit.sd[n] is None

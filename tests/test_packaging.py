@@ -3,6 +3,8 @@
 import subprocess
 import sys
 
+import pytest
+
 
 def _run_outside(tmp_path, code: str) -> str:
     """Run Python code from a folder outside the repository (no repo folders on sys.path)."""
@@ -25,3 +27,17 @@ def test_reduced_order_physics_imports_no_mujoco_gymnasium_torch_or_rendering(tm
             + "print(sorted(n for n in ('mujoco', 'gymnasium', 'torch', 'stable_baselines3', 'matplotlib', "
               "'imageio') if n in sys.modules))")
     assert _run_outside(tmp_path, code) == "[]"
+
+
+def test_the_readme_python_example_runs():
+    """README's "From Python" block, executed as written (a stale example fails here)."""
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    assert blocks
+    for code in blocks:
+        namespace: dict = {}
+        exec(compile(code, "README.md", "exec"), namespace)  # noqa: S102 - our own documentation
+    assert namespace["sim"].readouts()["t"] == pytest.approx(30.0) and namespace["r"].metrics["SV"] > 0

@@ -8,6 +8,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import argparse
 import json
+import math
 import signal
 import subprocess
 import sys
@@ -329,7 +330,7 @@ def test_missing_output_directory_is_an_error_unless_mkdir(tmp_path, monkeypatch
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "does not exist" in err[0] and "--mkdir" in err[0]
     argv = ["render", "--preset", "sea", "--out", str(out), "--width", "64", "--height", "128", "--fps", "1"]
-    assert main(argv + ["--speed", "30", "--mkdir", "--no-progress"]) == 0
+    assert main(argv + ["--speed", "30", "--mkdir", "--quiet"]) == 0
     assert out.is_file()
 
 
@@ -378,7 +379,7 @@ def test_killed_render_leaves_no_file(tmp_path, sig, code):
     stderr, and nothing at the output path (nor a partial file beside it)."""
     out = tmp_path / "killed.mp4"
     cmd = [sys.executable, "-m", "softventricle.scripts.cli", "render", "--preset", "sea", "--cycles", "5"]
-    cmd += ["--out", str(out), "--width", "64", "--height", "128", "--no-progress"]
+    cmd += ["--out", str(out), "--width", "64", "--height", "128", "--quiet"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not any(p.name.endswith(".part.mp4") for p in tmp_path.iterdir()):  # frames are being written
@@ -402,15 +403,41 @@ def test_stills_are_small_pngs(tmp_path):
         assert img.shape == (480, 960, 3) and p.stat().st_size < 300_000
 
 
-def test_bench_keys_and_render_rate():
-    """The bench measures what it names; its speed goals are judged by `ventricle bench`, not here."""
+def test_render_rate_times_the_whole_video_frame_and_the_bare_render_beside_it(monkeypatch):
+    """What `render_fps` times: every frame is the full 960x480 video frame (view and P-V panel),
+    rendered once per timed frame, and MuJoCo's bare render of the same view beside it."""
+    import mujoco
+
+    full, bare = [], []
+    real_full, real_bare = rendering.VentricleRenderer.render, mujoco.Renderer.render
+
+    def spy_full(self):
+        img = real_full(self)
+        full.append(img.shape)
+        return img
+
+    def spy_bare(self, *a, **kw):
+        img = real_bare(self, *a, **kw)
+        bare.append(img.shape)
+        return img
+
+    monkeypatch.setattr(rendering.VentricleRenderer, "render", spy_full)
+    monkeypatch.setattr(mujoco.Renderer, "render", spy_bare)
+    r = rendering.measure_render_fps(TCPA, 240, 240, frames=3, repeats=2)
+    assert full == [(240, 480, 3)] * (1 + 3 * 2)  # one warm-up, then frames x repeats
+    assert bare == [(240, 240, 3)] * (1 + 3 * 2)
+    assert all(math.isfinite(r[k]) and r[k] > 0 for k in ("render_fps", "bare_render_fps", "render_cost_ratio"))
+
+
+@pytest.mark.slow
+def test_rigid_bench_reports_every_key():
+    """The rigid-body half of `ventricle bench`: every key present, finite, and in the text."""
     from softventricle.scripts.rigid_cli import format_bench, run_rigid_bench
 
-    r = run_rigid_bench(repeats=1, render_frames=30)
-    for key in ("rigid_realtime_factor", "bare_mj_step_per_s", "coupled_step_per_s", "coupling_overhead", "render_fps"):
-        assert r[key] > 0
-    assert r["render_size"] == [480, 960]
-    assert r["render_cost_ratio"] == pytest.approx(r["bare_render_fps"] / r["render_fps"])
-    assert r["coupled_step_per_s"] == pytest.approx(r["steps_per_cycle"] / r["cycle_wall_s"])
-    assert r["coupling_overhead"] == pytest.approx(r["bare_mj_step_per_s"] / r["coupled_step_per_s"])
-    assert "frames/s" in format_bench(r)
+    r = run_rigid_bench(repeats=1, render_frames=3)
+    for key in ("rigid_realtime_factor", "bare_mj_step_per_s", "bare_mj_step_nstep_per_s", "coupled_step_per_s",
+                "coupling_overhead", "sea_realtime_factor", "render_fps", "bare_render_fps", "cycle_wall_s"):
+        assert math.isfinite(r[key]) and r[key] > 0, key
+    assert r["steps_per_cycle"] == 30_000 and r["render_size"] == [480, 960]
+    assert set(r["goals"]) == {"coupling_overhead<=2", "cycle_wall_s<0.1", "render_fps>=60"}
+    assert f"{r['render_fps']:.0f} frames/s" in format_bench(r)

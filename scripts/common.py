@@ -1,0 +1,166 @@
+"""What every ``ventricle`` subcommand shares: one option name per concept, checked before computing.
+
+* the model: ``--preset NAME`` (required wherever a preset applies) and ``--set NAME=VALUE``
+  (each name once);
+* the rigid-body coupling: ``--coupling two-way|one-way`` (``simulate``/``sweep`` with
+  ``--backend rigid``, ``compare``, ``render``);
+* output: ``--json`` (one JSON document on stdout), ``--plot FILE.png`` (or .svg, .pdf),
+  ``--mkdir`` (create a missing output directory; without it a missing one is an error),
+  ``--quiet`` (no progress bar);
+* sweeps: ``--param NAME --values V1,V2,...`` (no empty items; every value is applied and
+  checked before the first simulation).
+
+Every check raises ``ValueError`` (:class:`UsageError` for usage), which the ``ventricle``
+entry point prints as one line with exit code 2; output paths are checked before anything
+is computed and files are written atomically, so a failed command leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from softventricle.models.datafiles import check_output_path
+from softventricle.models.metrics import METRIC_UNITS
+from softventricle.models.parameters import (
+    PARAMETERS,
+    VentricleParams,
+    get_preset,
+    parse_assignments,
+    parse_values,
+    with_overrides,
+)
+
+COUPLINGS: tuple[str, ...] = ("two-way", "one-way")
+"""Rigid-body couplings (the same as :data:`softventricle.models.rigid.MODES`, without importing MuJoCo)."""
+
+PLOT_SUFFIXES: tuple[str, ...] = (".png", ".svg", ".pdf")
+"""File types ``--plot`` writes (matplotlib picks the format from the suffix)."""
+
+TABLE_KEYS: tuple[str, ...] = ("EDV", "ESV", "SV", "EF", "EDP", "ESP", "P_max", "stroke_work", "dPdt_max",
+                               "dPdt_min", "t_IVC", "t_ejection", "t_IVR", "t_filling", "closure_error")
+"""The metrics every text table prints, in this order (units in :data:`METRIC_UNITS`)."""
+
+
+class UsageError(ValueError):
+    """Bad command-line usage (reported like a ValueError: one line, exit code 2)."""
+
+
+# --------------------------------------------------------------------------- options
+
+
+def add_model_options(p: argparse.ArgumentParser, preset_required: bool = True) -> None:
+    """``--preset`` and ``--set`` (dest ``set``, a list)."""
+    p.add_argument("--preset", required=preset_required, default=None, help="sea or tcpa")
+    names = ", ".join([*PARAMETERS, "R2_scale", "PWM", "EDV"])
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help=f"override a parameter, each name once (SI mechanics, mmHg/mL/s hydraulics); names: {names}")
+
+
+def add_coupling_option(p: argparse.ArgumentParser) -> None:
+    """``--coupling`` (default None: two-way where it applies; see :func:`resolve_backend`)."""
+    p.add_argument("--coupling", default=None, choices=COUPLINGS,
+                   help="rigid-body coupling: fluid load on the plate (two-way, default) or not (one-way)")
+
+
+def add_output_options(p: argparse.ArgumentParser, json: bool = True, plot: bool = True, quiet: bool = False,
+                       mkdir: bool = True) -> None:
+    """``--json``, ``--plot``, ``--mkdir`` and ``--quiet`` as a command needs them."""
+    if json:
+        p.add_argument("--json", action="store_true", help="print one JSON document on stdout")
+    if plot:
+        p.add_argument("--plot", metavar="FILE.png", help=f"write a plot ({', '.join(PLOT_SUFFIXES)})")
+    if mkdir:
+        p.add_argument("--mkdir", action="store_true", help="create the output directory if it does not exist")
+    if quiet:
+        p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def add_sweep_options(p: argparse.ArgumentParser, required: bool = True) -> None:
+    """``--param`` and ``--values``."""
+    p.add_argument("--param", required=required, help="parameter to vary (e.g. x_ED, R2_scale, phi_M, F_ext, PWM, I)")
+    p.add_argument("--values", required=required, help="comma-separated values of --param, e.g. 1,2,4")
+
+
+# --------------------------------------------------------------------------- checks
+
+
+def params_from_args(args: argparse.Namespace) -> VentricleParams:
+    """The preset with the ``--set`` overrides applied (each checked; repeated names are an error)."""
+    if getattr(args, "preset", None) is None:
+        raise UsageError(f"{_prog(args)}: --preset is required here (sea or tcpa)")
+    return with_overrides(get_preset(args.preset), parse_assignments(args.set or []))
+
+
+def sweep_points(base: VentricleParams, param: str, text: str) -> list[tuple[str, VentricleParams]]:
+    """``(value, parameters)`` for every value of ``--values``, all built (so checked) before any solve."""
+    return [(v, with_overrides(base, {param: v})) for v in parse_values(text)]
+
+
+def check_plot(args: argparse.Namespace, attr: str = "plot") -> Path | None:
+    """The checked ``--plot`` path (suffix, directory, writable), or None; nothing is created."""
+    path = getattr(args, attr, None)
+    if path is None:
+        return None
+    return check_output_path(path, PLOT_SUFFIXES, getattr(args, "mkdir", False), f"--{attr}")
+
+
+def check_out_dir(args: argparse.Namespace, attr: str = "out") -> Path:
+    """The checked output directory of ``--out`` (it must exist unless ``--mkdir``); nothing is created."""
+    return check_output_path(getattr(args, attr), None, getattr(args, "mkdir", False), f"--{attr}")
+
+
+def make_parent(path: Path | None, args: argparse.Namespace, is_dir: bool = False) -> None:
+    """Create the checked output's directory when ``--mkdir`` asked for it (just before writing)."""
+    if path is not None and getattr(args, "mkdir", False):
+        (path if is_dir else path.parent).mkdir(parents=True, exist_ok=True)
+
+
+def resolve_backend(args: argparse.Namespace) -> None:
+    """Fill in ``--solver``/``--coupling`` defaults; an option the chosen backend ignores is an error."""
+    backend = getattr(args, "backend", "rigid")
+    if backend == "rigid":
+        if getattr(args, "solver", None) is not None:
+            raise UsageError(f"{_prog(args)}: --solver applies to --backend reduced only (the rigid-body model has "
+                             "its own integrator)")
+        args.coupling = args.coupling or "two-way"
+    else:
+        if getattr(args, "coupling", None) is not None:
+            raise UsageError(f"{_prog(args)}: --coupling applies to --backend rigid only")
+        args.solver = args.solver or "reference"
+
+
+def not_with(args: argparse.Namespace, option: str, names: dict[str, Any]) -> None:
+    """Refuse the options in ``names`` (attribute: value when not given) that ``option`` makes meaningless."""
+    given = [f"--{k.replace('_', '-')}" for k, unset in names.items() if getattr(args, k, unset) != unset]
+    if given:
+        verb = "does" if len(given) == 1 else "do"
+        raise UsageError(f"{_prog(args)}: {', '.join(given)} {verb} not apply with {option}")
+
+
+def _prog(args: argparse.Namespace) -> str:
+    return f"ventricle {getattr(args, 'command', None) or getattr(args, 'cmd', None) or ''}".rstrip()
+
+
+# --------------------------------------------------------------------------- text
+
+
+def number(v: str) -> Any:
+    """A ``--values`` item as it reads: an int if written as one, else a float, else the text."""
+    try:
+        f = float(v)
+    except ValueError:
+        return v
+    return int(f) if f.is_integer() and "." not in v and "e" not in v.lower() else f
+
+
+def metrics_table(rows: list[tuple[str, dict[str, float]]], keys: tuple[str, ...] = TABLE_KEYS) -> str:
+    """A fixed-width table: one row per (label, metrics), a header of names and one of units."""
+    width = max([14, *(len(label) + 2 for label, _ in rows)])
+    head = f"{'':>{width}}" + "".join(f"{k:>14}" for k in keys)
+    units = f"{'':>{width}}" + "".join(f"{METRIC_UNITS[k]:>14}" for k in keys)
+    lines = [head, units]
+    for label, m in rows:
+        lines.append(f"{label:>{width}}" + "".join(f"{m[k]:>14.4g}" for k in keys))
+    return "\n".join(lines)

@@ -1,0 +1,340 @@
+"""Every input gets an answer: one line naming the parameter and its range (exit 2), or physics.
+
+Each row of :data:`REFUSED` is a command line that must fail before computing anything: exit
+code 2, exactly one line on stderr that names the parameter (the row's fragment) and no
+traceback, and nothing created in the working directory or at the paths it names. Each row
+of :data:`EXTREME` is legal but extreme and must give the physical answer instead: a valve
+that never opens (P_th = 1e9, R2 = 1e30) or a motor that never runs (duty 0) ejects nothing,
+SV = 0 and t_ejection = 0, on both backends alike.
+
+The fast suite runs every row in this process (``main``) under a 20 s alarm; the slow suite
+runs them again as ``python -m softventricle.scripts.cli`` subprocesses with a 20 s timeout,
+for the exit codes and stderr as a user sees them.
+"""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from softventricle.models.parameters import get_preset, with_overrides
+from softventricle.models.rigid import simulate_rigid
+from softventricle.scripts.cli import main
+
+TIMEOUT_S = 20
+READ_ONLY = "/proc"  # a directory no one can create files in, not even root (chmod does not stop root)
+
+REFUSED = [
+    # stiffness and cycle length: a work budget names the parameter responsible (these hung)
+    (["simulate", "--preset", "sea", "--set", "R2=1e-9"], "R2=1e-09 mmHg·s/mL is out of range for the reference"),
+    (["simulate", "--preset", "sea", "--set", "R2=1e-9", "--solver", "batched"], "R2=1e-09 mmHg·s/mL is out of range"),
+    (["simulate", "--preset", "tcpa", "--set", "t_cycle=1e9"], "t_cycle=1e+09 s is out of range"),
+    (["simulate", "--preset", "tcpa", "--set", "t_cycle=1e9", "--solver", "batched"], "t_cycle=1e+09 s is out of"),
+    (["simulate", "--preset", "tcpa", "--set", "t_cycle=1e9", "--backend", "rigid"], "t_cycle=1e+09 s is out of"),
+    (["simulate", "--preset", "sea", "--set", "t_cycle=1", "--backend", "rigid"], "t_advance=1.5 is out of range"),
+    (["simulate", "--preset", "tcpa", "--set", "k_c=1e6", "--backend", "rigid"], "k_c=1e+06 N/m is out of range"),
+    (["simulate", "--preset", "sea", "--set", "k_s=1e7", "--backend", "rigid"], "k_s=1e+07 N/m is out of range"),
+    (["compare", "--preset", "tcpa", "--physics-dt", "0"], "physics_dt=0.0 is out of range"),
+    (["compare", "--preset", "tcpa", "--physics-dt", "1"], "physics_dt=1.0 is out of range"),
+    # values out of their physical range
+    (["simulate", "--preset", "tcpa", "--set", "V_free=1e-6"], "V_free=1e-06 mL is out of range"),
+    (["simulate", "--preset", "sea", "--set", "V_free=1e-6"], "V_free=1e-06 mL is out of range"),
+    (["simulate", "--preset", "tcpa", "--set", "I=1e3"], "I=1000.0 A is out of range"),
+    (["simulate", "--preset", "tcpa", "--set", "I=1e3", "--backend", "rigid"], "I=1000.0 A is out of range"),
+    (["simulate", "--preset", "sea", "--set", "R1=nan"], "R1=nan is out of range"),
+    (["simulate", "--preset", "sea", "--set", "C2=inf"], "C2=inf is out of range"),
+    (["simulate", "--preset", "tcpa", "--set", "phi_M=2.5"], "phi_M='2.5' must be a whole number"),
+    (["simulate", "--preset", "tcpa", "--set", "phi_M=0"], "phi_M=0 is out of range"),
+    (["simulate", "--preset", "sea", "--set", "x_ED=abc"], "x_ED='abc' is not a number"),
+    (["simulate", "--preset", "tcpa", "--set", "P_ref=40"], "P_ref=40.0 is out of range"),
+    (["simulate", "--preset", "tcpa", "--set", "systole_fraction=1"], "systole_fraction=1.0 is out of range"),
+    (["simulate", "--preset", "tcpa", "--set", "F_ext=-1"], "F_ext=-1.0 is out of range"),
+    (["simulate", "--preset", "tcpa", "--set", "tau_h=0"], "tau_h=0.0 is out of range"),
+    (["simulate", "--preset", "tcpa", "--set", "drive=magic"], "drive='magic' is not valid"),
+    (["simulate", "--preset", "sea", "--set", "L_max=0.01"], "x_ED=0.015 is out of range"),
+    (["simulate", "--preset", "sea", "--set", "EDV=1000"], "x_ED=-"),
+    (["simulate", "--preset", "sea", "--set", "R2_scale=0"], "R2_scale=0 is out of range"),
+    (["simulate", "--preset", "sea", "--set", "PWM=300"], "PWM=300 is out of range"),
+    (["simulate", "--preset", "sea", "--set", "I=0.4"], "unknown parameter 'I' for a SEA preset"),
+    # command-line hygiene: every value and path checked before anything is computed
+    (["simulate", "--preset", "sea", "--set", "R2=3", "--set", "R2=4"], "--set R2 is given twice"),
+    (["simulate", "--preset", "sea", "--backend", "rigid", "--solver", "batched"], "--solver applies to --backend"),
+    (["simulate", "--preset", "sea", "--coupling", "one-way"], "--coupling applies to --backend rigid only"),
+    (["sweep", "--preset", "sea", "--param", "x_ED", "--values", "0.015,,0.02"], "--values '0.015,,0.02' is malformed"),
+    (["sweep", "--preset", "sea", "--param", "x_ED", "--values", "0.015,0.02,-1"], "x_ED=-1.0 is out of range"),
+    (["sweep", "--preset", "sea", "--param", "nope", "--values", "1"], "unknown parameter 'nope'"),
+    (["sweep", "--preset", "sea", "--param", "x_ED", "--values", " "], "--values ' ' is malformed"),
+    (["compare", "--preset", "tcpa", "--param", "I", "--values", "0.4,,0.45"], "--values '0.4,,0.45' is malformed"),
+    (["compare", "--preset", "tcpa", "--param", "I"], "--param and --values go together"),
+    (["compare", "--preset", "tcpa", "--mode", "one-way"], "unrecognized arguments: --mode"),
+    (["simulate", "--preset", "tcpa", "--plot", "missing/x.png"], "--plot='missing/x.png': directory 'missing' does"),
+    (["simulate", "--preset", "tcpa", "--plot", "out.txt"], "--plot='out.txt' has an unsupported suffix"),
+    (["simulate", "--preset", "tcpa", "--plot", f"{READ_ONLY}/x.png"], f"directory '{READ_ONLY}' is not writable"),
+    (["sweep", "--preset", "sea", "--param", "x_ED", "--values", "0.02", "--plot", "x.gif"], "unsupported suffix"),
+    (["figures", "--out", "missing/figs"], "--out='missing/figs': directory 'missing/figs' does not exist"),
+    (["demo", "--out", READ_ONLY], f"directory '{READ_ONLY}' is not writable"),
+    (["render", "--preset", "tcpa", "--out", "missing/dir/x.mp4"], "directory 'missing/dir' does not exist"),
+    (["render", "--preset", "tcpa", "--out", f"{READ_ONLY}/x.mp4"], f"directory '{READ_ONLY}' is not writable"),
+    (["render", "--preset", "tcpa", "--out", "x.avi"], "out='x.avi' has an unsupported suffix"),
+    (["render", "--preset", "tcpa", "--out", "."], "out='.' has an unsupported suffix"),
+    (["render", "--preset", "tcpa", "--out", "x.mp4", "--fps", "1e-9"], "fps=1e-09 is out of range"),
+    (["render", "--preset", "tcpa", "--out", "x.mp4", "--cycles", "1000000000"], "cycles=1000000000 is out of range"),
+    (["render", "--out", "x.mp4"], "--preset is required"),
+    (["render", "--stills", "st", "--cycles", "2"], "--cycles does not apply with --stills"),
+    (["render", "--stills", "st", "--preset", "sea", "--camera", "side"], "--preset, --camera do not apply"),
+    (["render", "--preset", "tcpa", "--out", "x.mp4", "--set", "F_stall=1"], "unknown parameter 'F_stall' for a TCPA"),
+    (["fit", "missing.csv", "--preset", "tcpa"], "missing.csv: cannot read"),
+    (["fit", "missing.csv", "--preset", "tcpa", "--samples", "0"], "--samples=0 is out of range"),
+    (["design", "--preset", "tcpa", "--target-sv", "5", "--target-pmax", "40", "--axis", "I=0:1:1e-12"],
+     "--axis 'I=0:1:1e-12' is out of range"),
+    (["design", "--preset", "tcpa", "--target-sv", "5", "--target-pmax", "40", "--axis", "phi_M=2,,4"],
+     "--axis phi_M '2,,4' is malformed"),
+    (["design", "--preset", "tcpa", "--target-sv", "5", "--target-pmax", "40", "--axis", "phi_M=2.5"],
+     "phi_M takes whole numbers"),
+    (["isometric", "missing.csv", "--replace"], "--replace applies with --write-type only"),
+]
+
+# legal but extreme: (argv, backend) -> SV = 0 and t_ejection = 0
+NEVER_EJECTS = [
+    pytest.param(["--preset", "tcpa", "--set", "P_th=1e9"], id="tcpa-P_th=1e9"),
+    pytest.param(["--preset", "sea", "--set", "P_th=1e9"], id="sea-P_th=1e9"),
+    pytest.param(["--preset", "tcpa", "--set", "R2=1e30"], id="tcpa-R2=1e30"),
+    pytest.param(["--preset", "sea", "--set", "R2=1e30"], id="sea-R2=1e30"),
+    pytest.param(["--preset", "sea", "--set", "duty=0"], id="sea-duty=0"),
+    pytest.param(["--preset", "sea", "--set", "PWM=0"], id="sea-PWM=0"),
+]
+# the batched SEA and the rigid body iterate tens of cycles (seconds each) to the periodic volume
+BACKENDS = [
+    pytest.param([], id="reduced"),
+    pytest.param(["--solver", "batched"], id="batched", marks=pytest.mark.slow),
+    pytest.param(["--backend", "rigid"], id="rigid", marks=pytest.mark.slow),
+]
+
+
+@contextmanager
+def alarm(seconds: int):
+    def expire(signum, frame):
+        raise TimeoutError(f"no answer within {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+def _listing(root: Path) -> list[str]:
+    return sorted(str(p.relative_to(root)) for p in root.rglob("*"))
+
+
+@pytest.mark.parametrize(("argv", "fragment"), REFUSED, ids=[" ".join(a)[:60] for a, _ in REFUSED])
+def test_refused_before_computing_with_one_line(argv, fragment, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    before = _listing(tmp_path)
+    with alarm(TIMEOUT_S):
+        code = main(argv)
+    out, err = capsys.readouterr()
+    assert code == 2, err
+    assert len(err.splitlines()) == 1 and err.startswith("error: "), err
+    assert fragment in err and "Traceback" not in err
+    assert out == ""
+    assert _listing(tmp_path) == before  # nothing created, not even a directory
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("argv", "fragment"), REFUSED, ids=[" ".join(a)[:60] for a, _ in REFUSED])
+def test_refused_as_a_console_command(argv, fragment, tmp_path):
+    """The same rows as a user runs them: exit code 2 and one line on stderr, within 20 s."""
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    p = subprocess.run([sys.executable, "-m", "softventricle.scripts.cli", *argv], capture_output=True, text=True,
+                       cwd=tmp_path, timeout=TIMEOUT_S, env=env)
+    assert p.returncode == 2, p.stderr
+    assert len(p.stderr.splitlines()) == 1 and fragment in p.stderr and "Traceback" not in p.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("argv", NEVER_EJECTS)
+def test_nothing_ejected_is_the_same_answer_on_every_backend(argv, backend, capsys):
+    """No outflow: SV = 0 and no ejection phase; the chamber has filled until the inlet stops
+    opening, so the cycle closes and nothing flows in either."""
+    with alarm(TIMEOUT_S):
+        code = main(["simulate", *argv, *backend, "--json", "--trace"])
+    out, err = capsys.readouterr()
+    assert code == 0 and err == "", err
+    doc = json.loads(out)
+    m, tr = doc["metrics"], doc["trace"]
+    assert m["SV"] == pytest.approx(0.0, abs=1e-6)
+    assert m["t_ejection"] == 0.0 and "ejection" not in tr["phase"]
+    assert max(tr["Q_out"]) < 1e-9
+    assert m["closure_error"] < 2e-4  # the batched solver's periodicity tolerance is 1e-4
+    assert min(tr["P"]) == pytest.approx(doc["params"]["P_ref"]["value"], abs=0.02)  # filled to the inlet's threshold
+
+
+def test_nothing_ejected_is_the_same_on_the_rigid_body():
+    """The fast suite's rigid-body row of the table above: a SEA whose outlet never opens."""
+    with alarm(TIMEOUT_S):
+        rigid = simulate_rigid(with_overrides(get_preset("sea"), {"P_th": 1e9}))
+    assert rigid.metrics["SV"] == pytest.approx(0.0, abs=1e-6) and rigid.metrics["t_ejection"] == 0.0
+    assert np.min(rigid.trace.P) == pytest.approx(5.0, abs=0.02)
+
+
+def test_nothing_ejected_agrees_between_the_reduced_solvers():
+    from softventricle.models.simulate import simulate
+
+    p = with_overrides(get_preset("tcpa"), {"P_th": 1e9})
+    ref, bat = simulate(p), simulate(p, solver="batched")
+    assert ref.trace.cycles < 20 and bat.trace.cycles < 30  # no 200-cycle creep
+    assert bat.metrics["EDV"] == pytest.approx(ref.metrics["EDV"], abs=1e-3)
+    assert bat.metrics["EDP"] == pytest.approx(ref.metrics["EDP"], abs=1e-3)
+
+
+# --------------------------------------------------------------------------- the library
+
+
+def _tcpa():
+    from softventricle.models.parameters import get_preset
+
+    return get_preset("tcpa")
+
+
+def _refused(fn, fragment):
+    with alarm(TIMEOUT_S), pytest.raises(ValueError, match=fragment):
+        fn()
+
+
+@pytest.mark.parametrize(("dt", "fragment"), [(-1.0, r"dt=-1.0 is out of range"), (0.0, "dt=0.0"),
+                                              (math.nan, "dt=nan"), (1e9, "dt=1000000000.0"),
+                                              (1e-9, r"dt=1e-09 s is out of range for the batched solver")])
+def test_simulate_many_refuses_a_bad_step(dt, fragment):
+    from softventricle.models.simulate import simulate_many
+
+    _refused(lambda: simulate_many([_tcpa()], dt=dt), fragment)
+
+
+@pytest.mark.parametrize("kw", [{"max_cycles": 0}, {"max_cycles": 2.5}, {"tol": 0.0}, {"tol": math.inf},
+                                {"warm_dt": -1.0}])
+def test_solve_batched_refuses_bad_arguments(kw):
+    from softventricle.models.awk3 import stack_coefficients
+    from softventricle.models.solvers import solve_batched
+
+    _refused(lambda: solve_batched(stack_coefficients([_tcpa()]), **kw), f"{next(iter(kw))}=")
+
+
+@pytest.mark.parametrize("kw", [{"max_cycles": 0}, {"samples": 1}, {"tol": -1.0}, {"rtol": 2.0}])
+def test_solve_reference_refuses_bad_arguments(kw):
+    from softventricle.models.awk3 import coefficients
+    from softventricle.models.solvers import solve_reference
+
+    _refused(lambda: solve_reference(coefficients(_tcpa()), **kw), f"{next(iter(kw))}=")
+
+
+def test_the_stiffness_budget_names_the_parameter_and_a_range_that_works():
+    """The bound in the message is real: just inside it the solve runs, just outside it is refused."""
+    import re
+
+    from softventricle.models.parameters import get_preset, with_overrides
+    from softventricle.models.simulate import simulate
+
+    sea = get_preset("sea")
+    with pytest.raises(ValueError, match="R2=1e-09") as err:
+        simulate(with_overrides(sea, {"R2": 1e-9}))
+    bound = float(re.search(r"R2 ≥ ([0-9.e+-]+)", str(err.value)).group(1))
+    with pytest.raises(ValueError, match="R2="):
+        simulate(with_overrides(sea, {"R2": 0.9 * bound}))
+    assert simulate(with_overrides(sea, {"R2": 1.1 * bound})).metrics["SV"] > 0
+
+
+@pytest.mark.parametrize(("change", "fragment"), [
+    (lambda d: {**d, "kind": "pump"}, "kind='pump' is not valid"),
+    (lambda d: {**d, "hydraulics": {**d["hydraulics"], "R1": "3"}}, "R1='3' is not a number"),
+    (lambda d: {**d, "hydraulics": {**d["hydraulics"], "R1": True}}, "R1=True is not a number"),
+    (lambda d: {**d, "actuator": {**d["actuator"], "phi_M": 4.5}}, "phi_M=4.5 is not a whole number"),
+    (lambda d: {**d, "hydraulics": {k: v for k, v in d["hydraulics"].items() if k != "R1"}}, "hydraulics="),
+    (lambda d: {**d, "chamber": {**d["chamber"], "volume": 1.0}}, "chamber="),
+    (lambda d: {k: v for k, v in d.items() if k != "protocol"}, "params keys"),
+    (lambda d: [d], "is not a dict"),
+])
+def test_from_dict_refuses_what_to_dict_cannot_make(change, fragment):
+    from softventricle.models.parameters import from_dict
+
+    _refused(lambda: from_dict(change(_tcpa().to_dict())), fragment)
+
+
+@pytest.mark.parametrize("action", [math.nan, math.inf, -math.inf, 1e6, "on", None])
+@pytest.mark.parametrize("backend", ["reduced", "rigid"])
+def test_every_physics_refuses_a_non_finite_or_out_of_range_action(backend, action):
+    from softventricle.models.physics import ReducedPhysics
+
+    if backend == "rigid":
+        from softventricle.models.rigid import RigidVentricle
+
+        sim = RigidVentricle(_tcpa())
+    else:
+        sim = ReducedPhysics(_tcpa())
+    before = sim.get_state()
+    _refused(lambda: sim.step(action), "action=")
+    assert sim.get_state() == before if backend == "reduced" else True
+
+
+@pytest.mark.parametrize(("kw", "fragment"), [({"control_dt": math.inf}, "control_dt=inf"),
+                                              ({"control_dt": 1e6, "physics_dt": 1e6}, "physics_dt=1000000.0"),
+                                              ({"physics_dt": -1.0}, "physics_dt=-1.0"),
+                                              ({"control_dt": 0.1, "physics_dt": 0.03}, "not a whole number")])
+def test_reduced_physics_refuses_a_bad_step(kw, fragment):
+    from softventricle.models.physics import ReducedPhysics
+
+    _refused(lambda: ReducedPhysics(_tcpa(), **kw), fragment)
+
+
+def test_mujoco_instability_is_a_value_error_not_a_reset():
+    """A model made unstable behind the builder's back: MuJoCo warns (bad acceleration) and
+    would reset and run on; the step refuses instead, naming MuJoCo's warning."""
+    import mujoco
+
+    from softventricle.models.rigid import RigidVentricle
+
+    sim = RigidVentricle(_tcpa())
+    sim.model.jnt_stiffness[sim.model.joint("plate").id] = 1e13
+    printer = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda message: None)
+    try:
+        _refused(lambda: sim.step(1.0), "MuJoCo: bad acceleration")
+    finally:
+        mujoco.set_mju_user_warning(printer)
+
+
+def test_rigid_stiffness_refused_before_compiling_with_a_bound_that_works():
+    import re
+
+    from softventricle.models.parameters import get_preset, with_overrides
+    from softventricle.models.rigid import RigidVentricle
+
+    with pytest.raises(ValueError, match="k_s=1e") as err:
+        RigidVentricle(with_overrides(get_preset("sea"), {"k_s": 1e7}))
+    bound = float(re.search(r"k_s ≤ ([0-9.e+-]+) N/m", str(err.value)).group(1))
+    RigidVentricle(with_overrides(get_preset("sea"), {"k_s": 0.99 * bound}))
+    with pytest.raises(ValueError, match="is out of range for physics_dt=0.001 s"):
+        RigidVentricle(with_overrides(get_preset("sea"), {"k_s": 1.01 * bound}))
+
+
+def test_a_chamber_that_would_empty_is_refused_with_the_volume_that_suffices():
+    import re
+
+    from softventricle.models.parameters import with_overrides
+    from softventricle.models.simulate import simulate
+
+    with pytest.raises(ValueError, match="V_free=1e-06") as err:
+        simulate(with_overrides(_tcpa(), {"V_free": 1e-6}))
+    bound = float(re.search(r"V_free > ([0-9.e+-]+) mL", str(err.value)).group(1))
+    r = simulate(with_overrides(_tcpa(), {"V_free": bound + 0.5}))
+    assert 0 < r.metrics["ESV"] < 1.0 and np.min(r.trace.V) > 0
