@@ -1160,7 +1160,7 @@ def render_stills(
         out_dir.mkdir(parents=True, exist_ok=True)
     for path, img in images:
         with atomic_write(path) as tmp:
-            imageio.imwrite(tmp, img, optimize=True, extension=".png")
+            imageio.imwrite(tmp, img, optimize=True)
     return [path for path, _ in images]
 
 

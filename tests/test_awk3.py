@@ -39,10 +39,11 @@ def test_default_presets_have_all_four_phases_and_close(preset, sea, tcpa):
     assert order == ["IVC", "ejection", "IVR", "filling"]
 
 
+# slow rows: the SEA's extreme preloads, afterloads and loads (its default loop closes in the fast suite too)
 @pytest.mark.parametrize(("preset", "param", "values"), [
-    ("sea", "x_ED", (0.0, 0.01, 0.02, 0.025)),
-    ("sea", "R2_scale", (0.25, 8.0)),
-    ("sea", "F_ext", (0.0, 30.0)),
+    pytest.param("sea", "x_ED", (0.0, 0.01, 0.02, 0.025), marks=pytest.mark.slow),
+    pytest.param("sea", "R2_scale", (0.25, 8.0), marks=pytest.mark.slow),
+    pytest.param("sea", "F_ext", (0.0, 30.0), marks=pytest.mark.slow),
     ("tcpa", "phi_M", (2, 12)),
     ("tcpa", "I", (0.3, 0.6)),
     ("tcpa", "drive", ("thermal",)),
@@ -157,14 +158,17 @@ def test_sea_afterload_fig4c():
     assert sv[3] <= 0.85 * sv[1]
 
 
-@pytest.mark.parametrize(("param", "values"), [("phi_M", (0, 2, 4)), ("F_ext", (0.0, 5.0, 10.0)),
-                                               ("duty", (0.8, 0.7, 0.6))])
+# slow: Figs. 4d-e's inotropy trends, three SEA sweeps (Fig. 4b's preload and 4c's afterload run fast)
+@pytest.mark.parametrize(("param", "values"), [pytest.param("phi_M", (0, 2, 4), marks=pytest.mark.slow),
+                                               pytest.param("F_ext", (0.0, 5.0, 10.0), marks=pytest.mark.slow),
+                                               pytest.param("duty", (0.8, 0.7, 0.6), marks=pytest.mark.slow)])
 def test_sea_inotropy_fig4d_4e(param, values):
     m = sweep("sea", param, values)
     assert np.all(np.diff(_series(m, "P_max")) < 0), param
     assert np.all(np.diff(_series(m, "SV")) < 0), param
 
 
+@pytest.mark.slow  # Fig. S5c's duty trend (Fig. 4d's trend, the same monotonic check, runs fast)
 def test_sea_duty_fig_s5c():
     """PWM 255 → 232: SV falls and the peak pressure does not rise (Eq. 19 remark)."""
     full, reduced = sweep("sea", "PWM", (255, 232))
@@ -172,6 +176,7 @@ def test_sea_duty_fig_s5c():
     assert reduced["P_max"] <= full["P_max"]
 
 
+@pytest.mark.slow  # three SEA duties reaching the end stop
 def test_sea_peak_actuation_pressure_independent_of_duty_at_the_end_stop():
     """Eq. 19 remark: once arrested, the compression is set by geometry, not by the duty."""
     r = [run("sea", x_ED=0.02, duty=d) for d in (1.0, 0.9)]
@@ -223,7 +228,8 @@ def test_thermal_drive_is_more_sensitive_to_current_than_eq_f9():
 # ------------------------------------------------------------------ solvers agree
 
 
-@pytest.mark.parametrize("preset", ["sea", "tcpa"])
+# slow row: the SEA (3,000 RK4 steps a cycle, its end stop inside a step); TCPA runs fast
+@pytest.mark.parametrize("preset", [pytest.param("sea", marks=pytest.mark.slow), "tcpa"])
 def test_batched_solver_agrees_with_the_reference(preset):
     base = get_preset(preset)
     if preset == "sea":

@@ -28,7 +28,9 @@ def _found_in_top3(result, known):
     return result.rows[0]["loop_error"] <= known_err
 
 
-@pytest.mark.parametrize(("preset", "axes", "known"), [("tcpa", TCPA_AXES, TCPA_KNOWN), ("sea", SEA_AXES, SEA_KNOWN)])
+# slow row: the SEA search (batched SEA cycles are 10x the TCPA's steps); the TCPA search runs fast
+@pytest.mark.parametrize(("preset", "axes", "known"), [("tcpa", TCPA_AXES, TCPA_KNOWN),
+                                                      pytest.param("sea", SEA_AXES, SEA_KNOWN, marks=pytest.mark.slow)])
 def test_target_made_by_a_known_design_is_found(preset, axes, known):
     base = get_preset(preset)
     tr = simulate(with_overrides(base, known)).trace  # the reference solver makes the target
@@ -41,6 +43,7 @@ def test_target_made_by_a_known_design_is_found(preset, axes, known):
     assert result.rows[0]["loop_error"] < 0.01
 
 
+@pytest.mark.slow  # a second search, with a budget below the grid
 def test_budget_below_the_grid_searches_neighbours_of_the_best():
     base = get_preset("tcpa")
     tr = simulate(with_overrides(base, TCPA_KNOWN)).trace
@@ -84,6 +87,7 @@ def test_parse_axis(text, name, values):
     assert D.parse_axis(text) == (name, values)
 
 
+@pytest.mark.slow  # the whole `ventricle design` path with uncertainty intervals and a plot
 def test_design_cli_json_is_a_ranked_list_with_intervals(tmp_path, capsys):
     base = get_preset("tcpa")
     tr = simulate(with_overrides(base, TCPA_KNOWN)).trace

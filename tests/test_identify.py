@@ -43,6 +43,7 @@ def _recovers(preset: str, seed: int):
     return fit
 
 
+@pytest.mark.slow  # identification with the reference solver: hundreds of periodic solves
 def test_tcpa_fit_recovers_known_parameters_from_noisy_traces():
     _recovers("tcpa", 1)
 
@@ -52,6 +53,7 @@ def test_sea_fit_recovers_known_parameters_from_noisy_traces():
     _recovers("sea", 2)
 
 
+@pytest.mark.slow  # identification with the reference solver; the never-ejecting physics is fast in test_bad_inputs
 def test_a_valve_that_never_opens_leaves_its_resistance_and_threshold_unidentified():
     """With P_th above every pressure reached nothing flows out, so in the periodic state nothing
     flows in either (the chamber has filled until the inlet stops opening): R2, P_th and R4 have
@@ -81,6 +83,7 @@ def test_sv_interval_covers_the_truth_at_its_stated_rate():
     assert 0.80 <= hits / 40 <= 0.97
 
 
+@pytest.mark.slow  # `ventricle fit` end to end: identification, 1,000 uncertainty draws, the plot
 def test_fit_cli_json_and_plot(tmp_path, capsys):
     base, truth = perturbed("tcpa", 5)
     csv = tmp_path / "meas.csv"

@@ -19,7 +19,8 @@ def periodic_rows(sim, protocol, cycles=8):
     return rows
 
 
-@pytest.mark.parametrize("preset", ["sea", "tcpa"])
+# slow row: the SEA (the TCPA's protocol runs fast)
+@pytest.mark.parametrize("preset", [pytest.param("sea", marks=pytest.mark.slow), "tcpa"])
 def test_paper_protocol_through_the_reduced_physics_reproduces_the_periodic_cycle(preset):
     params = get_preset(preset)
     sim = ReducedPhysics(params, control_dt=0.01, physics_dt=0.01)

@@ -66,8 +66,9 @@ def test_pv_panel_colours_segments_by_phase():
     assert not np.all(inside == PHASE_COLORS["filling"], axis=-1).any()
 
 
-@pytest.mark.parametrize("params", [SEA, TCPA], ids=["sea", "tcpa"])
-@pytest.mark.parametrize("traces", [False, True], ids=["loop", "traces"])
+# slow: the SEA and the loop-only panel (the TCPA panel with traces, the fullest, runs fast)
+@pytest.mark.parametrize("params", [pytest.param(SEA, marks=pytest.mark.slow), TCPA], ids=["sea", "tcpa"])
+@pytest.mark.parametrize("traces", [pytest.param(False, marks=pytest.mark.slow), True], ids=["loop", "traces"])
 def test_legend_does_not_overlap_the_loops(params, traces):
     """The legend's box (matplotlib's window extent) holds no pixel of either loop's line."""
     red = simulate(params).trace
@@ -153,7 +154,8 @@ def _instants(params):
     return sim, PaperProtocol(params, sim.control_dt).k_sys
 
 
-@pytest.mark.parametrize("params", [SEA_SPRINGS, TCPA], ids=["sea", "tcpa"])
+# slow row: the TCPA rig (the SEA's, with springs and motor, has more parts and runs fast)
+@pytest.mark.parametrize("params", [SEA_SPRINGS, pytest.param(TCPA, marks=pytest.mark.slow)], ids=["sea", "tcpa"])
 def test_rig_fills_its_half_and_the_plate_moves(params):
     """From the pixels: the rig's bounding box covers at least half of the 3-D view, and
     the plate's image moves up between end-diastole and end-systole."""
@@ -231,7 +233,8 @@ def test_tcpa_coils_follow_temperature():
     view.close()
 
 
-@pytest.mark.parametrize("params", [SEA, TCPA], ids=["sea", "tcpa"])
+# slow row: the SEA (the TCPA's frames run fast)
+@pytest.mark.parametrize("params", [pytest.param(SEA, marks=pytest.mark.slow), TCPA], ids=["sea", "tcpa"])
 def test_rgb_array_frames(params):
     sim = RigidVentricle(params)
     panel = PVPanel(160, 160, (30.0, 70.0), (0.0, 60.0))
@@ -253,6 +256,7 @@ def test_renderer_rejects_oversized_frames():
         VentricleRenderer(RigidVentricle(TCPA), width=4000, height=480)
 
 
+@pytest.mark.slow  # a whole cycle of frames
 def test_last_frame_of_a_cycle_closes_the_loop():
     result, sim, _ = simulate_rigid(TCPA, return_sim=True)
     panel = PVPanel(160, 160, (50.0, 70.0), (-15.0, 40.0))
@@ -282,6 +286,7 @@ def test_render_video_mp4_reads_back(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["tcpa.mp4"]  # no partial file left
 
 
+@pytest.mark.slow  # the GIF path through the CLI (the missing-directory test renders a GIF fast)
 def test_render_cli_gif(tmp_path, capsys):
     from softventricle.scripts.rigid_cli import add_commands
 
@@ -297,6 +302,7 @@ def test_render_cli_gif(tmp_path, capsys):
     assert len(frames) == 10 and frames[0].shape[:2] == (128, 256)
 
 
+@pytest.mark.slow  # a video with traces (the traces panel itself is drawn fast in the legend test)
 def test_traces_below_the_loop(tmp_path):
     info = render_video(SEA, tmp_path / "t.gif", width=240, height=240, fps=2, speed=30, traces=True, progress=False)
     frame = imageio.mimread(tmp_path / "t.gif")[-1][..., :3]
@@ -373,7 +379,9 @@ def test_video_writer_rejects_suffix(tmp_path):
         VideoWriter(tmp_path / "x.webm")
 
 
-@pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)], ids=["TERM", "INT"])
+# slow row: SIGTERM (the same abort path as Ctrl-C, which runs fast)
+@pytest.mark.parametrize(("sig", "code"), [pytest.param(signal.SIGTERM, 143, marks=pytest.mark.slow),
+                                           (signal.SIGINT, 130)], ids=["TERM", "INT"])
 def test_killed_render_leaves_no_file(tmp_path, sig, code):
     """`ventricle render` killed mid-video: exit 143 (TERM) or 130 (Ctrl-C), one line on
     stderr, and nothing at the output path (nor a partial file beside it)."""

@@ -189,7 +189,8 @@ def test_two_way_applies_fluid_load():
     assert one.data.qfrc_applied[one.plate_dadr] == 0.0
 
 
-@pytest.mark.parametrize("params", [SEA, TCPA])
+# slow row: the TCPA (the SEA's, with its motor brake in the state, runs fast)
+@pytest.mark.parametrize("params", [SEA, pytest.param(TCPA, marks=pytest.mark.slow)])
 def test_reset_and_state_restore_are_exact(params):
     sim = RigidVentricle(params, mode="two-way")
     protocol = PaperProtocol(params)
@@ -238,9 +239,11 @@ def _end_systole(params, mode="one-way", **kw):
     return res, sim, rows, i
 
 
+# slow rows: the other preloads, loads and the motor stopping short at PWM 232 (the preset runs fast)
 @pytest.mark.parametrize(
     "overrides",
-    [{}, {"x_ED": 0.0175}, {"x_ED": 0.02}, {"phi_M": 4}, {"phi_M": 4, "F_ext": 5.0}, {"PWM": 232}],
+    [{}, *(pytest.param(o, marks=pytest.mark.slow) for o in ({"x_ED": 0.0175}, {"x_ED": 0.02}, {"phi_M": 4},
+                                                            {"phi_M": 4, "F_ext": 5.0}, {"PWM": 232}))],
 )
 def test_quasi_static_sea_end_systole_matches_eq18(overrides):
     """Closed outlet (no ejection): ES compression Eq. 18, end stop Eq. 15, P_act Eq. 19.
@@ -284,8 +287,10 @@ def test_sea_motor_advance_follows_force_velocity_law():
     assert mech["z"][k] == pytest.approx(ref.z[j], rel=0.01)
 
 
+# slow rows: the other currents, module counts and loads (the preset runs fast, both forces)
 @pytest.mark.parametrize("force", ["stroke", "force"])
-@pytest.mark.parametrize("overrides", [{}, {"I": 0.40}, {"I": 0.425}, {"phi_M": 8}, {"F_ext": 0.0}])
+@pytest.mark.parametrize("overrides", [{}, *(pytest.param(o, marks=pytest.mark.slow)
+                                             for o in ({"I": 0.40}, {"I": 0.425}, {"phi_M": 8}, {"F_ext": 0.0}))])
 def test_quasi_static_tcpa_end_systole_matches_eqs_20_24(overrides, force):
     """Closed outlet: ED elongation Eq. 20, ES compression Δx = δ_ED + δ_ES (Eqs. 22-23),
     P_act Eq. 24 at T = 1 (the thermal state at the reference current); both activation
@@ -311,7 +316,8 @@ def test_quasi_static_tcpa_end_systole_matches_eqs_20_24(overrides, force):
         assert sim.data.ten_length[0] - mus.length_m == pytest.approx(d_ed, rel=1e-6)
 
 
-@pytest.mark.parametrize("params", [SEA, TCPA])
+# slow row: the SEA (the TCPA's limit runs fast)
+@pytest.mark.parametrize("params", [pytest.param(SEA, marks=pytest.mark.slow), TCPA])
 def test_one_way_matches_reduced_order(params):
     red = simulate(with_overrides(params, {"drive": "thermal"}) if params.kind == "tcpa" else params).metrics
     rig = simulate_rigid(params, mode="one-way").metrics
@@ -321,7 +327,8 @@ def test_one_way_matches_reduced_order(params):
         assert rig[k] == pytest.approx(red[k], abs=tol), k
 
 
-@pytest.mark.parametrize("params", [SEA, TCPA])
+# slow row: the TCPA (the SEA's books run fast)
+@pytest.mark.parametrize("params", [SEA, pytest.param(TCPA, marks=pytest.mark.slow)])
 def test_two_way_energy_balance(params):
     """Per cycle the actuator's work on the plate is the stroke work −∮P dV plus what the
     plate's dashpot dissipates, within 1 %."""
@@ -352,6 +359,7 @@ def test_two_way_closed_outlet_end_systole_counts_k_c_once():
     assert swept == pytest.approx(C * (res.trace.P[i] - res.trace.P[0]) - dV_in, rel=1e-3)
 
 
+@pytest.mark.slow  # two-way cycles of both presets (the fast suite checks a shut outlet on the rigid body)
 @pytest.mark.parametrize("params", [SEA, TCPA])
 def test_rigid_valves_are_passive(params):
     for mode in MODES:
@@ -380,6 +388,7 @@ def test_hundred_cycles_finite_and_edv_drift(params):
 # --------------------------------------------------------------------------- result contract
 
 
+@pytest.mark.slow  # the rigid result's JSON contract (test_cli checks it through the CLI, fast)
 def test_result_contract():
     res = simulate_rigid(TCPA, mode="one-way")
     doc = res.to_json()
@@ -390,6 +399,7 @@ def test_result_contract():
     json.dumps(doc)
 
 
+@pytest.mark.slow  # 14 rigid-body runs (two scenarios, damping and compliance spreads)
 def test_compare_cli_json(capsys):
     from softventricle.scripts.rigid_cli import add_commands
 

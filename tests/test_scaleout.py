@@ -16,6 +16,7 @@ def _sets():
     return out
 
 
+@pytest.mark.slow  # starts a Dask LocalCluster (worker processes)
 def test_dask_local_cluster_equals_in_process_exactly():
     distributed = pytest.importorskip("distributed")
     sets = _sets()
@@ -30,6 +31,7 @@ def test_dask_local_cluster_equals_in_process_exactly():
         np.testing.assert_array_equal(here[k], there[k], err_msg=k)
 
 
+@pytest.mark.slow  # 14 batched solves, four of them alone
 def test_groups_and_chunks_do_not_change_a_set_s_result_beyond_the_step():
     sets = _sets()
     together = evaluate_sets(sets, EvalOptions(record=False), chunk_size=3)
@@ -51,6 +53,7 @@ def test_loop_shape_error_is_a_distance_in_scaled_units():
     assert loop_shape_error(tr.V, tr.P + 0.2 * target.P_scale, target) > shifted
 
 
+@pytest.mark.slow  # two `ventricle design` runs, one on a Dask LocalCluster
 def test_design_cli_on_a_scheduler_address_prints_the_in_process_ranking(capsys):
     import json
 
