@@ -306,7 +306,7 @@ def closed_valves(c: Coefficients) -> Coefficients:
     return replace(c, R2=inf, R4=inf)
 
 
-CLOSED_MAX_CYCLES = 8
+CLOSED_MAX_CYCLES = 4
 """Most cycles :func:`_fill_reference` and the batched top-up spend on the shut-valve periodic pressure
 (it contracts by 10⁻² or more a cycle; the batched SEA can instead alternate between two
 cycles, whose higher lowest pressure is then taken: the step falls short rather than beyond)."""

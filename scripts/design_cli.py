@@ -23,6 +23,7 @@ import numpy as np
 from softventricle.models import design as design_mod
 from softventricle.models import identify as ident
 from softventricle.models import isometric as iso
+from softventricle.models.datafiles import check_output_path
 from softventricle.models.metrics import METRIC_UNITS
 from softventricle.models.parameters import get_preset, parse_assignments, with_overrides
 from softventricle.models.simulate import simulate
@@ -187,6 +188,8 @@ def cmd_isometric(args: argparse.Namespace) -> int:
     if args.replace and not args.write_type:
         raise UsageError("ventricle isometric: --replace applies with --write-type only")
     plot = check_plot(args)
+    if args.write_type and args.types_file:
+        check_output_path(args.types_file, (".json",), args.mkdir, "--types-file")
     with types_file(args.types_file):
         data = iso.read_isometric_csv(args.data)
         fit = iso.fit_isometric(data, args.length)

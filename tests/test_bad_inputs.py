@@ -109,6 +109,7 @@ NEVER_EJECTS = [
     pytest.param(["--preset", "sea", "--set", "R2=1e30"], id="sea-R2=1e30"),
     pytest.param(["--preset", "sea", "--set", "duty=0"], id="sea-duty=0"),
     pytest.param(["--preset", "sea", "--set", "PWM=0"], id="sea-PWM=0"),
+    pytest.param(["--preset", "sea", "--set", "F_stall=1"], id="sea-F_stall=1"),  # the motor cannot push
 ]
 # the batched SEA and the rigid body iterate tens of cycles (seconds each) to the periodic volume
 BACKENDS = [
@@ -177,7 +178,10 @@ def test_nothing_ejected_is_the_same_answer_on_every_backend(argv, backend, caps
     assert m["t_ejection"] == 0.0 and "ejection" not in tr["phase"]
     assert max(tr["Q_out"]) < 1e-9
     assert m["closure_error"] < 2e-4  # the batched solver's periodicity tolerance is 1e-4
-    assert min(tr["P"]) == pytest.approx(doc["params"]["P_ref"]["value"], abs=0.02)  # filled to the inlet's threshold
+    # filled until the inlet stops opening: the lowest pressure at its threshold (the batched
+    # SEA's and the rigid body's a little above it, between their samples), and no inflow left
+    assert -0.02 < min(tr["P"]) - doc["params"]["P_ref"]["value"] < 0.3
+    assert np.trapezoid(tr["Q_in"], tr["t"]) < 2e-4
 
 
 def test_nothing_ejected_is_the_same_on_the_rigid_body():
@@ -185,7 +189,7 @@ def test_nothing_ejected_is_the_same_on_the_rigid_body():
     with alarm(TIMEOUT_S):
         rigid = simulate_rigid(with_overrides(get_preset("sea"), {"P_th": 1e9}))
     assert rigid.metrics["SV"] == pytest.approx(0.0, abs=1e-6) and rigid.metrics["t_ejection"] == 0.0
-    assert np.min(rigid.trace.P) == pytest.approx(5.0, abs=0.02)
+    assert -0.02 < np.min(rigid.trace.P) - 5.0 < 0.3 and np.trapezoid(rigid.trace.Q_in, rigid.trace.t) < 2e-4
 
 
 def test_nothing_ejected_agrees_between_the_reduced_solvers():
@@ -338,3 +342,67 @@ def test_a_chamber_that_would_empty_is_refused_with_the_volume_that_suffices():
     bound = float(re.search(r"V_free > ([0-9.e+-]+) mL", str(err.value)).group(1))
     r = simulate(with_overrides(_tcpa(), {"V_free": bound + 0.5}))
     assert 0 < r.metrics["ESV"] < 1.0 and np.min(r.trace.V) > 0
+
+
+# --------------------------------------------------------------------------- before computing, and Ctrl-C
+
+
+@pytest.mark.parametrize("argv", [
+    ["sweep", "--preset", "sea", "--param", "x_ED", "--values", "0.015,0.02,-1"],
+    ["sweep", "--preset", "sea", "--param", "x_ED", "--values", "0.015,0.02", "--plot", "out.txt"],
+    ["simulate", "--preset", "tcpa", "--plot", "missing/x.png"],
+    ["compare", "--preset", "tcpa", "--param", "I", "--values", "0.45,0.4", "--plot", "missing/x.png"],
+])
+def test_a_bad_value_or_path_fails_before_the_first_simulation(argv, tmp_path, monkeypatch, capsys):
+    from softventricle.scripts import cli, rigid_cli
+
+    def no_simulation(*args, **kwargs):
+        raise AssertionError("simulated before every value and path was checked")
+
+    for module, name in ((cli, "simulate"), (rigid_cli, "simulate"), (rigid_cli, "simulate_rigid")):
+        monkeypatch.setattr(module, name, no_simulation)
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    assert len(capsys.readouterr().err.splitlines()) == 1
+
+
+@pytest.mark.parametrize(("interrupt", "code", "word"), [(KeyboardInterrupt, 130, "interrupted"),
+                                                          (None, 143, "terminated")])
+def test_every_subcommand_stops_on_ctrl_c_or_sigterm_with_one_line(interrupt, code, word, monkeypatch, capsys):
+    from softventricle.scripts import cli
+
+    def stopped(*args, **kwargs):
+        if interrupt is None:
+            cli._raise_terminated(signal.SIGTERM, None)
+        raise interrupt
+
+    monkeypatch.setattr(cli, "simulate", stopped)
+    assert main(["simulate", "--preset", "tcpa"]) == code
+    err = capsys.readouterr().err
+    assert err == f"ventricle simulate: {word}; no file written\n"
+
+
+@pytest.mark.slow
+def test_a_motor_too_weak_to_move_renders_a_still_chamber(tmp_path, capsys):
+    """`render --set F_stall=1` (a traceback once): a valid video of a chamber that never ejects."""
+    out = tmp_path / "weak.gif"
+    argv = ["render", "--preset", "sea", "--set", "F_stall=1", "--out", str(out), "--width", "64", "--height", "128",
+            "--fps", "1", "--speed", "30", "--quiet", "--json"]
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["frames"] == 1 and out.stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_ctrl_c_during_a_sweep_exits_130_with_one_line(tmp_path):
+    """A real SIGINT to a running `ventricle sweep` (rigid-body cycles, seconds each)."""
+    import time
+
+    cmd = [sys.executable, "-m", "softventricle.scripts.cli", "sweep", "--preset", "tcpa", "--backend", "rigid",
+           "--param", "I", "--values", ",".join(["0.45"] * 20), "--plot", "sweep.png"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    time.sleep(3.0)
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=TIMEOUT_S)
+    assert proc.returncode == 130 and err == "ventricle sweep: interrupted; no file written\n" and out == ""
+    assert list(tmp_path.iterdir()) == []
