@@ -73,6 +73,7 @@ class Coefficients:
     K: np.ndarray  # k_c/A_c in mmHg per m of wall compression
     ml_per_m: np.ndarray  # A_c in mL per m of plate travel
     V_rest: np.ndarray  # end-diastolic rest volume (mL)
+    V_free: np.ndarray | float = float("nan")  # volume at the free length (mL), for the messages of check_volume
     # SEA
     t_adv: float = 0.0
     k_s: np.ndarray | float = 0.0
@@ -146,8 +147,8 @@ def sea_preload_compression(params: VentricleParams) -> float:
     sits at k_s·L_max/(k_s + k_c + φ_M·k_p) − F_ext/(…) from the free length whatever
     x_ED is: the loops converge at end-systole.
     """
-    c, a = params.chamber, params.actuator
-    return float(a.k_s * a.x_ED / (a.k_s + c.k_c + a.phi_M * a.k_p))
+    a = params.actuator
+    return float(a.k_s * a.x_ED / (a.k_s + params.k_par))
 
 
 def v_rest_ml(params: VentricleParams) -> float:
@@ -173,15 +174,35 @@ def actuator_stroke(params: VentricleParams) -> tuple[float, float]:
     """
     c, a = params.chamber, params.actuator
     if isinstance(a, SEAActuator):
-        x = float(actuation.sea_compression_from_position(a.x_stop, a.F_ext, a.k_s, c.k_c + a.phi_M * a.k_p))
+        x = float(actuation.sea_compression_from_position(a.x_stop, a.F_ext, a.k_s, params.k_par))
         return x, x / (units.ml_to_m3(v_rest_ml(params)) / c.A_c)
     m = a.muscle
     x = float(actuation.tcpa_stroke(a.F_ext, c.k_c, a.phi_M, m.k_p, m.k_t, m.F_M0_N, a.gamma_I))
     return x, x / m.length_m
 
 
+def check_volume(V_min, c: Coefficients, where: str = "") -> None:
+    """Refuse a chamber volume ``V_min`` (mL) ≤ 0: the chamber would have emptied.
+
+    V_free shifts every volume of the cycle alike (nothing in the dynamics depends on it but
+    through V − V_rest), so the message gives the V_free that keeps ``V_min`` above zero.
+
+    Raises:
+        ValueError: naming V_free, its value and its valid range.
+    """
+    if V_min > 0:
+        return
+    raise ValueError(f"{where}V_free={float(c.V_free):.4g} mL is out of range: the chamber would empty (its volume "
+                     f"reaches {float(V_min):.4g} mL); with the other parameters as they are, V_free > "
+                     f"{float(c.V_free) - float(V_min):.4g} mL")
+
+
 def coefficients(params: VentricleParams) -> Coefficients:
-    """Flatten one parameter set into the numbers the right-hand side uses."""
+    """Flatten one parameter set into the numbers the right-hand side uses.
+
+    Raises:
+        ValueError: if the chamber's rest volume is not positive (:func:`check_volume`).
+    """
     h, c, pr, a = params.hydraulics, params.chamber, params.protocol, params.actuator
     base = dict(
         kind=params.kind,
@@ -198,14 +219,15 @@ def coefficients(params: VentricleParams) -> Coefficients:
         K=c.pressure_per_m,
         ml_per_m=units.displacement_to_ml(1.0, c.A_c),
         V_rest=v_rest_ml(params),
+        V_free=c.V_free,
     )
+    check_volume(base["V_rest"], Coefficients(**base))
     if isinstance(a, SEAActuator):
-        k_par = c.k_c + a.phi_M * a.k_p
         return Coefficients(
             **base,
             t_adv=a.t_advance,
             k_s=a.k_s,
-            k_par=k_par,
+            k_par=params.k_par,
             F_ext=a.F_ext,
             x_stop=a.x_stop,
             v_free=a.v_free,
@@ -243,7 +265,6 @@ def stack_coefficients(batch: list[VentricleParams]) -> Coefficients:
     if not batch:
         raise ValueError("batch is empty: need at least one parameter set")
     each = [coefficients(p) for p in batch]
-    first = each[0]
     out = {}
     for f in fields(Coefficients):
         values = [getattr(c, f.name) for c in each]
@@ -253,7 +274,6 @@ def stack_coefficients(batch: list[VentricleParams]) -> Coefficients:
             out[f.name] = values[0]
         else:
             out[f.name] = np.asarray(values, dtype=float)
-    del first
     return Coefficients(**out)
 
 
@@ -421,21 +441,27 @@ def initial_state(c: Coefficients):
     return P, V, z
 
 
+NO_FLOW_ML_S = 1e-9
+"""Valve flow (mL/s) below which :func:`label_phases` counts a valve as shut: a nanolitre per
+second moves less in a 30 s cycle than the periodic-state tolerance (1e-6 mL), so an outlet of
+enormous resistance that opens without passing anything does not make an ejection phase."""
+
+
 def label_phases(t, Q_in, Q_out, t_sys: float):
     """Phase label of every sample of one cycle, the paper's four phases.
 
     IVC until the outlet valve first opens; ejection from then until the end of systole or,
     if the outlet is still open when the actuator releases, until it closes; IVR — both
     valves shut while the pressure falls — until the inlet valve first opens in diastole;
-    filling from then on.
+    filling from then on. A valve is open where its flow exceeds :data:`NO_FLOW_ML_S`.
     """
     t = np.asarray(t)
     Q_in, Q_out = np.asarray(Q_in), np.asarray(Q_out)
     n = t.size
     dia = t >= t_sys
-    fill = np.flatnonzero(dia & (Q_in > 0))
+    fill = np.flatnonzero(dia & (Q_in > NO_FLOW_ML_S))
     i_fill = int(fill[0]) if fill.size else n
-    opened = np.flatnonzero(Q_out[:i_fill] > 0)
+    opened = np.flatnonzero(Q_out[:i_fill] > NO_FLOW_ML_S)
     labels = np.full(n, "IVR", dtype=object)
     if opened.size:
         i_open = int(opened[0])

@@ -51,6 +51,11 @@ FLAT_SD_LOG = 1.0
 """A direction whose standard deviation in log-parameter space exceeds this (a factor e) is
 reported as not identifiable."""
 
+PRIOR_WEIGHT = 1e-3
+"""Weight of the start values in the fit's residuals, per unit of log-parameter (the data's
+residuals are in units of their noise, thousands of them): negligible wherever the data
+determine a direction, it only holds the directions they do not."""
+
 FLAT_RTOL = 1e-8
 """Singular values below this fraction of the largest are numerically zero."""
 
@@ -375,12 +380,24 @@ def identify(
         peak = float(np.max(np.abs(measured.channel(c))))
         model.scale[c] = peak if peak > 0 else 1.0
     opts = dict(bounds=(lower, upper), method="trf", x_scale=1.0, ftol=1e-6, xtol=1e-6, gtol=1e-8)
-    sol = least_squares(model.residuals, theta0, jac=model.jacobian, max_nfev=max_nfev, **opts)
+    # a weak anchor to the start (PRIOR_WEIGHT per unit of log-parameter) keeps a direction the
+    # data do not see where it began instead of letting it drift to a bound, where the model's
+    # other sensitivities change; it is left out of the covariance below
+    theta_start = theta0.copy()
+
+    def fun(theta):
+        return np.concatenate([model.residuals(theta), PRIOR_WEIGHT * (theta - theta_start)])
+
+    def jac(theta):
+        return np.vstack([model.jacobian(theta), PRIOR_WEIGHT * np.eye(theta.size)])
+
+    sol = least_squares(fun, theta0, jac=jac, max_nfev=max_nfev, **opts)
     for c, sigma in model.noise_levels(sol.x).items():
         model.scale[c] = sigma if sigma > 0 else model.scale[c]
     model.last = None
-    sol = least_squares(model.residuals, sol.x, jac=model.jacobian, max_nfev=max(3, max_nfev // 4), **opts)
-    r, J = sol.fun, sol.jac  # trf evaluates the Jacobian at every accepted point, so at sol.x
+    sol = least_squares(fun, sol.x, jac=jac, max_nfev=max(3, max_nfev // 4), **opts)
+    # trf evaluates the Jacobian at every accepted point, so at sol.x; the data's rows only
+    r, J = sol.fun[:-len(names)], sol.jac[:-len(names)]
     cov, flat = _covariance(names, J, r)
     involved = {n for d in flat for n in d["parameters"]}
     values, sd, ident = {}, {}, {}

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import mujoco
 
 from softventricle.models import actuation, awk3, units
-from softventricle.models.parameters import SEAActuator, TCPAActuator, VentricleParams, validate
+from softventricle.models.parameters import SEAActuator, TCPAActuator, VentricleParams, validate, with_overrides
 
 GRAVITY = 9.81
 """Gravitational acceleration of the model (m/s²); the dead weight's mass is F_ext/GRAVITY."""
@@ -172,13 +172,45 @@ def plate_damping(params: VentricleParams, config: RigidConfig, two_way: bool) -
     mechanical analogue of R1): the plate is the actuator's contact with the fluid.
     """
     a, c = params.actuator, params.chamber
-    stiff_ed = c.k_c + a.phi_M * (a.k_p if isinstance(a, SEAActuator) else a.muscle.k_p)
+    stiff_ed = params.k_par
     if isinstance(a, SEAActuator):
         stiff_ed += a.k_s  # the motor is near-rigid (servo or brake) behind the series spring
     m_weight = a.F_ext / GRAVITY
     structural = 2.0 * config.damping_ratio * math.sqrt(stiff_ed * (config.plate_mass + m_weight))
     c1 = params.hydraulics.R1 * units.PA_PER_MMHG / units.M3_PER_ML * c.A_c**2 if two_way else 0.0
     return structural + c1
+
+
+def plate_stiffnesses(params: VentricleParams) -> dict[str, float]:
+    """The mechanical stiffnesses (N/m) acting on the plate at most, by name.
+
+    The chamber k_c; the SEA's parallel springs and its series spring (the motor behind it
+    near-rigid, servo or brake); the TCPAs' passive and active stiffness at the largest of
+    γ_I and 1 (the paper's current or more).
+    """
+    a, c = params.actuator, params.chamber
+    parts = {"k_c": c.k_c}
+    if isinstance(a, SEAActuator):
+        parts.update({"k_s": a.k_s, "phi_M·k_p": a.phi_M * a.k_p})
+    else:
+        m = a.muscle
+        parts["phi_M·(k_p + k_t)"] = a.phi_M * (m.k_p + max(1.0, a.gamma_I) * m.k_t)
+    return parts
+
+
+def _fastest_mode(params: VentricleParams, config: RigidConfig, physics_dt: float,
+                  two_way: bool) -> tuple[float, dict[str, float]]:
+    """The plate's (or SEA carriage's) fastest mass–spring angular frequency (rad/s) and the plate's stiffnesses."""
+    a, c = params.actuator, params.chamber
+    parts = plate_stiffnesses(params)
+    if two_way:
+        parts["A_c²/chamber_compliance"] = c.A_c**2 * units.PA_PER_MMHG / (config.chamber_compliance * units.M3_PER_ML)
+    # the implicit dashpot's share of the effective mass
+    m_eff = config.plate_mass + a.F_ext / GRAVITY + plate_damping(params, config, two_way) * physics_dt
+    omega = math.sqrt(sum(parts.values()) / m_eff)
+    if isinstance(a, SEAActuator):
+        omega = max(omega, math.sqrt(a.k_s / config.motor_mass))
+    return omega, parts
 
 
 def check_stability(params: VentricleParams, config: RigidConfig, physics_dt: float, two_way: bool) -> None:
@@ -190,30 +222,28 @@ def check_stability(params: VentricleParams, config: RigidConfig, physics_dt: fl
     explicit spring is m + c·dt (the two-way dashpot c1 makes it heavily overdamped).
 
     Raises:
-        ValueError: naming the stiffness that is too large for the mass and step.
+        ValueError: naming the stiffness that is too large for the mass and step, with the
+            largest value that passes (found by bisection where it is a parameter, k_c or k_s).
     """
-    a, c = params.actuator, params.chamber
-    m_plate = config.plate_mass + a.F_ext / GRAVITY
-    k_plate = c.k_c
-    parts = {"k_c": c.k_c}
-    if isinstance(a, SEAActuator):
-        k_plate += a.phi_M * a.k_p + a.k_s
-        parts.update({"k_s": a.k_s, "phi_M·k_p": a.phi_M * a.k_p})
-    else:
-        m = a.muscle
-        k_plate += a.phi_M * (m.k_p + max(1.0, a.gamma_I) * m.k_t)
-        parts["phi_M·(k_p + k_t)"] = a.phi_M * (m.k_p + max(1.0, a.gamma_I) * m.k_t)
-    if two_way:
-        k_fluid = c.A_c**2 * units.PA_PER_MMHG / (config.chamber_compliance * units.M3_PER_ML)
-        k_plate += k_fluid
-        parts["A_c²/chamber_compliance"] = k_fluid
-    omega = math.sqrt(k_plate / (m_plate + plate_damping(params, config, two_way) * physics_dt))
-    if isinstance(a, SEAActuator):
-        omega = max(omega, math.sqrt(a.k_s / config.motor_mass))
-    if omega * physics_dt > 0.5:
-        name, value = max(parts.items(), key=lambda kv: kv[1])
-        raise ValueError(f"{name}={value:.4g} N/m is out of range for physics_dt={physics_dt} s: the plate's "
-                         f"fastest mode ω = {omega:.4g} rad/s needs ω·dt ≤ 0.5 (lower the stiffness or the step)")
+    omega, parts = _fastest_mode(params, config, physics_dt, two_way)
+    if omega * physics_dt <= 0.5:
+        return
+    name, value = max(parts.items(), key=lambda kv: kv[1])
+    valid = f"no value of {name} alone"
+    if name in ("k_c", "k_s"):
+
+        def passes(k: float) -> bool:
+            return _fastest_mode(with_overrides(params, {name: k}), config, physics_dt, two_way)[0] * physics_dt <= 0.5
+
+        lo, hi = math.log(value) - 60.0, math.log(value)  # lo passes (or nothing does), hi does not
+        if passes(math.exp(lo)):
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if passes(math.exp(mid)) else (lo, mid)
+            valid = f"{name} ≤ {math.exp(lo):.4g} N/m with the rest as it is"
+    raise ValueError(f"{name}={value:.4g} N/m is out of range for physics_dt={physics_dt} s: the plate's "
+                     f"fastest mode ω = {omega:.4g} rad/s needs ω·dt ≤ 0.5; valid: {valid} "
+                     "(or a smaller physics_dt)")
 
 
 def build_spec(
@@ -330,9 +360,9 @@ def build_spec(
         plate.add_site(name=PLATE_SITE.format(i), pos=[x, y, 0.002], size=[0.002, 0, 0])
 
     if isinstance(a, SEAActuator):
-        _build_sea(spec, world, plate, params, config, solref, solimp, top)
+        _build_sea(spec, world, params, config, solref, solimp, top)
     else:
-        _build_tcpa(spec, params, top)
+        _build_tcpa(spec, params)
 
     # end stop marker at the plate's collapse limit (TCPA) or on the motor's travel (SEA, in _build_sea)
     if isinstance(a, TCPAActuator):
@@ -352,7 +382,7 @@ def build_spec(
     return spec
 
 
-def _build_sea(spec, world, plate, params, config, solref, solimp, top) -> None:
+def _build_sea(spec, world, params, config, solref, solimp, top) -> None:
     a: SEAActuator = params.actuator
     z0 = -0.045  # carriage rest height below the plate (geometry only)
     motor = world.add_body(name=MOTOR_BODY, pos=[0, 0, z0], gravcomp=1.0)
@@ -438,7 +468,7 @@ def _add_spring_tendon(spec, name: str, i: int, k: float, length: float, rgba: l
     return t
 
 
-def _build_tcpa(spec, params, top) -> None:
+def _build_tcpa(spec, params) -> None:
     a: TCPAActuator = params.actuator
     m = a.muscle
     for i in range(a.phi_M):

@@ -13,11 +13,11 @@ Parameters are addressed by flat names (``R2``, ``x_ED``, ``phi_M``, ...) throug
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from typing import Any, Literal
 
 from softventricle.models import units
-from softventricle.models.tcpa_types import TCPA_TYPES, get_tcpa_type
+from softventricle.models.tcpa_types import AMBIENT_C, NYLON_MELT_C, TCPA_TYPES, get_tcpa_type
 
 # --------------------------------------------------------------------------- groups
 
@@ -184,6 +184,16 @@ class TCPAActuator:
 Actuator = SEAActuator | TCPAActuator
 
 
+def parallel_stiffness(chamber: Chamber, actuator: Actuator) -> float:
+    """k_par = k_c + φ_M·k_p (N/m): the chamber and the passive elements in parallel with it.
+
+    The SEA's parallel springs or the TCPAs at their passive stiffness: what the actuator
+    compresses (Eqs. 16–18) and what a load elongates at end-diastole (Eq. 20).
+    """
+    k_p = actuator.k_p if isinstance(actuator, SEAActuator) else actuator.muscle.k_p
+    return chamber.k_c + actuator.phi_M * k_p
+
+
 @dataclass(frozen=True)
 class VentricleParams:
     """Everything one simulation needs.
@@ -210,6 +220,11 @@ class VentricleParams:
         """``"sea"`` or ``"tcpa"``."""
         return self.actuator.kind
 
+    @property
+    def k_par(self) -> float:
+        """k_c + φ_M·k_p (N/m), see :func:`parallel_stiffness`."""
+        return parallel_stiffness(self.chamber, self.actuator)
+
     def get(self, name: str) -> Any:
         """Value of a parameter by its flat name (see :data:`PARAMETERS`)."""
         spec = _spec(name, self.kind)
@@ -235,15 +250,33 @@ class VentricleParams:
 
 
 def from_dict(d: dict[str, Any]) -> VentricleParams:
-    """Inverse of :meth:`VentricleParams.to_dict`."""
-    act_cls = SEAActuator if d["kind"] == "sea" else TCPAActuator
-    return VentricleParams(
-        preset=d["preset"],
-        hydraulics=Hydraulics(**d["hydraulics"]),
-        chamber=Chamber(**d["chamber"]),
-        protocol=Protocol(**d["protocol"]),
-        actuator=act_cls(**d["actuator"]),
-    )
+    """Inverse of :meth:`VentricleParams.to_dict`.
+
+    Raises:
+        ValueError: naming the key, for a document that is not a ``to_dict`` form: a missing or
+            unknown key, an unknown ``kind``, a value of the wrong type, or a value out of range.
+    """
+    if not isinstance(d, dict):
+        raise ValueError(f"params={d!r} is not a dict (expected the form of VentricleParams.to_dict)")
+    kinds = {"sea": SEAActuator, "tcpa": TCPAActuator}
+    keys = ("kind", "preset", "hydraulics", "chamber", "protocol", "actuator")
+    missing = [k for k in keys if k not in d]
+    if missing or set(d) - set(keys):
+        raise ValueError(f"params keys {sorted(d)} are not valid: expected exactly {', '.join(keys)}")
+    if d["kind"] not in kinds:
+        raise ValueError(f"kind={d['kind']!r} is not valid; valid: {', '.join(kinds)}")
+    if not isinstance(d["preset"], str):
+        raise ValueError(f"preset={d['preset']!r} is not a name")
+    groups = {}
+    for key, cls in (("hydraulics", Hydraulics), ("chamber", Chamber), ("protocol", Protocol),
+                     ("actuator", kinds[d["kind"]])):
+        given = d[key]
+        names = [f.name for f in fields(cls) if f.init]
+        required = [f.name for f in fields(cls) if f.init and f.default is MISSING]
+        if not isinstance(given, dict) or set(given) - set(names) or set(required) - set(given):
+            raise ValueError(f"{key}={given!r} is not valid: expected a dict with the keys {', '.join(names)}")
+        groups[key] = cls(**given)
+    return VentricleParams(preset=d["preset"], **groups)
 
 
 # --------------------------------------------------------------------------- presets
@@ -311,6 +344,12 @@ ILLUSTRATIVE: dict[str, tuple[str, str]] = {
         "heating-wire resistance, for the Joule energy per cycle: 0.1 mm wire (Table 1) twisted "
         "into a 0.15 m supercoil, about 0.3 m of wire at ~70 Ω/m. At 0.45 A one muscle "
         "dissipates 4 W. It sets only the energy read-outs, not the mechanics.",
+    ),
+    "I (TCPA), upper limit": (
+        "I_ref·√((260 − 25)/(T_act − 25)): 0.62 A for S-0.47-0.75",
+        "the largest heating current accepted: Joule heating raises the steady temperature above the 25 °C "
+        "ambient ∝ I², each type reaches its Table 1 temperature at I_ref, and the limit is where that would "
+        "reach 260 °C, the melting point of nylon 6,6 (the paper says only nylon; nylon 6 melts at 220 °C).",
     ),
     "TCPA isometric data": (
         "see models/tcpa_types.py",
@@ -463,23 +502,41 @@ def _preload_setting(params: VentricleParams, edv_ml: float, groups: dict) -> tu
     a = replace(params.actuator, **groups["actuator"])
     dx = units.ml_to_m3(edv_ml - c.V_free) / c.A_c
     if isinstance(a, SEAActuator):
-        return "x_ED", -dx * (a.k_s + c.k_c + a.phi_M * a.k_p) / a.k_s
-    return "F_ext", dx * (c.k_c + a.phi_M * a.muscle.k_p)
+        return "x_ED", -dx * (a.k_s + parallel_stiffness(c, a)) / a.k_s
+    return "F_ext", dx * parallel_stiffness(c, a)
 
 
 def parse_assignments(items: list[str]) -> dict[str, str]:
     """``["R2=3", "x_ED=0.02"]`` -> ``{"R2": "3", "x_ED": "0.02"}``.
 
     Raises:
-        ValueError: for an item that is not ``NAME=VALUE``.
+        ValueError: for an item that is not ``NAME=VALUE``, or a name given twice.
     """
     out: dict[str, str] = {}
     for item in items:
         name, sep, value = item.partition("=")
         if not sep or not name.strip() or not value.strip():
             raise ValueError(f"--set {item!r} is malformed: expected NAME=VALUE, e.g. R2=3.0")
-        out[name.strip()] = value.strip()
+        name = name.strip()
+        if name in out:
+            raise ValueError(f"--set {name} is given twice ({name}={out[name]}, {name}={value.strip()}): give each "
+                             "name once")
+        out[name] = value.strip()
     return out
+
+
+def parse_values(text: str, option: str = "--values") -> list[str]:
+    """``"1, 2,4"`` -> ``["1", "2", "4"]``: a comma-separated list with no empty item.
+
+    Raises:
+        ValueError: naming ``option`` for an empty list or an empty item (``1,,2``).
+    """
+    items = [v.strip() for v in str(text).split(",")]
+    if not any(items):
+        raise ValueError(f"{option} {text!r} is malformed: expected a comma-separated list, e.g. 1,2,4")
+    if not all(items):
+        raise ValueError(f"{option} {text!r} is malformed: item {items.index('') + 1} is empty (expected e.g. 1,2,4)")
+    return items
 
 
 # --------------------------------------------------------------------------- validation
@@ -499,8 +556,44 @@ def _within(
         raise ValueError(f"{name}={value} is out of range: must be in {left}{lo}, {hi}{right} {unit}".rstrip())
 
 
+def _check_types(p: VentricleParams) -> None:
+    """Every field holds a value of its declared kind (a number, a whole number, a name)."""
+    if not isinstance(p.preset, str):
+        raise ValueError(f"preset={p.preset!r} is not a name")
+    for group in (p.hydraulics, p.chamber, p.protocol, p.actuator):
+        if not isinstance(group, Hydraulics | Chamber | Protocol | SEAActuator | TCPAActuator):
+            raise ValueError(f"{group!r} is not a parameter group")
+        for f in fields(group):
+            value = getattr(group, f.name)
+            spec = PARAMETERS.get(f.name)
+            target = spec.kind_of_value if spec is not None else (str if f.name == "kind" else float)
+            if target is str:
+                ok = isinstance(value, str)
+            elif target is int:
+                ok = isinstance(value, int) and not isinstance(value, bool)
+            else:
+                ok = isinstance(value, int | float) and not isinstance(value, bool)
+            if not ok:
+                what = {str: "a name", int: "a whole number"}.get(target, "a number")
+                raise ValueError(f"{f.name}={value!r} is not {what}")
+
+
+def max_current(a: TCPAActuator) -> float:
+    """Largest heating current (A) the muscles of ``a`` survive.
+
+    Joule heating raises the muscle's steady temperature above ambient in proportion to I²
+    (the same scaling as γ_I, Eq. F9); the type reaches its actuation temperature T_act at
+    I_ref. The current is capped where that temperature would reach nylon 6,6's melting point
+    (:data:`~softventricle.models.tcpa_types.NYLON_MELT_C`, illustrative):
+    I_ref·√((T_melt − T_amb)/(T_act − T_amb)), 0.62 A for S-0.47-0.75 (150 °C at 0.45 A).
+    """
+    m = a.muscle
+    return a.I_ref * math.sqrt((NYLON_MELT_C - AMBIENT_C) / (m.T_act_C - AMBIENT_C))
+
+
 def validate(p: VentricleParams) -> None:
     """Check every parameter; raise ``ValueError`` naming the first bad one and its range."""
+    _check_types(p)
     h, c, pr, a = p.hydraulics, p.chamber, p.protocol, p.actuator
     for f in fields(h):
         if f.name not in ("P_th", "P_ref"):
@@ -520,13 +613,19 @@ def validate(p: VentricleParams) -> None:
         _within("phi_M", a.phi_M, 0, 1000, "springs")
         _within("F_ext", a.F_ext, 0.0, math.inf, "N", hi_open=True)
         if a.t_advance > pr.t_sys:
-            raise ValueError(f"t_advance={a.t_advance} is out of range: must be ≤ t_sys = {pr.t_sys} s")
+            raise ValueError(f"t_advance={a.t_advance} is out of range: must be ≤ t_sys = t_cycle·systole_fraction = "
+                             f"{pr.t_sys:g} s (or lengthen t_cycle = {pr.t_cycle:g} s or systole_fraction)")
     elif isinstance(a, TCPAActuator):
         if a.tcpa_type not in TCPA_TYPES:
             get_tcpa_type(a.tcpa_type)
         _within("phi_M", a.phi_M, 1, 1000, "muscles")
         for name in ("I", "I_ref", "tau_h", "tau_c", "R_heater"):
             _positive(name, getattr(a, name), PARAMETERS[name].unit)
+        i_max = max_current(a)
+        if a.I > i_max:
+            raise ValueError(f"I={a.I} A is out of range: must be in (0, {i_max:.3g}] A for {a.tcpa_type} (at "
+                             f"{i_max:.3g} A its Joule heating, ∝ I², would reach nylon's melting point, "
+                             f"{NYLON_MELT_C:g} °C; {a.muscle.T_act_C:g} °C at I_ref = {a.I_ref} A)")
         _within("F_ext", a.F_ext, 0.0, math.inf, "N", hi_open=True)
         if a.drive not in ("template", "thermal"):
             raise ValueError(f"drive={a.drive!r} is not valid; valid: template, thermal")

@@ -52,7 +52,7 @@ from softventricle.models.metrics import compute_metrics
 from softventricle.models.parameters import TCPAActuator, VentricleParams
 from softventricle.models.physics import P_LIMIT_MMHG, TCPA_ACTIONS, check_action, check_control_step
 from softventricle.models.simulate import CycleResult
-from softventricle.models.solvers import CycleTrace, trace_from_samples
+from softventricle.models.solvers import CycleTrace, fill_deficit, trace_from_samples
 
 MODES: tuple[str, ...] = ("two-way", "one-way")
 """Couplings: the physical circuit with the fluid load on the plate, or none (reduced limit)."""
@@ -62,6 +62,17 @@ TCPA_FORCE_MODELS: tuple[str, ...] = ("stroke", "force")
 
 ENERGY_TERMS: tuple[str, ...] = ("actuator", "damper", "stroke")
 """The two-way work books (J): actuator on the plate, plate dashpot, stroke work on the fluid."""
+PHYSICS_WARNINGS: dict = {
+    mujoco.mjtWarning.mjWARN_INERTIA: "bad inertia",
+    mujoco.mjtWarning.mjWARN_CONTACTFULL: "contact buffer full",
+    mujoco.mjtWarning.mjWARN_CNSTRFULL: "constraint buffer full",
+    mujoco.mjtWarning.mjWARN_BADQPOS: "bad position",
+    mujoco.mjtWarning.mjWARN_BADQVEL: "bad velocity",
+    mujoco.mjtWarning.mjWARN_BADQACC: "bad acceleration",
+    mujoco.mjtWarning.mjWARN_BADCTRL: "bad control",
+}
+"""MuJoCo's warnings about the physics (not the renderer's buffers): each is a ``ValueError`` from
+:meth:`RigidVentricle.step`, so the ``ventricle`` CLI silences MuJoCo's own printing of them."""
 
 SAMPLE_DT = 0.01
 """Control step of the whole-cycle runs (s): 3001 samples per 30 s cycle, as the reference solver."""
@@ -177,7 +188,7 @@ class RigidVentricle:
     def _check_tcpa(self) -> None:
         a = self.params.actuator
         m = a.muscle
-        self.k1 = self.params.chamber.k_c + a.phi_M * m.k_p
+        self.k1 = self.params.k_par
         self.d_ed = float(actuation.tcpa_delta_ED(a.F_ext, self.params.chamber.k_c, a.phi_M, m.k_p))
         c = self.c
         # the activation law a(θ) of the module docstring as a = max(0, (k1·s + F_ext)/(n0 − n1·s)),
@@ -344,25 +355,29 @@ class RigidVentricle:
 
         Raises:
             ValueError: for a non-finite or out-of-range action, or when the state leaves its
-                physical range (non-finite, V < 0, |P| > 1e4 mmHg, MuJoCo's instability
-                warnings); the simulator must then be reset.
+                physical range (non-finite, V < 0, |P| > 1e4 mmHg, any of MuJoCo's
+                :data:`PHYSICS_WARNINGS`); the simulator must then be reset.
         """
         lo, hi = self.action_range
         action = check_action(action, lo, hi)
         self._switch(action)
-        nwarn = int(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number)
+        warned = self._warnings()
         if self.two_way:
             self._run_two_way(self.n_sub)
         else:
             self._run_one_way(self.n_sub)
         self.n += self.n_sub
-        bad = int(self.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number) > nwarn
+        new = [PHYSICS_WARNINGS[w] for w, n in self._warnings().items() if n > warned[w]]
         P, V = self.P, self.V
-        if bad or not (math.isfinite(P) and math.isfinite(V) and V >= 0.0 and abs(P) <= P_LIMIT_MMHG
+        if new or not (math.isfinite(P) and math.isfinite(V) and V >= 0.0 and abs(P) <= P_LIMIT_MMHG
                        and all(math.isfinite(x) for x in self._qpos)):
+            said = f", MuJoCo: {', '.join(new)}" if new else ""
             raise ValueError(f"rigid-body state left its physical range at t={self.time:.4g} s (P={P:.4g} mmHg, "
-                             f"V={V:.4g} mL{', MuJoCo: bad acceleration' if bad else ''}): check the stiffnesses, "
-                             "masses and physics_dt")
+                             f"V={V:.4g} mL{said}): check the stiffnesses, masses and physics_dt")
+
+    def _warnings(self) -> dict:
+        """MuJoCo's counters of the :data:`PHYSICS_WARNINGS` for this simulator's data."""
+        return {w: int(self.data.warning[w].number) for w in PHYSICS_WARNINGS}
 
     def _thermal_factors(self) -> tuple[float, float]:
         """Exact per-step update θ ← u + (θ − u)·f of the thermal state (TCPA)."""
@@ -548,6 +563,73 @@ def plate_trace(rows: list[dict[str, float]]) -> dict[str, np.ndarray]:
             "v": np.array([r["plate_velocity"] for r in rows]), "z": np.array([r[z] for r in rows])}
 
 
+MAX_STEPS_PER_CYCLE = 300_000
+"""Work budget of :func:`simulate_rigid`: physics steps per cycle (a 300 s cycle at 1 ms, about
+1.5 s of wall time per cycle; the paper's 30 s cycle takes 30,000)."""
+
+
+class _FillSteps:
+    """The damping of the rigid model's fill steps (:func:`~softventricle.models.solvers.fill_deficit`).
+
+    A step is taken only from a cycle whose pressure has settled to within half the deficit
+    (a transient still in the lowest pressure would misplace it), and its size halves each time
+    the deficit changes sign: the plate's dashpot delays the pressure's response to volume and
+    its limits make the lowest pressure jump a little, and a full Newton step would swing about
+    the limit for ever.
+    """
+
+    def __init__(self) -> None:
+        self.last, self.factor = 0.0, 1.0
+
+    def volume(self, deficit: float, dP: float, E: float, V: float, V_rest: float, tol: float) -> float:
+        """The volume (mL) to add for a deficit (mmHg), a cycle's pressure change dP and elastance E; 0 for none."""
+        if abs(deficit) <= tol or abs(dP) > 0.5 * abs(deficit):
+            return 0.0
+        if self.last * deficit < 0.0:
+            self.factor *= 0.5
+        self.last = deficit
+        dV = max(self.factor * deficit / E, min(0.0, V_rest - V))  # never below the rest volume
+        return dV if abs(E * dV) > tol else 0.0
+
+
+class _Filler:
+    """Tops a cycle that ejected nothing up to its periodic volume (:func:`.solvers.fill_deficit`).
+
+    The deficit of the lowest pressure below P_ref becomes a volume through the chamber's
+    elastance: one-way the wall's, k_c/A_c² (the pressure moves with it); two-way the fluid
+    node's compliance C in series with the plate on its stiffest springs, C + A_c²/k (the
+    volume enters the node, raising P by ΔV/C, and the plate then yields). Unlike the reduced
+    solvers, which solve the shut-valve cycle for the limit in one step, the steps here are
+    damped (:class:`_FillSteps`).
+    """
+
+    def __init__(self, sim: RigidVentricle, tol: float) -> None:
+        self.sim, self.tol = sim, tol
+        self.topped = False
+        self.steps = _FillSteps()
+        c = sim.c
+        self.E_wall = float(c.K / c.ml_per_m)
+        if sim.two_way:
+            k = sum(mjcf.plate_stiffnesses(sim.params).values())
+            self.E = 1.0 / (sim.compliance + float(c.ml_per_m) * sim.params.chamber.A_c * units.PA_PER_MMHG / k)
+        else:
+            self.E = self.E_wall
+
+    def __call__(self, rows: list[dict[str, float]], P0: float) -> bool:
+        """Take a step from one recorded cycle that began at pressure P0; returns whether it did."""
+        sim, tol = self.sim, self.tol
+        t = np.array([r["t"] for r in rows])
+        P = np.array([r["P"] for r in rows])
+        deficit = fill_deficit(t, P, np.array([r["Q_out"] for r in rows]), float(sim.c.P_ref), tol)
+        dV = self.steps.volume(deficit, sim.P - P0, self.E, sim.V, float(sim.c.V_rest), tol)
+        if dV == 0.0:
+            return False
+        sim.V += dV
+        sim.P += dV / sim.compliance if sim.two_way else self.E_wall * dV
+        self.topped = True
+        return True
+
+
 def simulate_rigid(
     params: VentricleParams,
     mode: str = "two-way",
@@ -590,23 +672,35 @@ def simulate_rigid(
 
     if cycles is not None and (isinstance(cycles, bool) or not isinstance(cycles, int) or not 1 <= cycles <= 10_000):
         raise ValueError(f"cycles={cycles!r} is out of range: must be a whole number in [1, 10000] (or None)")
-    if not (isinstance(max_cycles, int) and 1 <= max_cycles <= 10_000):
+    if isinstance(max_cycles, bool) or not (isinstance(max_cycles, int) and 1 <= max_cycles <= 10_000):
         raise ValueError(f"max_cycles={max_cycles!r} is out of range: must be a whole number in [1, 10000]")
-    if not (math.isfinite(tol) and tol > 0):
-        raise ValueError(f"tol={tol} is out of range: must be > 0")
+    if not (isinstance(tol, int | float) and math.isfinite(tol) and tol > 0):
+        raise ValueError(f"tol={tol!r} is out of range: must be a finite number > 0")
+    mjcf.check_physics_dt(physics_dt)
+    steps = params.protocol.t_cycle / physics_dt
+    if steps > MAX_STEPS_PER_CYCLE:
+        raise ValueError(f"t_cycle={params.protocol.t_cycle:g} s is out of range for the rigid-body model at "
+                         f"physics_dt={physics_dt:g} s: a cycle would take {steps:.3g} physics steps, more than its "
+                         f"budget of {MAX_STEPS_PER_CYCLE:.0e}; valid: t_cycle ≤ "
+                         f"{MAX_STEPS_PER_CYCLE * physics_dt:g} s")
     sim = RigidVentricle(params, mode=mode, control_dt=SAMPLE_DT, physics_dt=physics_dt, config=config,
                          tcpa_force=tcpa_force, energy_books=energy_books)
     protocol = PaperProtocol(params, SAMPLE_DT)
     n = 0
     if cycles is None:
         err = math.inf
+        fill, sampled = _Filler(sim, tol), False
         while n < max_cycles:
             P0, V0 = sim.P, sim.V
-            run_cycle(sim, protocol)
+            rows = run_cycle(sim, protocol, record=sampled)
             n += 1
             err = max(abs(sim.P - P0), abs(sim.V - V0))
-            if err < tol:
+            step = fill(rows, P0) if sampled else False
+            if not step and err < tol:
                 break
+            # as the reduced solvers: after a cycle that filled the chamber, or a top-up, the next
+            # cycle is recorded to look for a fill deficit (or surplus)
+            sampled = n >= 2 and (sim.V - V0 > tol or fill.topped)
         else:
             raise ValueError(f"max_cycles={max_cycles} is too few: no periodic state (last change {err:.3g} mmHg/mL)")
     else:

@@ -43,6 +43,7 @@ def _recovers(preset: str, seed: int):
     return fit
 
 
+@pytest.mark.slow  # identification with the reference solver: hundreds of periodic solves
 def test_tcpa_fit_recovers_known_parameters_from_noisy_traces():
     _recovers("tcpa", 1)
 
@@ -52,18 +53,21 @@ def test_sea_fit_recovers_known_parameters_from_noisy_traces():
     _recovers("sea", 2)
 
 
-@pytest.mark.filterwarnings("ignore:no periodic state")
+@pytest.mark.slow  # identification with the reference solver; the never-ejecting physics is fast in test_bad_inputs
 def test_a_valve_that_never_opens_leaves_its_resistance_and_threshold_unidentified():
-    """With P_th above every pressure reached nothing flows out: R2 and P_th have no effect on
-    the data, and the fit says so instead of returning a confident number."""
+    """With P_th above every pressure reached nothing flows out, so in the periodic state nothing
+    flows in either (the chamber has filled until the inlet stops opening): R2, P_th and R4 have
+    no effect on the data, and the fit says so instead of returning a confident number. With no
+    flow, Eq. 7 is R1·C1·dP/dt = P_wall − P: only the product R1·C1 acts, so neither alone is
+    identified either, while the diastolic R3 and C2 still are."""
     base = with_overrides(get_preset("tcpa"), {"P_th": 100.0})
     m = ident.synthetic_measurement(base, noise=0.01, seed=4)
-    assert m.Q_out.max() == 0.0
+    assert m.Q_out.max() == 0.0 and m.Q_in.max() < 1e-9  # the periodic pressure touches P_ref, no more
     fit = ident.identify(m, base)
-    for n in ("R2", "P_th"):
+    for n in ("R2", "P_th", "R4", "R1", "C1"):
         assert fit.identifiable[n] is False and fit.values[n] is None and fit.sd[n] is None
         assert any(n in d["parameters"] for d in fit.flat_directions)
-    for n in ("R1", "C1", "R4"):
+    for n in ("R3", "C2"):
         assert fit.identifiable[n] and fit.values[n] == pytest.approx(base.get(n), rel=0.05)
     assert fit.to_json()["parameters"]["R2"]["identifiable"] is False
 
@@ -83,6 +87,7 @@ def test_sv_interval_covers_the_truth_at_its_stated_rate():
     assert 0.80 <= hits / 40 <= 0.97
 
 
+@pytest.mark.slow  # `ventricle fit` end to end: identification, 1,000 uncertainty draws, the plot
 def test_fit_cli_json_and_plot(tmp_path, capsys):
     base, truth = perturbed("tcpa", 5)
     csv = tmp_path / "meas.csv"

@@ -19,7 +19,8 @@ def periodic_rows(sim, protocol, cycles=8):
     return rows
 
 
-@pytest.mark.parametrize("preset", ["sea", "tcpa"])
+# slow row: the SEA (the TCPA's protocol runs fast)
+@pytest.mark.parametrize("preset", [pytest.param("sea", marks=pytest.mark.slow), "tcpa"])
 def test_paper_protocol_through_the_reduced_physics_reproduces_the_periodic_cycle(preset):
     # the reference is the event-located solver; the physics is fixed-step RK4 sampled every
     # 10 ms, whose error is first order here (valve kinks, the SEA's end stop): 6.7e-6 (TCPA,

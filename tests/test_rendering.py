@@ -8,6 +8,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import argparse
 import json
+import math
 import signal
 import subprocess
 import sys
@@ -65,8 +66,9 @@ def test_pv_panel_colours_segments_by_phase():
     assert not np.all(inside == PHASE_COLORS["filling"], axis=-1).any()
 
 
-@pytest.mark.parametrize("params", [SEA, TCPA], ids=["sea", "tcpa"])
-@pytest.mark.parametrize("traces", [False, True], ids=["loop", "traces"])
+# slow: the SEA and the loop-only panel (the TCPA panel with traces, the fullest, runs fast)
+@pytest.mark.parametrize("params", [pytest.param(SEA, marks=pytest.mark.slow), TCPA], ids=["sea", "tcpa"])
+@pytest.mark.parametrize("traces", [pytest.param(False, marks=pytest.mark.slow), True], ids=["loop", "traces"])
 def test_legend_does_not_overlap_the_loops(params, traces):
     """The legend's box (matplotlib's window extent) holds no pixel of either loop's line."""
     red = simulate(params).trace
@@ -152,7 +154,8 @@ def _instants(params):
     return sim, PaperProtocol(params, sim.control_dt).k_sys
 
 
-@pytest.mark.parametrize("params", [SEA_SPRINGS, TCPA], ids=["sea", "tcpa"])
+# slow row: the TCPA rig (the SEA's, with springs and motor, has more parts and runs fast)
+@pytest.mark.parametrize("params", [SEA_SPRINGS, pytest.param(TCPA, marks=pytest.mark.slow)], ids=["sea", "tcpa"])
 def test_rig_fills_its_half_and_the_plate_moves(params):
     """From the pixels: the rig's bounding box covers at least half of the 3-D view, and
     the plate's image moves up between end-diastole and end-systole."""
@@ -230,7 +233,8 @@ def test_tcpa_coils_follow_temperature():
     view.close()
 
 
-@pytest.mark.parametrize("params", [SEA, TCPA], ids=["sea", "tcpa"])
+# slow row: the SEA (the TCPA's frames run fast)
+@pytest.mark.parametrize("params", [pytest.param(SEA, marks=pytest.mark.slow), TCPA], ids=["sea", "tcpa"])
 def test_rgb_array_frames(params):
     sim = RigidVentricle(params)
     panel = PVPanel(160, 160, (30.0, 70.0), (0.0, 60.0))
@@ -252,6 +256,7 @@ def test_renderer_rejects_oversized_frames():
         VentricleRenderer(RigidVentricle(TCPA), width=4000, height=480)
 
 
+@pytest.mark.slow  # a whole cycle of frames
 def test_last_frame_of_a_cycle_closes_the_loop():
     result, sim, _ = simulate_rigid(TCPA, return_sim=True)
     panel = PVPanel(160, 160, (50.0, 70.0), (-15.0, 40.0))
@@ -281,6 +286,7 @@ def test_render_video_mp4_reads_back(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["tcpa.mp4"]  # no partial file left
 
 
+@pytest.mark.slow  # the GIF path through the CLI (the missing-directory test renders a GIF fast)
 def test_render_cli_gif(tmp_path, capsys):
     from softventricle.scripts.rigid_cli import add_commands
 
@@ -296,6 +302,7 @@ def test_render_cli_gif(tmp_path, capsys):
     assert len(frames) == 10 and frames[0].shape[:2] == (128, 256)
 
 
+@pytest.mark.slow  # a video with traces (the traces panel itself is drawn fast in the legend test)
 def test_traces_below_the_loop(tmp_path):
     info = render_video(SEA, tmp_path / "t.gif", width=240, height=240, fps=2, speed=30, traces=True, progress=False)
     frame = imageio.mimread(tmp_path / "t.gif")[-1][..., :3]
@@ -329,7 +336,7 @@ def test_missing_output_directory_is_an_error_unless_mkdir(tmp_path, monkeypatch
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "does not exist" in err[0] and "--mkdir" in err[0]
     argv = ["render", "--preset", "sea", "--out", str(out), "--width", "64", "--height", "128", "--fps", "1"]
-    assert main(argv + ["--speed", "30", "--mkdir", "--no-progress"]) == 0
+    assert main(argv + ["--speed", "30", "--mkdir", "--quiet"]) == 0
     assert out.is_file()
 
 
@@ -372,13 +379,15 @@ def test_video_writer_rejects_suffix(tmp_path):
         VideoWriter(tmp_path / "x.webm")
 
 
-@pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)], ids=["TERM", "INT"])
+# slow row: SIGTERM (the same abort path as Ctrl-C, which runs fast)
+@pytest.mark.parametrize(("sig", "code"), [pytest.param(signal.SIGTERM, 143, marks=pytest.mark.slow),
+                                           (signal.SIGINT, 130)], ids=["TERM", "INT"])
 def test_killed_render_leaves_no_file(tmp_path, sig, code):
     """`ventricle render` killed mid-video: exit 143 (TERM) or 130 (Ctrl-C), one line on
     stderr, and nothing at the output path (nor a partial file beside it)."""
     out = tmp_path / "killed.mp4"
     cmd = [sys.executable, "-m", "softventricle.scripts.cli", "render", "--preset", "sea", "--cycles", "5"]
-    cmd += ["--out", str(out), "--width", "64", "--height", "128", "--no-progress"]
+    cmd += ["--out", str(out), "--width", "64", "--height", "128", "--quiet"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not any(p.name.endswith(".part.mp4") for p in tmp_path.iterdir()):  # frames are being written
@@ -402,16 +411,45 @@ def test_stills_are_small_pngs(tmp_path):
         assert img.shape == (480, 960, 3) and p.stat().st_size < 300_000
 
 
-def test_bench_keys_and_render_rate():
-    """The bench measures what it names; its speed goals are judged by `ventricle bench`, not here."""
+def test_render_rate_times_the_whole_video_frame_and_the_bare_render_beside_it(monkeypatch):
+    """What `render_fps` times: every frame is the full 960x480 video frame (view and P-V panel),
+    rendered once per timed frame, and MuJoCo's bare render of the same view beside it."""
+    import mujoco
+
+    full, bare = [], []
+    real_full, real_bare = rendering.VentricleRenderer.render, mujoco.Renderer.render
+
+    def spy_full(self):
+        img = real_full(self)
+        full.append(img.shape)
+        return img
+
+    def spy_bare(self, *a, **kw):
+        img = real_bare(self, *a, **kw)
+        bare.append(img.shape)
+        return img
+
+    monkeypatch.setattr(rendering.VentricleRenderer, "render", spy_full)
+    monkeypatch.setattr(mujoco.Renderer, "render", spy_bare)
+    r = rendering.measure_render_fps(TCPA, 240, 240, frames=3, repeats=2)
+    assert full == [(240, 480, 3)] * (1 + 3 * 2)  # one warm-up, then frames x repeats
+    assert bare == [(240, 240, 3)] * (1 + 3 * 2)
+    assert all(math.isfinite(r[k]) and r[k] > 0 for k in ("render_fps", "bare_render_fps", "render_cost_ratio"))
+
+
+@pytest.mark.slow
+def test_rigid_bench_reports_every_key():
+    """The rigid-body half of `ventricle bench`: every key present, finite, and in the text."""
     from softventricle.scripts.rigid_cli import format_bench, run_rigid_bench
 
-    r = run_rigid_bench(repeats=1, render_frames=30)
-    for key in ("rigid_realtime_factor", "bare_mj_step_per_s", "coupled_step_per_s", "coupling_overhead", "render_fps"):
-        assert r[key] > 0
-    assert r["render_size"] == [480, 960]
-    assert r["render_cost_ratio"] == pytest.approx(r["bare_render_fps"] / r["render_fps"])
-    assert r["coupled_step_per_s"] == pytest.approx(r["steps_per_cycle"] / r["cycle_wall_s"])
+    r = run_rigid_bench(repeats=1, render_frames=3)
+    for key in ("rigid_realtime_factor", "bare_mj_step_per_s", "bare_mj_step_nstep_per_s", "coupled_step_per_s",
+                "bare_mj_step_trajectory_per_s", "coupling_overhead", "sea_realtime_factor", "render_fps",
+                "bare_render_fps", "cycle_wall_s"):
+        assert math.isfinite(r[key]) and r[key] > 0, key
+    assert r["steps_per_cycle"] == 30_000 and r["render_size"] == [480, 960]
+    assert set(r["goals"]) == {"coupling_overhead<=2", "cycle_wall_s<0.1", "render_fps>=60"}
+    # the overheads are ratios of the rates reported beside them, against the same trajectory and at rest
     assert r["coupling_overhead"] == pytest.approx(r["bare_mj_step_trajectory_per_s"] / r["coupled_step_per_s"])
     assert r["coupling_overhead_vs_rest"] == pytest.approx(r["bare_mj_step_per_s"] / r["coupled_step_per_s"])
-    assert "frames/s" in format_bench(r)
+    assert f"{r['render_fps']:.0f} frames/s" in format_bench(r)
