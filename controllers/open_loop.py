@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from softventricle.models.awk3 import coefficients, sea_release
+import numpy as np
+
+from softventricle.models.awk3 import coefficients, sea_release, stack_coefficients
 from softventricle.models.parameters import TCPAActuator, VentricleParams
 from softventricle.models.physics import check_control_step
 
@@ -104,3 +106,52 @@ class PaperProtocol(Schedule):
         else:
             check_control_step(c.t_adv, control_dt)
             super().__init__(params, control_dt, float(c.duty), c.t_adv, c.t_sys)
+
+
+class BatchSchedule:
+    """N :class:`Schedule` s at once, for the batched physics (arrays in, arrays out).
+
+    Ventricle i follows ``Schedule(params[i], control_dt, level[i], t_on[i], t_hold[i])``
+    (release by Eq. E7) step for step, bit for bit; every schedule is validated by
+    :class:`Schedule`.
+
+    Args:
+        params: one parameter set per ventricle (one kind, one cycle period).
+        control_dt: the physics' control step (s).
+        level, t_on, t_hold: arrays (or scalars) of the knobs, as :class:`Schedule`.
+        tcpa_action: ``"duty"`` or ``"current"``.
+
+    Raises:
+        ValueError: naming the knob and the ventricle, as :class:`Schedule`.
+    """
+
+    def __init__(self, params: list[VentricleParams], control_dt: float, level, t_on, t_hold=None,
+                 tcpa_action: str = "duty") -> None:
+        n = len(params)
+        level = np.broadcast_to(np.asarray(level, dtype=float), (n,))
+        t_on = np.broadcast_to(np.asarray(t_on, dtype=float), (n,))
+        t_hold = t_on if t_hold is None else np.broadcast_to(np.asarray(t_hold, dtype=float), (n,))
+        each = []
+        for i, p in enumerate(params):
+            try:
+                each.append(Schedule(p, control_dt, float(level[i]), float(t_on[i]), float(t_hold[i]),
+                                     tcpa_action=tcpa_action))
+            except ValueError as exc:
+                raise ValueError(f"schedule {i}: {exc}") from None
+        self.control_dt, self.steps_per_cycle, self.tcpa = control_dt, each[0].steps_per_cycle, each[0].tcpa
+        self.level = np.array([s.level for s in each])
+        self.k_on = np.array([s.k_on for s in each])
+        self.k_sys = np.array([s.k_sys for s in each])
+        self.c = None if self.tcpa else stack_coefficients(params)
+        self._release = np.zeros(n)
+
+    def __call__(self, readouts: dict[str, np.ndarray]) -> np.ndarray:
+        """The actions for the control step that starts now (batched read-outs)."""
+        k = np.mod(np.round(readouts["t"] / self.control_dt).astype(int), self.steps_per_cycle)
+        if self.tcpa:
+            return np.where(k < self.k_on, self.level, 0.0)
+        v = sea_release(readouts["P"], readouts["V"], readouts["motor_position"], self.c)[0]
+        fresh = -np.minimum(1.0, np.maximum(v / self.c.v_free, 1e-3))
+        renew = (k >= self.k_sys) & ((k == self.k_sys) | (self._release == 0.0))
+        self._release = np.where(renew, fresh, self._release)
+        return np.where(k < self.k_on, self.level, np.where(k < self.k_sys, 0.0, self._release))

@@ -44,10 +44,17 @@ CYCLE_METRICS: tuple[str, ...] = ("SV", "P_max", "EDV", "ESV", "loop_error", "SV
 """Per-cycle metrics in ``info["cycle"]`` at each cycle's last step (mL, mmHg, mL, mL, 1, 1, 1, J)."""
 
 
-def observation_names(lookahead: int) -> tuple[str, ...]:
+FEEDBACK_OBS: tuple[str, ...] = ("P_error", "V_error", "SV_error_last", "P_max_error_last", "loop_error_last")
+"""Observations appended with ``feedback_obs``: the phase-aligned errors (P − P*)/ΔP* and
+(V − V*)/ΔV* now, and the last completed cycle's signed relative SV and P_max errors and its
+loop error (0 before the first cycle ends)."""
+
+
+def observation_names(lookahead: int, feedback_obs: bool = False) -> tuple[str, ...]:
     """Names of the observation vector's entries, in order."""
     ahead = tuple(f"{q}_target_{k}" for k in range(lookahead) for q in ("P", "V"))
-    return ("P", "V", "plate_position", "plate_velocity", "actuator", "systole", "phase_sin", "phase_cos") + ahead
+    base = ("P", "V", "plate_position", "plate_velocity", "actuator", "systole", "phase_sin", "phase_cos") + ahead
+    return base + FEEDBACK_OBS if feedback_obs else base
 
 
 @dataclass
@@ -85,6 +92,7 @@ class TrackingTask:
         weights: reward weights (missing names take :data:`DEFAULT_WEIGHTS`).
         lookahead: target samples ahead in the observation (the current phase included).
         lookahead_dt: their spacing (s), rounded to whole control steps.
+        feedback_obs: append :data:`FEEDBACK_OBS` to the observation.
 
     Raises:
         ValueError: for unknown weight names, negative weights or a bad lookahead.
@@ -94,7 +102,7 @@ class TrackingTask:
     """
 
     def __init__(self, n: int, kind: str, t_cycle: float, control_dt: float, power_max, weights=None,
-                 lookahead: int = 4, lookahead_dt: float = 0.5) -> None:
+                 lookahead: int = 4, lookahead_dt: float = 0.5, feedback_obs: bool = False) -> None:
         unknown = set(weights or {}) - set(REWARD_TERMS)
         if unknown:
             raise ValueError(f"weights has unknown terms {sorted(unknown)}; valid: {', '.join(REWARD_TERMS)}")
@@ -110,8 +118,10 @@ class TrackingTask:
         self._ahead = max(1, round(lookahead_dt / control_dt)) * np.arange(lookahead)
         self._rows = np.arange(n)
         self.power_max = np.broadcast_to(np.asarray(power_max, dtype=float), (n,)).copy()
-        self.names = observation_names(lookahead)
+        self.feedback_obs = bool(feedback_obs)
+        self.names = observation_names(lookahead, self.feedback_obs)
         self.acc = CycleAccumulator.empty(n)
+        self.last = np.zeros((n, 3))  # the last cycle's signed SV and P_max errors and loop error
         self.targets: list[TargetLoop | None] = [None] * n
         self._tgt = np.zeros((n, 4))  # P span, V span, SV, P_max
         self._V_mean = np.zeros(n)
@@ -144,7 +154,7 @@ class TrackingTask:
         """The observation of each ventricle (float32, shape (n, len(names)))."""
         k = np.mod(np.asarray(steps), self.steps_per_cycle)
         P_t, V_t = self.target_at_step(np.mod(k[:, None] + self._ahead[None, :], self.steps_per_cycle))
-        obs = np.empty((self.n, 8 + 2 * self.lookahead))
+        obs = np.empty((self.n, len(self.names)))
         obs[:, 0] = r["P"] / OBS_SCALES["P"]
         obs[:, 1] = (r["V"] - self._V_mean) / OBS_SCALES["V"]
         obs[:, 2] = r["plate_position"] / OBS_SCALES["plate_position"]
@@ -153,8 +163,13 @@ class TrackingTask:
         obs[:, 5] = r["systole"]
         obs[:, 6] = self._sin[k]
         obs[:, 7] = self._cos[k]
-        obs[:, 8::2] = P_t / OBS_SCALES["P"]
-        obs[:, 9::2] = (V_t - self._V_mean[:, None]) / OBS_SCALES["V"]
+        obs[:, 8:8 + 2 * self.lookahead:2] = P_t / OBS_SCALES["P"]
+        obs[:, 9:8 + 2 * self.lookahead:2] = (V_t - self._V_mean[:, None]) / OBS_SCALES["V"]
+        if self.feedback_obs:
+            j = 8 + 2 * self.lookahead
+            obs[:, j] = (r["P"] - P_t[:, 0]) / self._tgt[:, 0]
+            obs[:, j + 1] = (r["V"] - V_t[:, 0]) / self._tgt[:, 1]
+            obs[:, j + 2:j + 5] = self.last
         return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
 
     # ------------------------------------------------------------------ reward
@@ -201,6 +216,9 @@ class TrackingTask:
                 "SV_error": np.where(done, sv_err, nan), "P_max_error": np.where(done, p_err, nan),
                 "energy_J": np.where(done, acc.energy_J, nan),
             }
+            signed = np.stack([(SV - self._tgt[:, 2]) / self._tgt[:, 2],
+                               (acc.P_max - self._tgt[:, 3]) / self._tgt[:, 3], metrics["loop_error"]], axis=1)
+            self.last[done] = signed[done]
         reward = terms["track"] + terms["energy"] + terms["sv"] + terms["p_max"] + terms["failure"]
         if done.any():
             acc.clear(done)
@@ -210,3 +228,4 @@ class TrackingTask:
         """Forget the cycle in progress of the ventricles in ``mask`` (at reset)."""
         if mask.any():
             self.acc.clear(mask)
+            self.last[mask] = 0.0

@@ -27,9 +27,9 @@ from softventricle.envs.ventricle_env import (
     P_SAFE_MMHG,
     build_params,
     check_randomize,
+    draw_episode,
     power_max,
     resolve_target,
-    sample_params,
 )
 from softventricle.models.physics import BatchReducedPhysics
 
@@ -69,6 +69,8 @@ class VectorVentricleEnv(VectorEnv):
         max_episode_steps: int | None = None,
         targets_file: str | None = None,
         coupling: str = "two-way",
+        target_plant: bool = False,
+        feedback_obs: bool = False,
     ) -> None:
         if backend != "reduced":
             raise ValueError(f"backend={backend!r} is not valid for the native vector env: it runs the reduced "
@@ -88,12 +90,14 @@ class VectorVentricleEnv(VectorEnv):
         self.tcpa_action, self.I_max = tcpa_action, float(I_max)
         self.t_cycle = self.base.protocol.t_cycle
         self.fixed_target = resolve_target(target, self.preset, self.t_cycle)
+        self.target_plant = bool(target_plant)
         self.pool = targets_mod.library_targets(self.preset, target_set, targets_file)
         self.max_episode_steps = max_episode_steps
         self.params = [self.base] * num_envs
         self.physics = BatchReducedPhysics(self.params, self.control_dt, self.physics_dt, tcpa_action, self.I_max)
         self.task = TrackingTask(num_envs, self.kind, self.t_cycle, self.control_dt,
-                                 power_max(self.base, tcpa_action, self.I_max), weights, lookahead, lookahead_dt)
+                                 power_max(self.base, tcpa_action, self.I_max), weights, lookahead, lookahead_dt,
+                                 feedback_obs)
         self.single_action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         self.single_observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (len(self.task.names),), np.float32)
         self.action_space = batch_space(self.single_action_space, num_envs)
@@ -127,19 +131,19 @@ class VectorVentricleEnv(VectorEnv):
     def _restart(self, mask: np.ndarray, options: dict[str, Any]) -> None:
         """New episodes for the sub-envs in ``mask``: parameters, target, rest state."""
         idx = np.flatnonzero(mask)
+        each = options.get("target")
+        if isinstance(each, list | tuple) and len(each) != self.num_envs:
+            raise ValueError(f"options['target'] has {len(each)} targets for {self.num_envs} sub-envs")
         new_params = []
         for i in idx:
-            p = sample_params(self.base, self.randomize, self.rngs[i])
+            opts = {**options, "target": each[i]} if isinstance(each, list | tuple) else options
+            p, target = draw_episode(self, opts, self.rngs[i])
             self.params[i] = p
             new_params.append(p)
-        if self.randomize:
-            self.physics.set_params(new_params, mask)
-        for i in idx:
-            target = resolve_target(options.get("target"), self.preset, self.t_cycle) or self.fixed_target
-            if target is None:
-                target = self.pool[int(self.rngs[i].integers(len(self.pool)))]
             self.task.set_target(int(i), target)
             self.target_names[i] = target.name
+        if self.randomize or self.target_plant:
+            self.physics.set_params(new_params, mask)
         self.physics.reset(mask)
         self.task.restart(mask)
         self.steps[mask] = 0
@@ -147,7 +151,11 @@ class VectorVentricleEnv(VectorEnv):
     # ------------------------------------------------------------------ gym API
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
-        """Reset every sub-env; sub-env k is seeded with ``seed + k`` (or ``seed[k]``)."""
+        """Reset every sub-env; sub-env k is seeded with ``seed + k`` (or ``seed[k]``).
+
+        ``options={"target": T}`` gives every sub-env the target T for this episode (as the
+        single env's option); a list of N targets gives sub-env k the k-th.
+        """
         if seed is not None:
             seeds = list(seed) if isinstance(seed, list | tuple) else [int(seed) + k for k in range(self.num_envs)]
             if len(seeds) != self.num_envs:
@@ -182,7 +190,10 @@ class VectorVentricleEnv(VectorEnv):
             info["_cycle"] = done.copy()
         ended = terminated | truncated
         if ended.any():
-            info["final_obs"] = np.array([obs[i] if ended[i] else None for i in range(self.num_envs)], dtype=object)
+            final = np.empty(self.num_envs, dtype=object)  # one float32 row or None per sub-env, even when
+            for i in np.flatnonzero(ended):  # every sub-env ends at once (np.array would stack them)
+                final[i] = obs[i].copy()
+            info["final_obs"] = final
             info["_final_obs"] = ended.copy()
             info["final_info"] = {"target": np.array(self.target_names, dtype=object), "_target": ended.copy()}
             info["_final_info"] = ended.copy()

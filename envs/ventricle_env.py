@@ -72,6 +72,29 @@ def resolve_target(target, preset: str, t_cycle: float) -> targets_mod.TargetLoo
     return targets_mod.find_target(preset, text)
 
 
+def draw_episode(env, options: dict[str, Any], rng: np.random.Generator):
+    """(plant, target) of a new episode of ``env`` (a single or vector env), from ``rng``.
+
+    The preset's plant is drawn first, then the target (unless fixed); with
+    ``env.target_plant`` the target comes first and the plant is the one it was made on.
+    """
+    def target():
+        t = resolve_target(options.get("target"), env.preset, env.t_cycle) or env.fixed_target
+        return env.pool[int(rng.integers(len(env.pool)))] if t is None else t
+
+    if not env.target_plant:
+        params = sample_params(env.base, env.randomize, rng)
+        return params, target()
+    t = target()
+    return sample_params(target_base(env.base, t), env.randomize, rng), t
+
+
+def target_base(base: VentricleParams, target: targets_mod.TargetLoop) -> VentricleParams:
+    """``base`` with the parameters ``target`` was generated with (its ``meta["params"]``), if any."""
+    plant = target.meta.get("params") or {}
+    return with_overrides(base, plant) if plant else base
+
+
 def power_max(params: VentricleParams, tcpa_action: str, I_max: float) -> float:
     """The actuator's largest power (W), the scale of the energy term.
 
@@ -114,7 +137,7 @@ class VentricleEnv(gym.Env):
 
     ## Observation space
 
-    ``Box(-1e4, 1e4, (8 + 2·lookahead,), float32)`` (clipped there):
+    ``Box(-1e4, 1e4, (8 + 2·lookahead [+ 5],), float32)`` (clipped there):
 
     | index | observation | scaling | unit |
     |---|---|---|---|
@@ -127,6 +150,8 @@ class VentricleEnv(gym.Env):
     | 6, 7 | cycle phase φ | sin 2πφ, cos 2πφ | 1 |
     | 8 + 2k | target pressure at φ + k·lookahead_dt/t_cycle | P*/50 | mmHg |
     | 9 + 2k | target volume there | (V* − mean V*)/10 | mL |
+    | + 0, 1 (``feedback_obs``) | (P − P*)/ΔP*, (V − V*)/ΔV* now, spans of the target | 1 | 1 |
+    | + 2, 3, 4 (``feedback_obs``) | last cycle's (SV − SV*)/SV*, (P_max − P_max*)/P_max*, loop error | 1 | 1 |
 
     ## Rewards
 
@@ -167,8 +192,14 @@ class VentricleEnv(gym.Env):
       overrides it for one episode.
     * ``randomize`` — ``{NAME: f}``: scale each named parameter by U(1 − f, 1 + f) per
       episode (names in :data:`RANDOMIZABLE`).
+    * ``target_plant`` — False (default): every episode's plant is the preset's (with
+      ``params``). True: it is the plant the episode's target was generated on (a library
+      target's ``meta["params"]``, its R2 and preload, on top of ``params``), so library
+      targets are reachable; the target is drawn before the plant, and ``randomize`` then
+      scales that plant's parameters. Targets without recorded parameters (CSV) keep the preset's.
     * ``control_dt`` (0.1 s), ``physics_dt`` (1 ms rigid, 10 ms reduced), ``tcpa_action``,
-      ``I_max`` (A), ``weights``, ``lookahead`` (4), ``lookahead_dt`` (0.5 s).
+      ``I_max`` (A), ``weights``, ``lookahead`` (4), ``lookahead_dt`` (0.5 s), ``feedback_obs``
+      (False; True appends the five error observations of the table).
     * ``render_mode="rgb_array"`` — the rigid model's 3-D view beside the live P–V panel
       (``camera``, ``width``, ``height``); the reduced backend renders the panel alone.
 
@@ -200,6 +231,8 @@ class VentricleEnv(gym.Env):
         width: int = 480,
         height: int = 480,
         targets_file: str | None = None,
+        target_plant: bool = False,
+        feedback_obs: bool = False,
     ) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend={backend!r} is not valid; valid: {', '.join(BACKENDS)}")
@@ -217,11 +250,13 @@ class VentricleEnv(gym.Env):
         self.t_cycle = self.base.protocol.t_cycle
         self.fixed_target = resolve_target(target, self.preset, self.t_cycle)
         self.targets_file = targets_file
+        self.target_plant = bool(target_plant)
         self.pool = targets_mod.library_targets(self.preset, target_set, targets_file)
         self.render_mode, self.camera, self.width, self.height = render_mode, camera, width, height
         self.physics = self._make_physics(self.base)  # validates the steps and the parameters
         self.task = TrackingTask(1, self.kind, self.t_cycle, self.control_dt,
-                                 power_max(self.base, tcpa_action, self.I_max), weights, lookahead, lookahead_dt)
+                                 power_max(self.base, tcpa_action, self.I_max), weights, lookahead, lookahead_dt,
+                                 feedback_obs)
         if self.task.steps_per_cycle * self.control_dt != self.t_cycle and abs(
                 self.task.steps_per_cycle * self.control_dt - self.t_cycle) > 1e-9 * self.t_cycle:
             raise ValueError(f"control_dt={control_dt} does not divide t_cycle={self.t_cycle} s into whole steps")
@@ -266,15 +301,11 @@ class VentricleEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Start an episode at rest; see the class docstring (options: ``target``)."""
         super().reset(seed=seed)
-        options = options or {}
-        params = sample_params(self.base, self.randomize, self.np_random)
+        params, target = draw_episode(self, options or {}, self.np_random)
         if params is not self._params or self.physics is None:
             self.physics = self._make_physics(params)
         self._params = params
         self.physics.reset()
-        target = resolve_target(options.get("target"), self.preset, self.t_cycle) or self.fixed_target
-        if target is None:
-            target = self.pool[int(self.np_random.integers(len(self.pool)))]
         self.target = target
         self.task.set_target(0, target)
         self.task.restart(np.ones(1, dtype=bool))
@@ -286,6 +317,11 @@ class VentricleEnv(gym.Env):
             self._panel.add(r["V"], r["P"])
         info = {"target": target.name, "params": {n: params.get(n) for n in self.randomize}}
         return self._last_obs.copy(), info
+
+    @property
+    def plant(self) -> VentricleParams:
+        """The current episode's plant (after ``target_plant`` and ``randomize``)."""
+        return self._params
 
     @staticmethod
     def _arrays(r: dict[str, float]) -> dict[str, np.ndarray]:
@@ -344,7 +380,7 @@ class VentricleEnv(gym.Env):
         """Everything that affects the future (physics, task, clock, target, RNG)."""
         t = self.task
         return {"physics": self.physics.get_state(), "steps": self._steps, "target": self.target,
-                "acc": {k: v.copy() for k, v in vars(t.acc).items()}, "params": self._params,
+                "acc": {k: v.copy() for k, v in vars(t.acc).items()}, "last": t.last.copy(), "params": self._params,
                 "rng": self.np_random.bit_generator.state, "obs": self._last_obs.copy()}
 
     def set_state(self, state: dict[str, Any]) -> None:
@@ -358,6 +394,7 @@ class VentricleEnv(gym.Env):
         self.task.set_target(0, self.target)
         for k, v in state["acc"].items():
             getattr(self.task.acc, k)[:] = v
+        self.task.last[:] = state["last"]
         self.np_random.bit_generator.state = state["rng"]
         self._last_obs = state["obs"].copy()
 

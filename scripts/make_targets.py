@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from softventricle.controllers.open_loop import Schedule
+from softventricle.controllers.open_loop import BatchSchedule
+from softventricle.envs.targets import TargetLoop
 from softventricle.models.parameters import get_preset, with_overrides
-from softventricle.models.physics import ReducedPhysics
-from softventricle.models.rigid import run_cycle
+from softventricle.models.physics import BatchReducedPhysics
 
 CONTROL_DT = 0.1
 """Control step of the recorded loops (s): 300 samples per 30 s cycle."""
@@ -45,44 +45,78 @@ PARAM_RANGES = {
 the preload (the TCPA's dead weight F_ext, the SEA's end-diastolic compression x_ED) ±20 % / ±10 %."""
 
 
+def periodic_loops(preset: str, knobs: list[dict[str, float]], plants: list[dict[str, float]],
+                   cycles: int = 12) -> list[dict]:
+    """Targets, batched: the last of ``cycles`` cycles of each plant under its schedule.
+
+    Plant i is the preset with ``plants[i]``'s overrides, its schedule ``knobs[i]``; each loop
+    comes with the closure error of that cycle.
+    """
+    params = [with_overrides(get_preset(preset), dict(p or {})) for p in plants]
+    sim = BatchReducedPhysics(params, control_dt=CONTROL_DT)
+    names = sorted({k for d in knobs for k in d})
+    schedule = BatchSchedule(params, CONTROL_DT, **{k: np.array([d[k] for d in knobs]) for k in names})
+    n = schedule.steps_per_cycle
+    P, V = np.empty((len(params), n)), np.empty((len(params), n))
+    for _ in range(cycles):
+        for k in range(n):
+            r = sim.readouts()
+            P[:, k], V[:, k] = r["P"], r["V"]
+            sim.step(schedule(r))
+    r = sim.readouts()
+    closure = np.maximum(np.abs(r["P"] - P[:, 0]), np.abs(r["V"] - V[:, 0]))
+    return [{"phase": (np.arange(n) / n).round(6).tolist(), "P": P[i].round(6).tolist(), "V": V[i].round(6).tolist(),
+             "t_cycle": params[i].protocol.t_cycle, "closure": float(closure[i])} for i in range(len(params))]
+
+
 def periodic_loop(preset: str, knobs: dict[str, float], plant: dict[str, float] | None = None,
                   cycles: int = 12) -> dict:
     """One target: the last of ``cycles`` cycles of the preset with ``plant``'s overrides under the schedule."""
-    params = with_overrides(get_preset(preset), dict(plant or {}))
-    sim = ReducedPhysics(params, control_dt=CONTROL_DT)
-    schedule = Schedule(params, CONTROL_DT, **knobs)
-    rows = None
-    for _ in range(cycles):
-        rows = run_cycle(sim, schedule, record=True)
-    n = schedule.steps_per_cycle
-    P = np.array([r["P"] for r in rows[:n]])
-    V = np.array([r["V"] for r in rows[:n]])
-    closure = float(max(abs(rows[n]["P"] - P[0]), abs(rows[n]["V"] - V[0])))
-    return {"phase": (np.arange(n) / n).round(6).tolist(), "P": P.round(6).tolist(), "V": V.round(6).tolist(),
-            "t_cycle": params.protocol.t_cycle, "closure": closure}
+    return periodic_loops(preset, [knobs], [plant or {}], cycles)[0]
 
 
-def build(seed: int = 0) -> dict:
-    """The whole library as plain data."""
+def draw_set(preset: str, which: str, count: int, rng: np.random.Generator) -> list[dict]:
+    """``count`` targets of one preset drawn from ``rng`` (schedule knobs, then plant, per target).
+
+    Raises:
+        RuntimeError: if a loop is not periodic after 12 cycles.
+    """
+    knobs, plants = [], []
+    for _ in range(count):
+        knobs.append({k: round(float(rng.uniform(lo, hi)), 2 if k == "level" else 1)
+                      for k, (lo, hi) in SCHEDULE_RANGES[preset].items()})
+        plants.append({k: float(f"{rng.uniform(lo, hi):.4g}") for k, (lo, hi) in PARAM_RANGES[preset].items()})
+    loops = []
+    for i, loop in enumerate(periodic_loops(preset, knobs, plants)):
+        closure = loop.pop("closure")
+        if closure > 1e-3:
+            raise RuntimeError(f"{preset} {which} {i}: not periodic after 12 cycles ({closure:.2g})")
+        loops.append({"name": f"{preset}-{which.replace('_', '')}-{i:02d}", **loop,
+                      "meta": {"preset": preset, "schedule": knobs[i], "params": plants[i]}})
+    return loops
+
+
+def build(seed: int = 0, counts: dict[str, int] | None = None, presets: tuple[str, ...] | None = None) -> dict:
+    """The whole library as plain data (``counts`` targets per set; default :data:`COUNTS`)."""
     rng = np.random.default_rng(seed)
     doc = {"generator": "python -m softventricle.scripts.make_targets", "seed": seed, "control_dt": CONTROL_DT,
            "presets": {}}
-    for preset, ranges in SCHEDULE_RANGES.items():
-        doc["presets"][preset] = {}
-        for which, count in COUNTS.items():
-            loops = []
-            for i in range(count):
-                knobs = {k: round(float(rng.uniform(lo, hi)), 2 if k == "level" else 1)
-                         for k, (lo, hi) in ranges.items()}
-                plant = {k: float(f"{rng.uniform(lo, hi):.4g}") for k, (lo, hi) in PARAM_RANGES[preset].items()}
-                loop = periodic_loop(preset, knobs, plant)
-                closure = loop.pop("closure")
-                if closure > 1e-3:
-                    raise RuntimeError(f"{preset} {which} {i}: not periodic after 12 cycles ({closure:.2g})")
-                loops.append({"name": f"{preset}-{which.replace('_', '')}-{i:02d}", **loop,
-                              "meta": {"preset": preset, "schedule": knobs, "params": plant}})
-            doc["presets"][preset][which] = loops
+    for preset in presets or tuple(SCHEDULE_RANGES):
+        doc["presets"][preset] = {which: draw_set(preset, which, count, rng)
+                                  for which, count in (counts or COUNTS).items()}
     return doc
+
+
+def training_targets(preset: str, count: int, seed: int) -> list[TargetLoop]:
+    """``count`` extra training targets from the library's own distribution, drawn with ``seed``.
+
+    The library's 16 training loops are few for a policy to generalise from; these are more
+    draws of the same generator (same knob and plant ranges) from another seed, disjoint from
+    the held-out set with probability one.
+    """
+    loops = draw_set(preset, "train", count, np.random.default_rng(seed))
+    return [TargetLoop(f"{preset}-extra{seed}-{i:04d}", np.array(d["phase"]), np.array(d["P"]), np.array(d["V"]),
+                       float(d["t_cycle"]), d["meta"]) for i, d in enumerate(loops)]
 
 
 def main(argv: list[str] | None = None) -> int:

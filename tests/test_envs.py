@@ -217,3 +217,101 @@ def test_user_csv_target(tmp_path):
         with pytest.raises(ValueError) as err:
             T.read_target_csv(bad, 30.0)
         assert fragment in str(err.value) and "\n" not in str(err.value)
+
+
+# --------------------------------------------------------------------------- options for controllers
+
+
+def test_target_plant_makes_a_library_target_reachable():
+    """On the plant it was made on, a target's own schedule retraces it; on the preset's it cannot."""
+    from softventricle.controllers.open_loop import Schedule
+
+    t = T.load_library()["tcpa"]["held_out"][0]
+    errors = {}
+    for own in (True, False):
+        env = VentricleEnv(backend="reduced", target=t.name, target_plant=own)
+        env.reset(seed=0)
+        assert (env.plant.get("F_ext") == t.meta["params"]["F_ext"]) is own
+        law = Schedule(env.plant, 0.1, **t.meta["schedule"])
+        for _ in range(12 * 300):
+            d = law(env.physics.readouts())
+            *_, info = env.step(np.array([2 * d - 1], np.float32))
+        errors[own] = info["cycle"]["loop_error"]
+    assert errors[True] < 1e-3 < 0.05 < errors[False]
+
+
+def test_target_plant_draws_the_target_first_then_randomises_its_plant():
+    env = VentricleEnv(backend="reduced", target_plant=True, randomize={"R2": 0.3}, target_set="held_out")
+    _, info = env.reset(seed=4)
+    t = env.target
+    assert env.plant.get("F_ext") == t.meta["params"]["F_ext"]
+    assert 0.7 <= info["params"]["R2"] / t.meta["params"]["R2"] <= 1.3
+
+
+def test_feedback_obs_appends_the_errors_now_and_of_the_last_cycle():
+    from softventricle.envs.task import FEEDBACK_OBS
+
+    env = VentricleEnv(backend="reduced", feedback_obs=True, target="tcpa-train-03")
+    obs, _ = env.reset(seed=0)
+    assert env.task.names[-5:] == FEEDBACK_OBS and obs.shape == (16 + 5,)
+    assert np.array_equal(obs[-3:], np.zeros(3))
+    t = env.target
+    for k in range(300):
+        obs, _, _, _, info = env.step(np.array([0.4 if k < 90 else -1.0], np.float32))
+    r = env.physics.readouts()
+    P_t, V_t = t.at(0.0)
+    assert obs[-5] == pytest.approx((r["P"] - P_t) / t.P_span, rel=1e-5)
+    assert obs[-4] == pytest.approx((r["V"] - V_t) / t.V_span, rel=1e-5, abs=1e-6)
+    c = info["cycle"]
+    assert obs[-3] == pytest.approx((c["SV"] - t.SV) / t.SV, rel=1e-5)
+    assert obs[-2] == pytest.approx((c["P_max"] - t.P_max) / t.P_max, rel=1e-5)
+    assert obs[-1] == pytest.approx(c["loop_error"], rel=1e-5)
+    assert abs(obs[-3]) == pytest.approx(c["SV_error"], rel=1e-5)
+    state = env.get_state()
+    env.reset(seed=1)
+    env.set_state(state)
+    assert np.array_equal(env.task.observe(env._arrays(env.physics.readouts()), np.array([300]))[0], obs)
+
+
+def test_vector_twin_holds_with_the_controller_options():
+    kw = {"preset": "tcpa", "randomize": {"R2": 0.3}, "target_plant": True, "feedback_obs": True,
+          "control_dt": 0.5, "lookahead": 12, "lookahead_dt": 2.5}
+    n, seed, steps = 3, 5, 140
+    vec = VectorVentricleEnv(num_envs=n, max_episode_steps=60, **kw)
+    actions = np.random.default_rng(2).uniform(-1, 1, size=(steps, n, 1)).astype(np.float32)
+    vobs, _ = vec.reset(seed=seed)
+    got = [vobs[1]]
+    for s in range(steps):
+        vobs, _, _, _, vinfo = vec.step(actions[s])
+        got.append(vinfo["final_obs"][1] if vinfo.get("_final_obs", np.zeros(n, bool))[1] else vobs[1])
+    env = gym.wrappers.TimeLimit(VentricleEnv(backend="reduced", **kw), 60)
+    obs, _ = env.reset(seed=seed + 1)
+    assert np.array_equal(obs, got[0])
+    for s in range(steps):
+        obs, _, term, trunc, _ = env.step(actions[s, 1])
+        assert np.array_equal(obs, got[s + 1]), s
+        if term or trunc:
+            obs, _ = env.reset()
+
+
+def test_vector_env_final_obs_rows_when_every_sub_env_ends_at_once():
+    vec = VectorVentricleEnv(num_envs=3, max_episode_steps=2)
+    vec.reset(seed=0)
+    vec.step(np.zeros((3, 1), np.float32))
+    _, _, _, trunc, info = vec.step(np.zeros((3, 1), np.float32))
+    assert trunc.all() and info["final_obs"].shape == (3,)
+    assert all(o.dtype == np.float32 and o.shape == (16,) for o in info["final_obs"])
+    sb3 = SB3VecEnv(VectorVentricleEnv(num_envs=2, max_episode_steps=1))
+    sb3.reset()
+    *_, infos = sb3.step(np.zeros((2, 1), np.float32))
+    assert infos[0]["terminal_observation"].dtype == np.float32
+
+
+def test_vector_reset_with_one_target_per_sub_env():
+    held = T.load_library()["tcpa"]["held_out"][:3]
+    vec = VectorVentricleEnv(num_envs=3, target_plant=True)
+    _, info = vec.reset(seed=0, options={"target": held})
+    assert list(info["target"]) == [t.name for t in held]
+    assert [p.get("F_ext") for p in vec.params] == [t.meta["params"]["F_ext"] for t in held]
+    with pytest.raises(ValueError, match="2 targets for 3 sub-envs"):
+        vec.reset(seed=0, options={"target": held[:2]})
