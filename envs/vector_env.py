@@ -28,6 +28,7 @@ from softventricle.envs.ventricle_env import (
     build_params,
     check_randomize,
     draw_episode,
+    native_command,
     power_max,
     resolve_target,
 )
@@ -123,10 +124,7 @@ class VectorVentricleEnv(VectorEnv):
         if bad.any():
             i = int(np.flatnonzero(bad)[0])
             raise ValueError(f"actions[{i}]={a[i]} is out of range: must be finite and in [-1, 1]")
-        if self.kind == "sea":
-            return a
-        duty = 0.5 * (a + 1.0)
-        return duty if self.tcpa_action == "duty" else duty * self.I_max
+        return native_command(self.kind, self.tcpa_action, self.I_max, a)
 
     def _restart(self, mask: np.ndarray, options: dict[str, Any]) -> None:
         """New episodes for the sub-envs in ``mask``: parameters, target, rest state."""

@@ -95,6 +95,28 @@ def target_base(base: VentricleParams, target: targets_mod.TargetLoop) -> Ventri
     return with_overrides(base, plant) if plant else base
 
 
+def native_command(kind: str, tcpa_action: str, I_max: float, action):
+    """The physical command of actions in [−1, 1] (floats or arrays; the class docstring's table)."""
+    if kind == "sea":
+        return action
+    duty = 0.5 * (action + 1.0)
+    return duty if tcpa_action == "duty" else duty * I_max
+
+
+def env_action(kind: str, tcpa_action: str, I_max: float, native) -> np.ndarray:
+    """The inverse of :func:`native_command`: the float32 actions of physical commands, clipped to [−1, 1].
+
+    ``native_command(env_action(u))`` is the command the environment applies for ``u``, which
+    differs from ``u`` by float32 rounding.
+    """
+    native = np.asarray(native, dtype=float)
+    if kind == "sea":
+        a = native
+    else:
+        a = 2.0 * (native if tcpa_action == "duty" else native / I_max) - 1.0
+    return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+
 def power_max(params: VentricleParams, tcpa_action: str, I_max: float) -> float:
     """The actuator's largest power (W), the scale of the energy term.
 
@@ -291,10 +313,7 @@ class VentricleEnv(gym.Env):
             raise ValueError(f"action={x} is not finite: must be in [-1, 1]")
         if not -1.0 <= x <= 1.0:
             raise ValueError(f"action={x} is out of range: must be in [-1, 1]")
-        if self.kind == "sea":
-            return x
-        duty = 0.5 * (x + 1.0)
-        return duty if self.tcpa_action == "duty" else duty * self.I_max
+        return float(native_command(self.kind, self.tcpa_action, self.I_max, x))
 
     # ------------------------------------------------------------------ gym API
 

@@ -209,6 +209,9 @@ def build_parser() -> argparse.ArgumentParser:
     from softventricle.scripts.design_cli import add_commands as add_design_commands
 
     add_design_commands(sub)
+    from softventricle.scripts.control_cli import add_commands as add_control_commands
+
+    add_control_commands(sub)
     return p
 
 

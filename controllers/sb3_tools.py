@@ -1,0 +1,160 @@
+"""The training run's stable-baselines3 pieces: dead band, CSV log, checkpoints, evaluation, progress.
+
+Imported by :func:`softventricle.controllers.rl.train` only (it pulls in torch).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import KVWriter
+from stable_baselines3.common.vec_env import VecEnvWrapper
+
+from softventricle.controllers import rl
+from softventricle.envs.targets import TargetLoop
+from softventricle.models.datafiles import write_text_atomic
+
+
+class DeadBand(VecEnvWrapper):
+    """Snap actions within ``width`` of the actuator's neutral command to it (:func:`rl.dead_band`)."""
+
+    def __init__(self, venv, kind: str, width: float) -> None:
+        super().__init__(venv)
+        self.kind, self.width = kind, width
+
+    def step_async(self, actions) -> None:
+        """Pass the snapped actions on."""
+        self.venv.step_async(rl.dead_band(actions, self.kind, self.width))
+
+    def step_wait(self):
+        """As the wrapped env."""
+        return self.venv.step_wait()
+
+    def reset(self):
+        """As the wrapped env."""
+        return self.venv.reset()
+
+
+class CSVLog(KVWriter):
+    """A log writer that appends to ``progress.csv`` across resumed sessions.
+
+    SB3's own CSV writer truncates its file when it opens it; this one keeps the rows of
+    earlier sessions up to the step a run resumes from, and rewrites the file (atomically)
+    whenever a new column appears.
+    """
+
+    def __init__(self, path: Path, keep_until: int | None = None) -> None:
+        self.path = Path(path)
+        self.rows: list[dict[str, Any]] = []
+        if keep_until is not None and self.path.is_file():
+            with self.path.open(newline="") as fh:
+                for row in csv.DictReader(fh):
+                    if float(row.get("time/total_timesteps") or 0) <= keep_until:
+                        self.rows.append(row)
+        self.keys: list[str] = sorted({k for r in self.rows for k in r})
+        write_text_atomic(self.path, _csv_text(self.keys, self.rows))
+
+    def write(self, key_values: dict[str, Any], key_excluded: dict[str, tuple[str, ...]], step: int = 0) -> None:
+        """Append one row (SB3's KVWriter interface)."""
+        row = {k: v for k, v in key_values.items() if isinstance(v, int | float | str | np.number)
+               and not (key_excluded.get(k) and "csv" in key_excluded[k])}
+        self.rows.append(row)
+        if set(row) - set(self.keys):
+            self.keys = sorted(set(self.keys) | set(row))
+            write_text_atomic(self.path, _csv_text(self.keys, self.rows))
+        else:
+            with self.path.open("a", newline="") as fh:
+                fh.write(_csv_text(self.keys, [row], header=False))
+
+    def close(self) -> None:
+        """Nothing is held open."""
+
+
+def _csv_text(keys: list[str], rows: list[dict[str, Any]], header: bool = True) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=keys, extrasaction="ignore", lineterminator="\n")
+    if header:
+        w.writeheader()
+    for r in rows:
+        w.writerow(r)
+    return buf.getvalue()
+
+
+class _Every(BaseCallback):
+    """Calls :meth:`fire` whenever the step count passes a multiple of ``every``."""
+
+    def __init__(self, every: int) -> None:
+        super().__init__()
+        self.every, self.next = every, every
+
+    def _on_training_start(self) -> None:
+        self.next = (self.num_timesteps // self.every + 1) * self.every
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.next:
+            self.next = (self.num_timesteps // self.every + 1) * self.every
+            self.fire()
+        return True
+
+    def fire(self) -> None:
+        raise NotImplementedError
+
+
+class Checkpoints(_Every):
+    """Save the model (and SAC's replay buffer) atomically every ``checkpoint_every`` steps."""
+
+    def __init__(self, cfg: rl.TrainConfig, out: Path) -> None:
+        super().__init__(cfg.checkpoint_every)
+        self.cfg, self.out = cfg, out
+
+    def fire(self) -> None:
+        """Write a checkpoint."""
+        rl.save_checkpoint(self.model, self.out, self.cfg)
+
+
+class Evaluate(_Every):
+    """Every ``eval_every`` steps: the deterministic policy's loop error on the training targets.
+
+    Logged as ``eval/loop_error``; the best so far is kept as ``best.zip`` (with ``best.json``).
+    Only training targets are used, so nothing of the held-out set steers the run.
+    """
+
+    def __init__(self, cfg: rl.TrainConfig, out: Path, targets: list[TargetLoop]) -> None:
+        super().__init__(cfg.eval_every)
+        self.cfg, self.out, self.targets = cfg, out, targets
+
+    def fire(self) -> None:
+        """Evaluate, log, keep the best."""
+        err = rl.quick_loop_error(self.model, self.cfg, self.targets)
+        self.logger.record("eval/loop_error", err)
+        best = self.out / "best.json"
+        if not best.is_file() or err < json.loads(best.read_text())["loop_error"]:
+            rl.save_model(self.model, self.out / "best.zip")
+            rl.write_json(best, {"loop_error": err, "steps": int(self.num_timesteps)})
+
+
+class Progress(BaseCallback):
+    """A tqdm bar over the run's total steps (on stderr)."""
+
+    def __init__(self, cfg: rl.TrainConfig, show: bool) -> None:
+        super().__init__()
+        self.cfg, self.show, self.bar = cfg, show, None
+
+    def _on_training_start(self) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=self.cfg.steps, initial=self.num_timesteps, unit="step",
+                        desc=f"{self.cfg.algo} {self.cfg.preset}", disable=not self.show, smoothing=0.05)
+
+    def _on_step(self) -> bool:
+        self.bar.update(self.num_timesteps - self.bar.n)
+        return True
+
+    def _on_training_end(self) -> None:
+        self.bar.close()

@@ -1,0 +1,328 @@
+"""Cycle controllers: schedules (batched and optimised), cycle-to-cycle feedback, RL training and policies."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+from softventricle.controllers import rl
+from softventricle.controllers.evaluate import EvalSetup, evaluate, mean_loop_error
+from softventricle.controllers.feedback import CycleFeedback
+from softventricle.controllers.open_loop import BatchSchedule, PaperProtocol, Schedule
+from softventricle.controllers.optimise import optimise_schedules, simulate_schedules
+from softventricle.envs import targets as T
+from softventricle.envs.ventricle_env import VentricleEnv, target_base
+from softventricle.models.parameters import get_preset, with_overrides
+from softventricle.models.physics import BatchReducedPhysics, ReducedPhysics
+from softventricle.scripts.cli import main
+
+HELD = T.load_library()["tcpa"]["held_out"]
+
+
+def tiny_config(**kw):
+    """A training run small enough for a test: 16-unit nets, four sub-envs, a few hundred steps."""
+    base = {"preset": "tcpa", "algo": "ppo", "steps": 512, "num_envs": 4, "extra_targets": 0, "checkpoint_every": 256,
+            "eval_every": 100_000, "net_arch": (16, 16), "hyper": {"n_steps": 32, "batch_size": 64, "n_epochs": 2}}
+    base.update(kw)
+    return rl.TrainConfig(**base)
+
+
+# --------------------------------------------------------------------------- schedules
+
+
+@pytest.mark.parametrize("preset", ["tcpa", "sea"])
+def test_batch_schedule_is_each_schedule_bit_for_bit(preset):
+    p = get_preset(preset)
+    plants = [p, with_overrides(p, {"R2": p.get("R2") * 1.2})]
+    knobs = ({"level": [0.7, 0.9], "t_on": [6.0, 11.3]} if preset == "tcpa"
+             else {"level": [0.8, 1.0], "t_on": [1.0, 1.5], "t_hold": [3.0, 2.0]})
+    batch = BatchReducedPhysics(plants, 0.1)
+    law = BatchSchedule(plants, 0.1, **{k: np.array(v) for k, v in knobs.items()})
+    singles = [ReducedPhysics(q, 0.1) for q in plants]
+    laws = [Schedule(q, 0.1, **{k: v[i] for k, v in knobs.items()}) for i, q in enumerate(plants)]
+    for _ in range(650):
+        a = law(batch.readouts())
+        batch.step(a)
+        for i, (sim, one) in enumerate(zip(singles, laws, strict=True)):
+            b = one(sim.readouts())
+            assert a[i] == b
+            sim.step(b)
+    for i, sim in enumerate(singles):
+        assert batch.readouts()["P"][i] == sim.readouts()["P"] and batch.readouts()["V"][i] == sim.readouts()["V"]
+
+
+def test_simulated_schedule_error_is_the_environments_measurement():
+    t = HELD[2]
+    env = VentricleEnv(backend="reduced", target=t, target_plant=True, randomize={"R2": 0.3})
+    env.reset(seed=7)
+    law = Schedule(env.plant, 0.1, level=0.8, t_on=10.0)
+    for _ in range(3 * 300):
+        *_, info = env.step(np.array([2 * law(env.physics.readouts()) - 1], np.float32))
+    m = simulate_schedules([env.plant], [t], {"level": np.array([0.8]), "t_on": np.array([10.0])}, cycles=3)
+    for k, v in info["cycle"].items():
+        assert m[k][0] == v, k
+
+
+@pytest.mark.slow
+def test_optimiser_recovers_a_targets_schedule_and_the_oracle_beats_the_nominal_optimum():
+    t = HELD[0]
+    nominal = target_base(get_preset("tcpa"), t)
+    shifted = with_overrides(nominal, {"R2": nominal.get("R2") * 0.75})
+    x, e = optimise_schedules([nominal], [t], cycles=3)
+    assert e[0] < 2e-3  # the generating schedule (duty 0.72 for 10 s) is on the grid
+    assert x[0]["level"] == pytest.approx(t.meta["schedule"]["level"], abs=0.005)
+    assert round(x[0]["t_on"], 1) == t.meta["schedule"]["t_on"]
+    on_shifted = simulate_schedules([shifted], [t], {"level": np.array([x[0]["level"]]),
+                                                     "t_on": np.array([x[0]["t_on"]])}, cycles=3)["loop_error"][0]
+    _, e_oracle = optimise_schedules([shifted], [t], start=x, cycles=3)
+    assert e_oracle[0] <= on_shifted and on_shifted > 5 * e[0]
+
+
+# --------------------------------------------------------------------------- feedback
+
+
+def test_feedback_converges_on_a_reachable_target_within_six_cycles():
+    """From the paper's protocol (loop error 0.66) to below 0.01, SV and P_max within 1 %, in six cycles."""
+    t = HELD[0]
+    plant = target_base(get_preset("tcpa"), t)
+    env = VentricleEnv(backend="reduced", target=t, target_plant=True)
+    env.reset(seed=0)
+    law = CycleFeedback(plant, 0.1, t)
+    errors = []
+    for _ in range(6 * 300):
+        *_, info = env.step(np.array([2 * law(env.physics.readouts()) - 1], np.float32))
+        if "cycle" in info:
+            errors.append(info["cycle"])
+    assert errors[0]["loop_error"] > 0.5
+    assert errors[-1]["loop_error"] < 0.01
+    assert errors[-1]["SV_error"] < 0.01 and errors[-1]["P_max_error"] < 0.01
+
+
+def test_feedback_rejects_a_bad_gain():
+    with pytest.raises(ValueError, match="gain=0"):
+        CycleFeedback(get_preset("tcpa"), 0.1, HELD[0], gain=0.0)
+
+
+# --------------------------------------------------------------------------- evaluation protocol
+
+
+def test_every_controller_and_backend_meets_the_same_plants():
+    setup = EvalSetup("tcpa", HELD[:3])
+    plants = setup.plants()
+    assert len({p.get("R2") for p in plants}) == 3
+    for backend in ("reduced", "rigid"):
+        for kw in ({}, {"feedback_obs": True, "lookahead": 12, "lookahead_dt": 2.5}):
+            env = setup.env(backend, **kw)
+            for i, t in enumerate(setup.targets):
+                env.reset(seed=setup.seed + i, options={"target": t})
+                assert env.plant == plants[i]
+
+
+@pytest.mark.slow
+def test_evaluate_scores_the_last_cycle_and_ranks_the_schedules():
+    setup = EvalSetup("tcpa", HELD[3:5], cycles=3)
+    rows, episodes = evaluate(setup, ["open_loop", "optimised", "oracle"], "reduced")
+    means = mean_loop_error(rows)
+    assert set(means) == {"open_loop", "optimised", "oracle"}
+    assert means["oracle"] <= means["optimised"] < 0.1 * means["open_loop"]
+    ep = episodes[f"oracle/{HELD[3].name}"]
+    assert ep.P.shape == (300,) and np.isfinite(ep.P).all()
+    # the stored loop is the scored cycle: its RMS error against the target is the row's loop error
+    t = HELD[3]
+    P_t, V_t = t.at(np.arange(300) / 300)
+    rms = np.sqrt(np.mean(((ep.P - P_t) / t.P_span) ** 2 + ((ep.V - V_t) / t.V_span) ** 2))
+    assert rms == pytest.approx(rows[4]["loop_error"], rel=1e-9)
+
+
+# --------------------------------------------------------------------------- RL
+
+
+def test_training_is_deterministic_under_a_seed(tmp_path):
+    import torch
+
+    params = []
+    for k, seed in enumerate((3, 3, 4)):
+        rl.train(tiny_config(seed=seed), tmp_path / f"r{k}", progress=False)
+        model = rl.load_policy(tmp_path / f"r{k}" / "policy.zip").model
+        params.append(torch.cat([p.detach().flatten() for p in model.policy.parameters()]))
+    assert torch.equal(params[0], params[1])
+    assert not torch.equal(params[0], params[2])
+
+
+def test_policy_round_trip_metadata_and_refusals(tmp_path):
+    rl.train(tiny_config(), tmp_path / "run", progress=False)
+    path = tmp_path / "run" / "policy.zip"
+    policy = rl.load_policy(path)
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert meta["preset"] == "tcpa" and meta["seed"] == 0 and meta["backend"] == "reduced"
+    assert meta["command"].startswith("ventricle train --preset tcpa --algo ppo")
+    assert {"softventricle", "stable_baselines3", "torch"} <= set(meta["versions"])
+    # the loaded policy acts as the trained one, and decides every 5 steps of a 0.1 s env
+    from stable_baselines3 import PPO
+
+    ckpt = PPO.load(tmp_path / "run" / "checkpoints" / rl.latest_checkpoint(tmp_path / "run")["model"], device="cpu")
+    env = VentricleEnv(backend="reduced", target_plant=True, **policy.env_kwargs)
+    obs, _ = env.reset(seed=0)
+    ctl = policy.controller(env)
+    assert ctl.hold == 5
+    held = None
+    for k in range(20):
+        if k % 5 == 0:
+            held = ckpt.predict(obs, deterministic=True)[0]
+        a = ctl(obs)
+        assert np.array_equal(a, held)
+        obs, *_ = env.step(a)
+    with pytest.raises(ValueError, match="trained for preset 'tcpa'"):
+        policy.controller(VentricleEnv(preset="sea", backend="reduced", **policy.env_kwargs))
+    with pytest.raises(ValueError, match="observation layout"):
+        policy.controller(VentricleEnv(backend="reduced"))
+    with pytest.raises(ValueError, match="does not divide"):
+        policy.controller(VentricleEnv(backend="reduced", control_dt=0.2, **policy.env_kwargs))
+    path.with_suffix(".json").unlink()
+    with pytest.raises(ValueError, match="no metadata file"):
+        rl.load_policy(path)
+
+
+def test_a_run_folder_is_not_overwritten_and_resume_needs_the_same_settings(tmp_path):
+    out = tmp_path / "run"
+    rl.train(tiny_config(), out, progress=False)
+    with pytest.raises(ValueError, match="already holds a training run"):
+        rl.train(tiny_config(), out, progress=False)
+    with pytest.raises(ValueError, match="other settings.*seed"):
+        rl.train(tiny_config(seed=9, steps=768), out, resume=True, progress=False)
+    rl.train(tiny_config(steps=768), out, resume=True, progress=False)
+    assert json.loads((out / "policy.json").read_text())["steps"] == 768
+    rows = (out / "progress.csv").read_text().splitlines()
+    col = rows[0].split(",").index("time/total_timesteps")
+    steps = [int(r.split(",")[col]) for r in rows[1:]]
+    assert steps == sorted(steps) and steps[-1] == 768
+
+
+def test_a_failed_checkpoint_write_leaves_the_previous_one_latest(tmp_path, monkeypatch):
+    out = tmp_path / "run"
+    rl.train(tiny_config(), out, progress=False)
+    before = rl.latest_checkpoint(out)
+
+    class Dying:
+        num_timesteps = 10_000
+
+        def save(self, path):
+            with open(path, "wb") as fh:
+                fh.write(b"PK\x03\x04 half a zip")
+            raise KeyboardInterrupt  # killed mid-write
+
+    with pytest.raises(KeyboardInterrupt):
+        rl.save_checkpoint(Dying(), out, tiny_config())
+    assert rl.latest_checkpoint(out) == before
+    assert not list((out / "checkpoints").glob("step-0000010000*"))
+    assert not list((out / "checkpoints").glob(".*"))
+
+
+@pytest.mark.slow
+def test_kill_and_resume_loses_at_most_one_checkpoint_interval(tmp_path):
+    out = tmp_path / "run"
+    script = textwrap.dedent(f"""
+        from softventricle.controllers import rl
+        cfg = rl.TrainConfig(preset="tcpa", algo="ppo", steps=40_000, num_envs=4, extra_targets=0,
+                             checkpoint_every=1024, eval_every=100_000, net_arch=(16, 16),
+                             hyper={{"n_steps": 32, "batch_size": 64, "n_epochs": 2}})
+        rl.train(cfg, {str(out)!r}, progress=False)
+    """)
+    proc = subprocess.Popen([sys.executable, "-c", script])
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:
+        entry = rl.latest_checkpoint(out) if (out / "checkpoints" / "latest.json").is_file() else None
+        if entry and entry["steps"] >= 3 * 1024:
+            break
+        time.sleep(0.2)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    entry = rl.latest_checkpoint(out)
+    assert entry["steps"] >= 3 * 1024
+    from stable_baselines3 import PPO
+
+    PPO.load(out / "checkpoints" / entry["model"], device="cpu")  # complete, loadable
+    cfg = rl.TrainConfig(preset="tcpa", algo="ppo", steps=entry["steps"] + 2048, num_envs=4, extra_targets=0,
+                         checkpoint_every=1024, eval_every=100_000, net_arch=(16, 16),
+                         hyper={"n_steps": 32, "batch_size": 64, "n_epochs": 2})
+    rl.train(cfg, out, resume=True, progress=False)
+    meta = json.loads((out / "policy.json").read_text())
+    assert meta["steps"] == entry["steps"] + 2048
+    rows = (out / "progress.csv").read_text().splitlines()
+    col = rows[0].split(",").index("time/total_timesteps")
+    steps = [int(r.split(",")[col]) for r in rows[1:]]
+    assert steps == sorted(steps) and steps[0] <= 1024 and steps[-1] == meta["steps"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_rl_learns_a_trivially_reachable_target_better_than_the_open_loop_protocol(algo):
+    """The target is the preset's own loop under full heating for 6 s (a bang-bang law in the phase).
+
+    The paper's protocol heats for 9 s; a policy that heats fully for the first fifth of the
+    cycle and not at all after reproduces the target exactly.
+    """
+    from stable_baselines3 import PPO, SAC
+
+    from softventricle.envs.sb3 import SB3VecEnv
+    from softventricle.envs.vector_env import VectorVentricleEnv
+    from softventricle.scripts.make_targets import periodic_loop
+
+    d = periodic_loop("tcpa", {"level": 1.0, "t_on": 6.0})
+    target = T.TargetLoop("six-seconds", np.array(d["phase"]), np.array(d["P"]), np.array(d["V"]), 30.0)
+    kw = {"target": target, "control_dt": 0.5, "weights": {"energy": 0.0}}
+    from softventricle.controllers.sb3_tools import DeadBand
+
+    venv = DeadBand(SB3VecEnv(VectorVentricleEnv(num_envs=4, max_episode_steps=120, **kw)), "tcpa", rl.DEAD_BAND)
+    if algo == "ppo":
+        model = PPO("MlpPolicy", venv, n_steps=60, batch_size=120, n_epochs=4, learning_rate=3e-3, seed=0,
+                    gamma=0.95, policy_kwargs={"net_arch": [16, 16]}, device="cpu")
+    else:
+        model = SAC("MlpPolicy", venv, learning_starts=200, batch_size=64, seed=0, learning_rate=3e-3,
+                    policy_kwargs={"net_arch": [16, 16]}, device="cpu")
+    model.learn(12_000)
+
+    def loop_error(act) -> float:
+        env = VentricleEnv(backend="reduced", **kw)
+        obs, _ = env.reset(seed=1)
+        for _ in range(3 * 60):
+            obs, _, _, _, info = env.step(act(env, obs))
+        return info["cycle"]["loop_error"]
+
+    protocol = loop_error(lambda env, obs: np.array(
+        [2 * PaperProtocol(env.plant, 0.5)(env.physics.readouts()) - 1], np.float32))
+    learned = loop_error(lambda env, obs: rl.dead_band(model.predict(obs, deterministic=True)[0], "tcpa"))
+    assert learned < 0.5 * protocol
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def test_evaluate_cli_json_contract(tmp_path, capsys):
+    path = tmp_path / "mine.csv"
+    t = HELD[1]
+    path.write_text("phase,P,V\n" + "".join(f"{a},{b},{c}\n" for a, b, c in zip(t.phase, t.P, t.V, strict=True)))
+    code = main(["evaluate", "--preset", "tcpa", "--controller", "open_loop,feedback", "--targets", str(path),
+                 "--no-gap", "--cycles", "2", "--json"])
+    assert code == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert [set(r) for r in doc["rows"]] == [{"controller", "target", "loop_error", "SV_error", "P_max_error",
+                                              "energy_J"}] * 2
+    assert [r["target"] for r in doc["rows"]] == ["mine", "mine"]
+    assert set(doc["mean_loop_error"]) == {"open_loop", "feedback"}
+
+
+def test_cli_errors_are_one_line_exit_2(tmp_path, capsys):
+    assert main(["evaluate", "--preset", "tcpa", "--controller", "magic"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "controller" in err
+    assert main(["evaluate", "--preset", "tcpa", "--controller", "ppo", "--policy", str(tmp_path / "none.zip")]) == 2
+    assert "is not a file" in capsys.readouterr().err
+    assert main(["train", "--preset", "tcpa", "--algo", "ppo", "--out", str(tmp_path / "x"), "--resume"]) == 2
+    assert "no checkpoint" in capsys.readouterr().err
