@@ -11,8 +11,9 @@ for an SEA (its hold after the advance kept) — towards the target's SV*, P_max
 
 SV and P_max alone do not pin the schedule: a short strong heating and a long weak one give
 the same SV and P_max with loops far apart (TCPA held-out target 07 on its plant: duty 1 for
-4 s and duty 0.61 for 11.2 s both give SV 2.7 mL and P_max 35 mmHg, loop errors 0.65 and
-0.01), so the time of the peak is measured as well and the step is a least-squares one.
+4 s and duty 0.61 for 11.2 s give SV within 3 % and P_max within 1 % of each other, loop
+errors above 0.5 and below 0.02; ``test_sv_and_peak_pressure_alone_do_not_pin_the_schedule``),
+so the time of the peak is measured as well and the step is a least-squares one.
 
 J = ∂e/∂u is the nominal reduced-order model's sensitivity at the starting schedule (finite
 differences, one batched simulation), held fixed: a constant learning matrix, as classic

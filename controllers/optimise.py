@@ -12,8 +12,8 @@ reduced-backend environment's measurement bit for bit.
 The search is a coarse-to-fine grid: a coarse grid over each knob's range, then finer grids
 centred on the best point so far, down to 0.001 in duty and the control step in time (the
 schedule's own resolution: a Schedule rounds its times to whole control steps). Near a
-reachable target the loop error grows linearly with the knobs' error (0.002 in TCPA duty is
-about 0.006 in loop error), so the last stage matters. One batched call evaluates a whole
+reachable target the loop error grows linearly, not quadratically, with the knobs' error
+(it is a root mean square), so the last stage matters. One batched call evaluates a whole
 grid for every plant: scipy's optimisers (Nelder–Mead, Powell, differential evolution) call
 the model once per candidate, and one 10-cycle run of the scalar model costs about as much
 as one batched step of a few hundred candidates. ``optimised`` runs the search on the

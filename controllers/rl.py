@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import platform
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -112,7 +113,7 @@ class TrainConfig:
 
     preset: str = "tcpa"
     algo: str = "ppo"
-    steps: int = 2_000_000
+    steps: int = DEFAULT_STEPS["ppo"]
     seed: int = 0
     backend: str = "reduced"
     num_envs: int = 32
@@ -163,12 +164,14 @@ def default_config(preset: str, algo: str, **overrides) -> TrainConfig:
 def write_json(path: Path, data: Any) -> None:
     """Write JSON atomically (a kill leaves the old file or the whole new one)."""
     write_text_atomic(path, json.dumps(data, indent=1) + "\n")
+    os.chmod(path, 0o644)
 
 
 def save_model(model, path: Path) -> None:
     """Save an SB3 model atomically."""
     with atomic_write(path) as tmp:
         model.save(tmp)
+    os.chmod(path, 0o644)
 
 
 def versions() -> dict[str, str]:
@@ -381,6 +384,7 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
                            int(model.num_timesteps), wall, command)
     with atomic_write(out / "policy.zip") as tmp:
         tmp.write_bytes(ckpt.read_bytes())
+    os.chmod(out / "policy.zip", 0o644)
     write_json(out / "policy.json", meta)
     return out / "policy.zip"
 

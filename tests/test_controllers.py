@@ -309,8 +309,8 @@ def test_evaluate_cli_json_contract(tmp_path, capsys):
     t = HELD[1]
     path.write_text("phase,P,V\n" + "".join(f"{a},{b},{c}\n" for a, b, c in zip(t.phase, t.P, t.V, strict=True)))
     code = main(["evaluate", "--preset", "tcpa", "--controller", "open_loop,feedback", "--targets", str(path),
-                 "--no-gap", "--cycles", "2", "--json"])
-    assert code == 0
+                 "--no-gap", "--cycles", "2", "--json", "--plot", str(tmp_path / "loops.png")])
+    assert code == 0 and (tmp_path / "loops.png").stat().st_size > 10_000
     doc = json.loads(capsys.readouterr().out)
     assert [set(r) for r in doc["rows"]] == [{"controller", "target", "loop_error", "SV_error", "P_max_error",
                                               "energy_J"}] * 2
@@ -326,3 +326,36 @@ def test_cli_errors_are_one_line_exit_2(tmp_path, capsys):
     assert "is not a file" in capsys.readouterr().err
     assert main(["train", "--preset", "tcpa", "--algo", "ppo", "--out", str(tmp_path / "x"), "--resume"]) == 2
     assert "no checkpoint" in capsys.readouterr().err
+
+
+def test_sv_and_peak_pressure_alone_do_not_pin_the_schedule():
+    """Why the feedback controller also measures the time of the peak (controllers/feedback.py)."""
+    t = HELD[7]
+    plant = target_base(get_preset("tcpa"), t)
+    m = simulate_schedules([plant] * 2, [t] * 2, {"level": np.array([1.0, 0.61]), "t_on": np.array([4.0, 11.2])},
+                           cycles=3)
+    assert m["SV"][0] == pytest.approx(m["SV"][1], rel=0.03)
+    assert m["P_max"][0] == pytest.approx(m["P_max"][1], rel=0.01)
+    assert m["loop_error"][0] > 0.5 > 0.02 > m["loop_error"][1]
+    assert m["t_peak"][0] < m["t_peak"][1] - 3.0
+
+
+def test_sac_checkpoints_carry_the_replay_buffer_and_resume(tmp_path):
+    out = tmp_path / "sac"
+    sac = {"learning_starts": 64, "batch_size": 32, "buffer_size": 4000, "gradient_steps": 1}
+    rl.train(tiny_config(algo="sac", steps=256, checkpoint_every=128, hyper=sac), out, progress=False)
+    entry = rl.latest_checkpoint(out)
+    assert entry["steps"] == 256 and (out / "checkpoints" / entry["replay"]).is_file()
+    rl.train(tiny_config(algo="sac", steps=384, checkpoint_every=128, hyper=sac), out, resume=True, progress=False)
+    policy = rl.load_policy(out / "policy.zip")
+    assert policy.meta["algo"] == "sac" and policy.meta["steps"] == 384
+    entry = rl.latest_checkpoint(out)
+    policy.model.load_replay_buffer(out / "checkpoints" / entry["replay"])
+    assert policy.model.replay_buffer.size() == 384 // 4  # the resumed run kept the first session's samples
+
+
+@pytest.mark.slow
+def test_training_on_the_rigid_backend(tmp_path):
+    rl.train(tiny_config(backend="rigid", num_envs=2, steps=64, hyper={"n_steps": 32, "batch_size": 32,
+                                                                        "n_epochs": 1}), tmp_path / "r", progress=False)
+    assert rl.load_policy(tmp_path / "r" / "policy.zip").meta["backend"] == "rigid"
