@@ -190,6 +190,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_rigid_commands(sub)
     add_design_commands(sub)
+    from softventricle.scripts.control_cli import add_commands as add_control_commands
+
+    add_control_commands(sub)
     return p
 
 
