@@ -237,9 +237,12 @@ def _controller(name: str, setup: EvalSetup, offline: Offline, i: int, driver, e
     """
     dt, kind = setup.control_dt, env.kind
     if name in ("ppo", "sac"):
-        driver.reset()
-        return lambda obs, r: driver(obs)
-    if name == "open_loop":
+        if not hasattr(driver, "bind"):  # a per-step policy acts on the observation
+            driver.reset()
+            return lambda obs, r: driver(obs)
+        # a cycle-level policy corrects the nominal optimum (the ``optimised`` knobs) each cycle
+        law = driver.bind(env.plant, dt, setup.targets[i], _schedule_knobs(kind, offline.nominal[i]))
+    elif name == "open_loop":
         law = PaperProtocol(env.plant, dt, env.tcpa_action)
     elif name == "feedback":
         law = offline.feedback(i, env.tcpa_action)

@@ -56,19 +56,53 @@ cycle (12 samples 2.5 s apart); the tracking errors now and of the last cycle ob
 target on the plant it was made on, R2 randomised ±30 %; the energy term off (the task is
 the loop; energy is reported, not traded)."""
 
+CYCLE_TRAIN_ENV: dict[str, Any] = {
+    "cycle": True,
+    "incremental": True,
+    "control_dt": 0.1,
+    "target_plant": True,
+    "randomize": {"R2": 0.3},
+}
+"""The cycle-level training environment (:class:`~softventricle.controllers.cycle_policy.CycleVecEnv`):
+one decision per cycle, the schedule's knobs as a correction of the nominal optimum that
+each decision moves by at most a quarter of its range (``incremental``, an integrating law), each
+target on its own plant with R2 randomised ±30 %, the physics at the evaluation's 0.1 s."""
+
+LEVELS: tuple[str, ...] = ("cycle", "step")
+"""What a policy decides: the schedule's knobs once per cycle (``cycle``, the shipped
+policy's) or the actuator command every 0.5 s (``step``)."""
+
 HYPER: dict[str, dict[str, Any]] = {
     "ppo": {"n_steps": 64, "batch_size": 1024, "n_epochs": 5, "gamma": 0.98, "gae_lambda": 0.95,
             "learning_rate": 3e-4},
     "sac": {"buffer_size": 200_000, "batch_size": 256, "learning_starts": 2_000, "train_freq": 1,
             "gradient_steps": 2, "gamma": 0.98, "learning_rate": 3e-4},
 }
-"""Hyperparameters of each algorithm (stable-baselines3 keyword arguments)."""
+"""Hyperparameters of each algorithm (stable-baselines3 keyword arguments), per-step level."""
+
+CYCLE_HYPER: dict[str, dict[str, Any]] = {
+    "ppo": {"n_steps": 10, "batch_size": 512, "n_epochs": 10, "gamma": 0.9, "gae_lambda": 0.9,
+            "learning_rate": "linear:3e-4", "policy_kwargs": {"log_std_init": -0.5}},
+    "sac": {"buffer_size": 100_000, "batch_size": 256, "learning_starts": 2_560, "train_freq": 1,
+            "gradient_steps": 4, "gamma": 0.9, "learning_rate": 3e-4},
+}
+"""Hyperparameters at the cycle level: one rollout is one 10-cycle episode of every sub-env,
+a short horizon (γ = 0.9), a small initial exploration (the knobs' corrections are small), and
+a learning rate decaying linearly to zero over the run (``"linear:LR"``; the last updates
+then refine rather than move the policy)."""
 
 NUM_ENVS = {"ppo": 32, "sac": 8}
-"""Sub-environments per algorithm."""
+"""Sub-environments per algorithm (per-step level)."""
+
+CYCLE_NUM_ENVS = 256
+"""Sub-environments at the cycle level (one batched call steps them all; 256 is where the
+numpy calls stop dominating)."""
 
 DEFAULT_STEPS = {"ppo": 3_000_000, "sac": 300_000}
-"""Training steps of ``ventricle train`` without ``--steps``."""
+"""Training steps of ``ventricle train --level step`` without ``--steps``."""
+
+CYCLE_STEPS = {"ppo": 256_000, "sac": 51_200}
+"""Training steps (cycles) of ``ventricle train`` (cycle level) without ``--steps``."""
 
 DEAD_BAND = 0.05
 """Actions within this of the actuator's neutral command are that command (:func:`dead_band`)."""
@@ -142,7 +176,20 @@ class TrainConfig:
                 raise ValueError(f"{name}={v!r} is out of range: must be a whole number ≥ 1")
         if not (isinstance(self.extra_targets, int) and self.extra_targets >= 0):
             raise ValueError(f"extra_targets={self.extra_targets!r} is out of range: must be a whole number ≥ 0")
-        return replace(self, hyper={**HYPER[self.algo], **self.hyper}, net_arch=tuple(self.net_arch))
+        if self.cycle_level:
+            from softventricle.controllers.cycle_policy import knob_bounds
+
+            knob_bounds(get_preset(self.preset).kind)
+            if self.backend != "reduced":
+                raise ValueError(f"backend={self.backend!r}: the cycle level trains on the reduced model only "
+                                 "(its policies then drive either backend)")
+        hyper = {**(CYCLE_HYPER if self.cycle_level else HYPER)[self.algo], **self.hyper}
+        return replace(self, hyper=hyper, net_arch=tuple(self.net_arch))
+
+    @property
+    def cycle_level(self) -> bool:
+        """Whether the policy decides once per cycle (:mod:`~softventricle.controllers.cycle_policy`)."""
+        return bool(self.env.get("cycle", False))
 
     def to_json(self) -> dict[str, Any]:
         """Plain data."""
@@ -151,11 +198,25 @@ class TrainConfig:
         return d
 
 
-def default_config(preset: str, algo: str, **overrides) -> TrainConfig:
-    """The shipped training set-up for ``preset`` and ``algo`` (see :data:`TRAIN_ENV`, :data:`HYPER`)."""
+def default_config(preset: str, algo: str, level: str = "cycle", **overrides) -> TrainConfig:
+    """The shipped training set-up for ``preset``, ``algo`` and ``level`` (:data:`LEVELS`).
+
+    Cycle level: :data:`CYCLE_TRAIN_ENV`, :data:`CYCLE_HYPER`, :data:`CYCLE_NUM_ENVS`,
+    :data:`CYCLE_STEPS`, checkpoints and evaluations every 25,600 cycles. Step level:
+    :data:`TRAIN_ENV`, :data:`HYPER`, :data:`NUM_ENVS`, :data:`DEFAULT_STEPS`.
+    """
     if algo not in ALGOS:
         raise ValueError(f"algo={algo!r} is not valid; valid: {', '.join(ALGOS)}")
-    return TrainConfig(preset=preset, algo=algo, num_envs=NUM_ENVS[algo], **overrides).validate()
+    if level not in LEVELS:
+        raise ValueError(f"level={level!r} is not valid; valid: {', '.join(LEVELS)}")
+    if level == "step":
+        base = {"num_envs": NUM_ENVS[algo], "steps": DEFAULT_STEPS[algo]}
+    else:
+        base = {"num_envs": CYCLE_NUM_ENVS, "steps": CYCLE_STEPS[algo], "env": dict(CYCLE_TRAIN_ENV),
+                "hyper": dict(CYCLE_HYPER[algo]), "checkpoint_every": 25_600, "eval_every": 25_600,
+                "dead_band": 0.0}
+    base.update({k: v for k, v in overrides.items() if v is not None})
+    return TrainConfig(preset=preset, algo=algo, **base).validate()
 
 
 # --------------------------------------------------------------------------- files
@@ -215,6 +276,13 @@ def make_vec_env(cfg: TrainConfig, targets_file: Path | str | None, target_set: 
     """The training environment as a stable-baselines3 VecEnv (with episode statistics)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
+    if cfg.cycle_level:
+        from softventricle.controllers.cycle_policy import CycleVecEnv
+
+        pool = library_targets(cfg.preset, target_set, targets_file)
+        return VecMonitor(CycleVecEnv(cfg.preset, list(pool), cfg.num_envs, seed=cfg.seed,
+                                      randomize=cfg.env["randomize"]["R2"], control_dt=cfg.env["control_dt"],
+                                      incremental=cfg.env.get("incremental", False)))
     kw = dict(cfg.env, preset=cfg.preset, target_set=target_set,
               targets_file=None if targets_file is None else str(targets_file))
     n_steps = steps_per_episode(cfg.env)
@@ -247,7 +315,15 @@ def quick_loop_error(model, cfg: TrainConfig, targets: list[TargetLoop], seed: i
     On the reduced training environment, one sub-env per target, seeded plants, one episode
     (:data:`~softventricle.envs.EPISODE_CYCLES` cycles), sampled at the policy's own control
     step; the evaluation of :mod:`softventricle.controllers.evaluate` measures at 0.1 s.
+    A cycle-level policy runs on :class:`~softventricle.controllers.cycle_policy.CycleVecEnv`
+    (u₀ the targets' generating schedules).
     """
+    if cfg.cycle_level:
+        from softventricle.controllers.cycle_policy import CycleVecEnv, final_loop_errors
+
+        env = CycleVecEnv(cfg.preset, list(targets), len(targets), seed=seed, randomize=cfg.env["randomize"]["R2"],
+                          control_dt=cfg.env["control_dt"], incremental=cfg.env.get("incremental", False))
+        return float(np.mean(final_loop_errors(model, env)))
     from softventricle.envs.vector_env import VectorVentricleEnv
 
     env = VectorVentricleEnv(num_envs=len(targets), preset=cfg.preset, **cfg.env)
@@ -364,8 +440,13 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
         model.set_random_seed(cfg.seed + int(entry["steps"]))
         done = int(entry["steps"])
     else:
-        model = Algo("MlpPolicy", env, seed=cfg.seed, device="cpu", verbose=0,
-                     policy_kwargs={"net_arch": list(cfg.net_arch)}, **cfg.hyper)
+        hyper = dict(cfg.hyper)
+        lr = hyper.get("learning_rate")
+        if isinstance(lr, str):  # "linear:LR": SB3 calls it with the fraction of the run left (1 → 0)
+            lr0 = float(lr.split(":", 1)[1])
+            hyper["learning_rate"] = lambda remaining, lr0=lr0: lr0 * remaining
+        policy_kwargs = {"net_arch": list(cfg.net_arch), **hyper.pop("policy_kwargs", {})}
+        model = Algo("MlpPolicy", env, seed=cfg.seed, device="cpu", verbose=0, policy_kwargs=policy_kwargs, **hyper)
         done = 0
     from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.logger import Logger
@@ -380,8 +461,7 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
                     log_interval=1)
     ckpt = save_checkpoint(model, out, cfg)
     wall = float(latest_checkpoint(out)["wall_s"])
-    meta = policy_metadata(cfg, observation_names(cfg.env.get("lookahead", 4), cfg.env.get("feedback_obs", False)),
-                           int(model.num_timesteps), wall, command)
+    meta = policy_metadata(cfg, policy_observation_names(cfg), int(model.num_timesteps), wall, command)
     with atomic_write(out / "policy.zip") as tmp:
         tmp.write_bytes(ckpt.read_bytes())
     os.chmod(out / "policy.zip", 0o644)
@@ -389,10 +469,19 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
     return out / "policy.zip"
 
 
+def policy_observation_names(cfg: TrainConfig) -> tuple[str, ...]:
+    """The observation layout of a policy trained with ``cfg``."""
+    if cfg.cycle_level:
+        from softventricle.controllers.cycle_policy import OBS_NAMES
+
+        return OBS_NAMES
+    return observation_names(cfg.env.get("lookahead", 4), cfg.env.get("feedback_obs", False))
+
+
 def reproduce_command(cfg: TrainConfig) -> str:
     """The ``ventricle train`` command that reproduces a run of ``cfg`` (with the shipped defaults)."""
-    return (f"ventricle train --preset {cfg.preset} --algo {cfg.algo} --steps {cfg.steps} --backend {cfg.backend} "
-            f"--seed {cfg.seed}")
+    return (f"ventricle train --preset {cfg.preset} --algo {cfg.algo} --level {'cycle' if cfg.cycle_level else 'step'} "
+            f"--steps {cfg.steps} --backend {cfg.backend} --seed {cfg.seed}")
 
 
 def policy_metadata(cfg: TrainConfig, names: tuple[str, ...], steps: int, wall_s: float,
@@ -433,6 +522,11 @@ class Policy:
         env = self.meta["env"]
         return {k: env[k] for k in ("lookahead", "lookahead_dt", "feedback_obs") if k in env}
 
+    @property
+    def cycle_level(self) -> bool:
+        """Whether it sets the schedule's knobs once per cycle (:class:`CycleLevel`)."""
+        return bool(self.meta["env"].get("cycle", False))
+
     def check(self, env) -> int:
         """The number of the environment's control steps per decision of the policy.
 
@@ -444,6 +538,13 @@ class Policy:
         if env.preset != m["preset"]:
             raise ValueError(f"policy {self.path.name} was trained for preset {m['preset']!r}; "
                              f"it cannot drive preset {env.preset!r}")
+        if self.cycle_level:
+            from softventricle.controllers.cycle_policy import OBS_NAMES
+
+            if list(m["observation"]) != list(OBS_NAMES):
+                raise ValueError(f"policy {self.path.name} expects the cycle observation layout "
+                                 f"{','.join(m['observation'])}; this version has {','.join(OBS_NAMES)}")
+            return round(env.task.steps_per_cycle)
         if list(env.task.names) != list(m["observation"]):
             raise ValueError(f"policy {self.path.name} expects the observation layout "
                              f"{','.join(m['observation'])}; the environment has {','.join(env.task.names)}")
@@ -454,9 +555,31 @@ class Policy:
                              f"{env.control_dt} s does not divide it")
         return ratio
 
-    def controller(self, env) -> PolicyController:
-        """A controller that drives ``env`` (checked by :meth:`check`)."""
-        return PolicyController(self, self.check(env))
+    def controller(self, env) -> PolicyController | CycleLevel:
+        """A controller that drives ``env`` (checked by :meth:`check`).
+
+        A cycle-level policy gives a :class:`CycleLevel`, which needs each target's nominal
+        knobs before it drives (:mod:`softventricle.controllers.evaluate` supplies them).
+        """
+        hold = self.check(env)
+        return CycleLevel(self) if self.cycle_level else PolicyController(self, hold)
+
+
+@dataclass
+class CycleLevel:
+    """A cycle-level policy, to be bound to a target and its nominal knobs (:meth:`bind`)."""
+
+    policy: Policy
+
+    def reset(self) -> None:
+        """Nothing is held between episodes (:meth:`bind` makes a fresh controller)."""
+
+    def bind(self, params, control_dt: float, target: TargetLoop, u0: dict[str, float]):
+        """The per-step controller of one episode (a ``cycle_policy.CyclePolicyController``)."""
+        from softventricle.controllers.cycle_policy import CyclePolicyController
+
+        return CyclePolicyController(self.policy.model, params, control_dt, target, u0,
+                                     incremental=self.policy.meta["env"].get("incremental", False))
 
 
 class PolicyController:

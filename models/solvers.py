@@ -885,9 +885,9 @@ def solve_batched(
     EDV, ESV, P_max, EDP, err = (np.empty(n_sets) for _ in range(5))
     traces: list = [None] * n_sets
     cycles = 0
-    for lv, idx in _step_groups(level, max(MIN_GROUP, n_sets // 8)):
+    for _level, idx in _step_groups(level, max(MIN_GROUP, n_sets // 8)):
         sub = c if idx.size == n_sets else _take(c, idx)
-        sub_dt = dt / DT_LEVEL_RATIO**lv
+        sub_dt = float(np.min(set_dt[idx]))  # the largest step the group's stiffest set allows
         r = _solve_group(sub, sub_dt, min(warm_dt, 2.5 / float(np.max(rates[idx]))) if warm_dt else 0.0,
                          tol, max_cycles, record)
         EDV[idx], ESV[idx], P_max[idx], EDP[idx], err[idx] = r.EDV, r.ESV, r.P_max, r.EDP, r.periodic_error

@@ -20,6 +20,7 @@ from softventricle.controllers import evaluate as ev
 from softventricle.controllers import rl
 from softventricle.envs.targets import TARGET_SETS, library_targets
 from softventricle.envs.ventricle_env import BACKENDS, resolve_target
+from softventricle.scripts.common import add_output_options, check_plot, make_parent
 
 PRESETS = ("tcpa", "sea")
 
@@ -33,14 +34,19 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         "in --out.")
     t.add_argument("--preset", required=True, choices=PRESETS)
     t.add_argument("--algo", required=True, choices=rl.ALGOS)
-    t.add_argument("--steps", type=int, help="total environment steps (default: the shipped policy's, "
-                   f"{rl.DEFAULT_STEPS['ppo']:,} for PPO)")
+    t.add_argument("--level", default="cycle", choices=rl.LEVELS,
+                   help="cycle (default, the shipped policy's): the schedule's knobs once per cycle, correcting the "
+                   "nominal optimum; step: the actuator command every 0.5 s")
+    t.add_argument("--steps", type=int, help="total environment steps: cycles at the cycle level (default "
+                   f"{rl.CYCLE_STEPS['ppo']:,} for PPO), decisions at the step level (default "
+                   f"{rl.DEFAULT_STEPS['ppo']:,})")
     t.add_argument("--backend", default="reduced", choices=BACKENDS,
                    help="reduced (native vector env, default) or rigid (sub-envs stepped in turn, ~50x slower)")
     t.add_argument("--out", help="run folder (default runs/<preset>-<algo>-seed<S>)")
     t.add_argument("--resume", action="store_true", help="continue from the newest checkpoint in --out")
     t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--checkpoint-every", type=int, default=100_000, help="steps between checkpoints")
+    t.add_argument("--checkpoint-every", type=int, help="steps between checkpoints and evaluations (default "
+                   "25,600 at the cycle level, 100,000 at the step level)")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=cmd_train)
 
@@ -60,9 +66,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     e.add_argument("--seed", type=int, default=ev.EVAL_SEED, help="plant i is drawn with seed + i")
     e.add_argument("--plants", default="target", choices=("target", "preset"),
                    help="each target on the plant it was made on (default) or on the preset's plant")
-    e.add_argument("--json", action="store_true", help="print one JSON object to stdout")
-    e.add_argument("--plot", metavar="FILE.png", help="overlay achieved and target loops")
-    e.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_output_options(e, quiet=True)
     e.set_defaults(func=cmd_evaluate)
 
 
@@ -75,9 +79,9 @@ def _progress(args: argparse.Namespace) -> bool:
 
 def cmd_train(args: argparse.Namespace) -> int:
     """``ventricle train``."""
-    steps = args.steps if args.steps is not None else rl.DEFAULT_STEPS[args.algo]
-    cfg = rl.default_config(args.preset, args.algo, steps=steps, seed=args.seed, backend=args.backend,
-                            checkpoint_every=args.checkpoint_every, eval_every=args.checkpoint_every)
+    cfg = rl.default_config(args.preset, args.algo, args.level, steps=args.steps, seed=args.seed,
+                            backend=args.backend, checkpoint_every=args.checkpoint_every,
+                            eval_every=args.checkpoint_every)
     out = Path(args.out or f"runs/{args.preset}-{args.algo}-seed{args.seed}")
     command = rl.reproduce_command(cfg)
     policy = rl.train(cfg, out, resume=args.resume, progress=_progress(args), command=command)
@@ -133,6 +137,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     """``ventricle evaluate``."""
     if not (isinstance(args.cycles, int) and args.cycles >= 1):
         raise ValueError(f"--cycles {args.cycles} is out of range: must be ≥ 1")
+    plot = check_plot(args)
     controllers = _controllers(args)
     policies = _policies(args, controllers)
     targets = _targets(args.preset, args.targets)
@@ -154,8 +159,9 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         other = backends[1]
         doc["other_backend"] = {"backend": other, "rows": results[other][0],
                                 "mean_loop_error": ev.mean_loop_error(results[other][0])}
-    if args.plot:
-        plot_loops(setup, controllers, episodes, args.plot, args.backend)
+    if plot is not None:
+        make_parent(plot, args)
+        plot_loops(setup, controllers, episodes, plot, args.backend)
     print(json.dumps(_finite(doc)) if args.json else format_table(doc))
     return 0
 
@@ -220,7 +226,7 @@ def format_table(doc: dict[str, Any]) -> str:
 def plot_loops(setup: ev.EvalSetup, controllers: list[str], episodes: dict[str, ev.Episode], path: str,
                backend: str) -> Path:
     """One panel per target: its loop (dashed) and each controller's last cycle."""
-    from softventricle.scripts.plots import _save, plt
+    from softventricle.scripts.plots import plt, save_figure
 
     n = len(setup.targets)
     cols = min(4, n)
@@ -242,4 +248,4 @@ def plot_loops(setup: ev.EvalSetup, controllers: list[str], episodes: dict[str, 
         axes[k // cols][k % cols].axis("off")
     axes[0][0].legend(fontsize=7)
     fig.suptitle(f"{setup.preset.upper()} ({backend}): last of {setup.cycles} cycles against the target", fontsize=10)
-    return _save(fig, path)
+    return save_figure(fig, path)

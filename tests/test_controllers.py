@@ -359,3 +359,89 @@ def test_training_on_the_rigid_backend(tmp_path):
     rl.train(tiny_config(backend="rigid", num_envs=2, steps=64, hyper={"n_steps": 32, "batch_size": 32,
                                                                         "n_epochs": 1}), tmp_path / "r", progress=False)
     assert rl.load_policy(tmp_path / "r" / "policy.zip").meta["backend"] == "rigid"
+
+
+# --------------------------------------------------------------------------- cycle-level policies
+
+
+class _Still:
+    """A stand-in model whose every action is zero: the nominal schedule, unchanged."""
+
+    def predict(self, obs, deterministic=True):
+        return np.zeros((len(np.atleast_2d(obs)), 2), dtype=np.float32), None
+
+
+def test_the_cycle_env_rewards_the_improvement_on_its_nominal_twin():
+    from softventricle.controllers.cycle_policy import CYCLE_EPISODE, OBS_NAMES, CycleVecEnv
+
+    env = CycleVecEnv("tcpa", list(T.load_library()["tcpa"]["train"][:4]), 4, seed=0)
+    obs = env.reset()
+    assert obs.shape == (4, len(OBS_NAMES)) and np.all(obs[:, OBS_NAMES.index("first_cycle")] == 1)
+    for j in range(CYCLE_EPISODE):
+        env.step_async(np.zeros((4, 2)))
+        obs, reward, done, infos = env.step_wait()
+        # at u0 the ventricle is its twin, bit for bit: no gain, and the loop errors are equal
+        assert np.all(reward == 0.0) and all(i["loop_error"] == i["nominal_loop_error"] for i in infos)
+        assert done.all() == (j == CYCLE_EPISODE - 1)
+    env.reset()
+    env.step_async(np.array([[1.0, 0.0]] * 4))  # 0.03 more duty than the nominal optimum: worse than its twin
+    _, reward, _, infos = env.step_wait()
+    assert np.all(reward < 0) and all(i["loop_error"] > i["nominal_loop_error"] for i in infos)
+
+
+def test_a_cycle_policy_at_zero_correction_is_the_optimised_schedule_on_either_backend():
+    """CyclePolicyController measures the cycle itself and clocks a Schedule: with a zero policy
+    it must be the nominal optimum exactly, so its row equals ``optimised``'s."""
+    setup = EvalSetup("tcpa", HELD[2:3], cycles=3)
+
+    class Fake:
+        meta = {"preset": "tcpa", "algo": "ppo", "observation": [], "env": {"cycle": True}}
+        model, path, env_kwargs = _Still(), type("P", (), {"name": "still.zip"})(), {}
+
+    from softventricle.controllers.cycle_policy import OBS_NAMES
+
+    Fake.meta["observation"] = list(OBS_NAMES)
+    policy = rl.Policy(Fake.model, Fake.meta, Fake.path)
+    rows, _ = evaluate(setup, ["optimised", "ppo"], "reduced", policies={"ppo": policy})
+    assert rows[0]["loop_error"] == rows[1]["loop_error"] and rows[0]["SV_error"] == rows[1]["SV_error"]
+    with pytest.raises(ValueError, match="trained for preset 'tcpa'"):
+        policy.controller(VentricleEnv(preset="sea", backend="reduced"))
+
+
+def test_cycle_level_training_round_trip_and_evaluate_cli(tmp_path, capsys):
+    cfg = rl.default_config("tcpa", "ppo", "cycle", steps=64, num_envs=8, extra_targets=0, checkpoint_every=32,
+                            eval_every=10_000, net_arch=(8, 8), hyper={"n_steps": 4, "batch_size": 16, "n_epochs": 1})
+    rl.train(cfg, tmp_path / "c", progress=False)
+    path = tmp_path / "c" / "policy.zip"
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert meta["env"]["cycle"] is True and meta["command"].startswith("ventricle train --preset tcpa --algo ppo "
+                                                                        "--level cycle")
+    target = tmp_path / "t.csv"
+    t = HELD[0]
+    target.write_text("phase,P,V\n" + "".join(f"{a},{b},{c}\n" for a, b, c in zip(t.phase, t.P, t.V, strict=True)))
+    code = main(["evaluate", "--preset", "tcpa", "--controller", "optimised,ppo", "--policy", str(path),
+                 "--targets", str(target), "--no-gap", "--cycles", "2", "--json"])
+    assert code == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc["mean_loop_error"]) == {"optimised", "ppo"} and np.isfinite(doc["mean_loop_error"]["ppo"])
+    with pytest.raises(ValueError, match="cycle level trains on the reduced model"):
+        rl.default_config("tcpa", "ppo", "cycle", backend="rigid")
+    with pytest.raises(ValueError, match="TCPA schedules"):
+        rl.default_config("sea", "ppo", "cycle")
+
+
+@pytest.mark.slow
+def test_the_shipped_policy_meets_the_issue_bar_on_the_held_out_targets():
+    """The acceptance of docs/controllers.md §5, on the reduced backend it was trained on: the
+    shipped PPO policy's mean loop error over the 8 held-out TCPA targets (R2 ±30 %, the same
+    seeded plants for every controller) is at most 1.25× the oracle's, below the optimised
+    schedule's, and at most half the paper's protocol's."""
+    policy = rl.load_policy(rl.shipped_policy("tcpa", "ppo"))
+    meta = policy.meta
+    assert meta["preset"] == "tcpa" and meta["backend"] == "reduced" and meta["seed"] == 0
+    assert meta["command"].startswith("ventricle train --preset tcpa --algo ppo")
+    assert {"softventricle", "stable_baselines3", "torch", "numpy"} <= set(meta["versions"])
+    rows, _ = evaluate(EvalSetup("tcpa", HELD), ["open_loop", "optimised", "oracle", "ppo"], "reduced",
+                       policies={"ppo": policy})
+    m = mean_loop_error(rows)
+    assert m["ppo"] <= 1.25 * m["oracle"] and m["ppo"] < m["optimised"] and m["ppo"] <= 0.5 * m["open_loop"]
