@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import platform
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -225,14 +224,12 @@ def default_config(preset: str, algo: str, level: str = "cycle", **overrides) ->
 def write_json(path: Path, data: Any) -> None:
     """Write JSON atomically (a kill leaves the old file or the whole new one)."""
     write_text_atomic(path, json.dumps(data, indent=1) + "\n")
-    os.chmod(path, 0o644)
 
 
 def save_model(model, path: Path) -> None:
     """Save an SB3 model atomically."""
     with atomic_write(path) as tmp:
         model.save(tmp)
-    os.chmod(path, 0o644)
 
 
 def versions() -> dict[str, str]:
@@ -464,7 +461,6 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
     meta = policy_metadata(cfg, policy_observation_names(cfg), int(model.num_timesteps), wall, command)
     with atomic_write(out / "policy.zip") as tmp:
         tmp.write_bytes(ckpt.read_bytes())
-    os.chmod(out / "policy.zip", 0o644)
     write_json(out / "policy.json", meta)
     return out / "policy.zip"
 

@@ -170,7 +170,8 @@ def atomic_write(path: str | Path, mkdir: bool = False) -> Iterator[Path]:
 
     The temporary file keeps the target's suffix (matplotlib picks the format from it). On
     an exception the temporary file is removed and ``path`` is left as it was. The directory
-    must exist unless ``mkdir``.
+    must exist unless ``mkdir``. The file gets the permissions a plain ``open`` would give it
+    (0666 less the umask), not the temporary file's private 0600.
     """
     path = Path(path)
     if mkdir:
@@ -179,11 +180,19 @@ def atomic_write(path: str | Path, mkdir: bool = False) -> Iterator[Path]:
     os.close(fd)
     try:
         yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def _umask() -> int:
+    """The process's umask (read by setting and restoring it)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def write_text_atomic(path: str | Path, text: str, mkdir: bool = False) -> Path:

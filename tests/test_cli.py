@@ -131,3 +131,19 @@ def test_simulate_rigid_backend_keeps_the_contract(capsys):
     assert d["solver"] == "rigid-one-way"
     assert set(d["metrics"]) == set(red["metrics"])
     assert d["metrics"]["SV"] == pytest.approx(red["metrics"]["SV"], rel=0.015)
+
+
+def test_atomic_outputs_get_the_permissions_of_a_plain_open(tmp_path):
+    """mkstemp makes 0600 files; an output written through it must not stay private to its owner."""
+    import os
+
+    from softventricle.models.datafiles import write_text_atomic
+
+    mask = os.umask(0o022)
+    try:
+        path = write_text_atomic(tmp_path / "x.json", "{}")
+        plain = tmp_path / "y.json"
+        plain.write_text("{}")
+        assert (path.stat().st_mode & 0o777) == (plain.stat().st_mode & 0o777) == 0o644
+    finally:
+        os.umask(mask)
