@@ -151,9 +151,11 @@ class Progress(BaseCallback):
 
         self.bar = tqdm(total=self.cfg.steps, initial=self.num_timesteps, unit="step",
                         desc=f"{self.cfg.algo} {self.cfg.preset}", disable=not self.show, smoothing=0.05)
+        self.shown = self.num_timesteps  # counted here: a disabled bar of tqdm's floor release keeps no count
 
     def _on_step(self) -> bool:
-        self.bar.update(self.num_timesteps - self.bar.n)
+        self.bar.update(self.num_timesteps - self.shown)
+        self.shown = self.num_timesteps
         return True
 
     def _on_training_end(self) -> None:
