@@ -158,6 +158,7 @@ class RigidVentricle:
             self.action_range = (-1.0, 1.0)
         self.model = mjcf.build_model(params, self.config, physics_dt, two_way=self.two_way)
         self.data = mujoco.MjData(self.model)
+        self._warning_stats = [self.data.warning[w] for w in PHYSICS_WARNINGS]  # live views of the counters
         m = self.model
         self.plate_qadr = int(m.jnt_qposadr[m.joint(mjcf.PLATE_JOINT).id])
         self.plate_dadr = int(m.jnt_dofadr[m.joint(mjcf.PLATE_JOINT).id])
@@ -361,13 +362,13 @@ class RigidVentricle:
         lo, hi = self.action_range
         action = check_action(action, lo, hi)
         self._switch(action)
-        warned = self._warnings()
+        warned = self._warning_count()
         if self.two_way:
             self._run_two_way(self.n_sub)
         else:
             self._run_one_way(self.n_sub)
         self.n += self.n_sub
-        new = [PHYSICS_WARNINGS[w] for w, n in self._warnings().items() if n > warned[w]]
+        new = self._new_warnings() if self._warning_count() > warned else []
         P, V = self.P, self.V
         if new or not (math.isfinite(P) and math.isfinite(V) and V >= 0.0 and abs(P) <= P_LIMIT_MMHG
                        and all(math.isfinite(x) for x in self._qpos)):
@@ -375,9 +376,13 @@ class RigidVentricle:
             raise ValueError(f"rigid-body state left its physical range at t={self.time:.4g} s (P={P:.4g} mmHg, "
                              f"V={V:.4g} mL{said}): check the stiffnesses, masses and physics_dt")
 
-    def _warnings(self) -> dict:
-        """MuJoCo's counters of the :data:`PHYSICS_WARNINGS` for this simulator's data."""
-        return {w: int(self.data.warning[w].number) for w in PHYSICS_WARNINGS}
+    def _warning_count(self) -> int:
+        """The sum of MuJoCo's counters of the :data:`PHYSICS_WARNINGS` (cheap: read every control step)."""
+        return sum(s.number for s in self._warning_stats)
+
+    def _new_warnings(self) -> list[str]:
+        """The names of the :data:`PHYSICS_WARNINGS` MuJoCo has raised since the last reset (on failure)."""
+        return [name for s, name in zip(self._warning_stats, PHYSICS_WARNINGS.values(), strict=True) if s.number > 0]
 
     def _thermal_factors(self) -> tuple[float, float]:
         """Exact per-step update θ ← u + (θ − u)·f of the thermal state (TCPA)."""
