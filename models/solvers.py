@@ -911,8 +911,9 @@ def _step_groups(level: np.ndarray, min_size: int) -> list[tuple[int, np.ndarray
     """Groups of sets (their indices) and the step level each group takes.
 
     From the finest level up, sets gather until a group holds ``min_size``; a group takes its
-    finest member's level (a set may take a smaller step than it needs, never a larger one),
-    and a small remainder joins the last group.
+    finest member's level and :func:`solve_batched` gives it that member's own step cap (a
+    set may take a smaller step than it needs, never a larger one); a small remainder joins
+    the last group.
     """
     groups: list[tuple[int, np.ndarray]] = []
     pending: list[np.ndarray] = []
