@@ -373,6 +373,7 @@ class _Still:
         return np.zeros((len(np.atleast_2d(obs)), 2), dtype=np.float32), None
 
 
+@pytest.mark.slow  # eleven whole cycles of the batched twins: 6 s
 def test_the_cycle_env_rewards_the_improvement_on_its_nominal_twin():
     from softventricle.controllers.cycle_policy import CYCLE_EPISODE, OBS_NAMES, CycleVecEnv
 
@@ -391,25 +392,35 @@ def test_the_cycle_env_rewards_the_improvement_on_its_nominal_twin():
     assert np.all(reward < 0) and all(i["loop_error"] > i["nominal_loop_error"] for i in infos)
 
 
-def test_a_cycle_policy_at_zero_correction_is_the_optimised_schedule_on_either_backend():
+def test_a_cycle_policy_at_zero_correction_is_its_nominal_schedule():
     """CyclePolicyController measures the cycle itself and clocks a Schedule: with a zero policy
-    it must be the nominal optimum exactly, so its row equals ``optimised``'s."""
-    setup = EvalSetup("tcpa", HELD[2:3], cycles=3)
-
-    class Fake:
-        meta = {"preset": "tcpa", "algo": "ppo", "observation": [], "env": {"cycle": True}}
-        model, path, env_kwargs = _Still(), type("P", (), {"name": "still.zip"})(), {}
-
+    it must be the nominal schedule u0 exactly, step for step, so its row equals that schedule's."""
     from softventricle.controllers.cycle_policy import OBS_NAMES
+    from softventricle.controllers.evaluate import run_episode
+    from softventricle.envs.ventricle_env import env_action
 
-    Fake.meta["observation"] = list(OBS_NAMES)
-    policy = rl.Policy(Fake.model, Fake.meta, Fake.path)
-    rows, _ = evaluate(setup, ["optimised", "ppo"], "reduced", policies={"ppo": policy})
-    assert rows[0]["loop_error"] == rows[1]["loop_error"] and rows[0]["SV_error"] == rows[1]["SV_error"]
+    setup = EvalSetup("tcpa", HELD[2:3], cycles=3)
+    u0 = dict(HELD[2].meta["schedule"])
+    meta = {"preset": "tcpa", "algo": "ppo", "observation": list(OBS_NAMES), "env": {"cycle": True}}
+    policy = rl.Policy(_Still(), meta, type("P", (), {"name": "still.zip"})())
+    env = setup.env("reduced")
+    driver = policy.controller(env)
+
+    def cycle_policy(env):
+        law = driver.bind(env.plant, setup.control_dt, setup.targets[0], u0)
+        return lambda obs, r: env_action("tcpa", env.tcpa_action, env.I_max, [law(r)])
+
+    def schedule(env):
+        law = Schedule(env.plant, setup.control_dt, **u0)
+        return lambda obs, r: env_action("tcpa", env.tcpa_action, env.I_max, [law(r)])
+
+    a, b = run_episode(env, setup, 0, cycle_policy), run_episode(env, setup, 0, schedule)
+    assert a.metrics == b.metrics and np.array_equal(a.P, b.P) and np.array_equal(a.V, b.V)
     with pytest.raises(ValueError, match="trained for preset 'tcpa'"):
         policy.controller(VentricleEnv(preset="sea", backend="reduced"))
 
 
+@pytest.mark.slow  # a real (tiny) training run and an evaluation through the CLI: 10 s
 def test_cycle_level_training_round_trip_and_evaluate_cli(tmp_path, capsys):
     cfg = rl.default_config("tcpa", "ppo", "cycle", steps=64, num_envs=8, extra_targets=0, checkpoint_every=32,
                             eval_every=10_000, net_arch=(8, 8), hyper={"n_steps": 4, "batch_size": 16, "n_epochs": 1})

@@ -184,6 +184,7 @@ def test_library_sets_are_disjoint_feasible_and_closed():
             assert t.SV > 0.5 and t.P_max > 20
 
 
+@pytest.mark.slow  # a held-out target re-simulated to its periodic state: 5-6 s per preset
 @pytest.mark.parametrize("preset", ["tcpa", "sea"])
 def test_library_target_is_the_periodic_loop_of_its_recorded_plant_and_schedule(preset):
     from softventricle.scripts.make_targets import periodic_loop
