@@ -65,7 +65,8 @@ optimum is found on a grid (0.001 in duty, 0.1 s), not exactly."""
 def knob_bounds(kind: str) -> tuple[np.ndarray, np.ndarray]:
     """The knobs' ranges (those the optimiser searches)."""
     if kind != "tcpa":
-        raise ValueError(f"the cycle-level policy sets TCPA schedules; preset kind {kind!r} is not supported")
+        raise ValueError(f"the cycle-level policy sets TCPA schedules; preset kind {kind!r} is not supported "
+                         "(train it with --level step)")
     knobs = KNOBS["tcpa"]
     return np.array([k.lo for k in knobs]), np.array([k.hi for k in knobs])
 

@@ -181,7 +181,7 @@ class TrainConfig:
             knob_bounds(get_preset(self.preset).kind)
             if self.backend != "reduced":
                 raise ValueError(f"backend={self.backend!r}: the cycle level trains on the reduced model only "
-                                 "(its policies then drive either backend)")
+                                 "(its policies then drive either backend; --level step trains on the rigid one)")
         hyper = {**(CYCLE_HYPER if self.cycle_level else HYPER)[self.algo], **self.hyper}
         return replace(self, hyper=hyper, net_arch=tuple(self.net_arch))
 
