@@ -31,6 +31,7 @@ import numpy as np
 from softventricle.controllers.feedback import TIME_SCALE_S, target_peak_time
 from softventricle.controllers.open_loop import BatchSchedule, Schedule
 from softventricle.controllers.optimise import KNOBS
+from softventricle.envs.sb3 import BatchedVecEnv
 from softventricle.envs.targets import TargetLoop
 from softventricle.envs.task import TrackingTask
 from softventricle.envs.ventricle_env import P_SAFE_MMHG, env_action, native_command, power_max, target_base
@@ -137,13 +138,7 @@ class CycleMeter:
         return np.stack([self.V_max - self.V_min, self.P_max, self.t_peak], axis=1)
 
 
-def _vec_env_base():
-    from stable_baselines3.common.vec_env.base_vec_env import VecEnv
-
-    return VecEnv
-
-
-class CycleVecEnv(_vec_env_base()):
+class CycleVecEnv(BatchedVecEnv):
     """N reduced-order TCPA ventricles, one cycle per step, as a stable-baselines3 ``VecEnv``.
 
     Each episode: every sub-env draws a target from ``pool``, runs it on the plant the target
@@ -278,27 +273,6 @@ class CycleVecEnv(_vec_env_base()):
 
     def close(self) -> None:
         """Nothing to release."""
-
-    def get_attr(self, attr_name, indices=None):
-        """As VecEnv (one object for all sub-envs)."""
-        return [getattr(self, attr_name)] * len(self._indices(indices))
-
-    def set_attr(self, attr_name, value, indices=None) -> None:
-        """As VecEnv."""
-        setattr(self, attr_name, value)
-
-    def env_method(self, method_name, *method_args, indices=None, **method_kwargs):
-        """As VecEnv."""
-        return [getattr(self, method_name)(*method_args, **method_kwargs)] * len(self._indices(indices))
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        """No gymnasium wrappers inside."""
-        return [False] * len(self._indices(indices))
-
-    def _indices(self, indices) -> list[int]:
-        if indices is None:
-            return list(range(self.num_envs))
-        return [indices] if isinstance(indices, int) else list(indices)
 
 
 def final_loop_errors(model, env: CycleVecEnv) -> np.ndarray:

@@ -10,7 +10,35 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 from softventricle.envs.vector_env import VectorVentricleEnv
 
 
-class SB3VecEnv(VecEnv):
+class BatchedVecEnv(VecEnv):
+    """A ``VecEnv`` whose sub-envs are one batched object, :meth:`_batch` (SB3's attribute plumbing)."""
+
+    def _batch(self) -> Any:
+        return self
+
+    def get_attr(self, attr_name: str, indices=None) -> list:
+        """The batched object's attribute, once per sub-env."""
+        return [getattr(self._batch(), attr_name)] * len(self._indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        """Set an attribute of the batched object."""
+        setattr(self._batch(), attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
+        """Call a method of the batched object, once per requested sub-env."""
+        return [getattr(self._batch(), method_name)(*method_args, **method_kwargs) for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        """The sub-envs are not gymnasium-wrapped."""
+        return [False] * len(self._indices(indices))
+
+    def _indices(self, indices) -> list[int]:
+        if indices is None:
+            return list(range(self.num_envs))
+        return [indices] if isinstance(indices, int) else list(indices)
+
+
+class SB3VecEnv(BatchedVecEnv):
     """:class:`~softventricle.envs.vector_env.VectorVentricleEnv` with SB3's conventions.
 
     SB3 resets finished sub-envs in the step that ends them, returns a list of per-env info
@@ -59,23 +87,5 @@ class SB3VecEnv(VecEnv):
     def close(self) -> None:
         """Nothing to release."""
 
-    def get_attr(self, attr_name: str, indices=None) -> list:
-        """The vector env's attribute, once per sub-env."""
-        return [getattr(self.env, attr_name)] * len(self._indices(indices))
-
-    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        """Set an attribute of the vector env."""
-        setattr(self.env, attr_name, value)
-
-    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
-        """Call a method of the vector env, once per requested sub-env."""
-        return [getattr(self.env, method_name)(*method_args, **method_kwargs) for _ in self._indices(indices)]
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        """The sub-envs are not gymnasium-wrapped."""
-        return [False] * len(self._indices(indices))
-
-    def _indices(self, indices) -> list[int]:
-        if indices is None:
-            return list(range(self.num_envs))
-        return [indices] if isinstance(indices, int) else list(indices)
+    def _batch(self) -> VectorVentricleEnv:
+        return self.env

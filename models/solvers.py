@@ -551,13 +551,13 @@ def _refine_peak(P_max: np.ndarray, last: list, P: np.ndarray) -> None:
 def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bool = False):
     """One cycle of RK4 for a batch; returns the end state, EDV, P_max, V_min, P_min and samples.
 
-    P_min is the lowest pressure at the step points, or with ``stages`` at every RK4 stage
-    (where the inlet valve may open within a step).
+    P_min is, with ``stages``, the lowest pressure at every RK4 stage and step point (where the
+    inlet valve may open within a step); without, None (nothing is tracked: the hot path).
     """
     V0 = V.copy()
     P_max = P.copy()
     V_min = V.copy()
-    P_min = P.copy()
+    P_min = P.copy() if stages else None
     rows = [(0.0, P.copy(), V.copy(), z.copy())] if record else None
     z_static = c.kind == "tcpa" and not c.thermal  # the Eq. F8 template: z plays no part
 
@@ -598,7 +598,8 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bo
         def on_step(t, y, z=z, last=last):
             _refine_peak(P_max, last, y[0])
             np.minimum(V_min, y[1], out=V_min)
-            np.minimum(P_min, y[0], out=P_min)
+            if stages:
+                np.minimum(P_min, y[0], out=P_min)
             if record:
                 rows.append((t, y[0].copy(), y[1].copy(), (y[2] if len(y) > 2 else z).copy()))
 
@@ -802,7 +803,7 @@ def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycle
     for _ in range(max_cycles):
         ca = _take(c, active)
         P0, V0 = P[active], V[active]
-        P1, V1, z1, EDV, P_max, V_min, P_min, _ = _cycle_batched(ca, P0, V0, z[active], dt, False)
+        P1, V1, z1, EDV, P_max, V_min, _, _ = _cycle_batched(ca, P0, V0, z[active], dt, False)
         err = np.maximum(np.abs(P1 - P0), np.abs(V1 - V0))
         keep = err >= tol
         # sets that ejected nothing: add (or, after a top-up, take back) the volume that brings
