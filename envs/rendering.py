@@ -23,9 +23,12 @@ Offscreen OpenGL needs ``MUJOCO_GL=egl`` (set by default here if unset) or ``osm
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import secrets
+import signal
+import threading
 import time
 from pathlib import Path
 
@@ -868,6 +871,38 @@ class VentricleRenderer:
 # --------------------------------------------------------------------------- video
 
 
+_HELD_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """Hold Ctrl-C and SIGTERM until the block is done, then act on the first one as before.
+
+    Only the main thread has signal handlers; elsewhere the block runs as it is.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[tuple[int, object]] = []
+    previous = {}
+    for signum in _HELD_SIGNALS:
+        handler = signal.getsignal(signum)
+        if handler is not None:  # None: installed outside Python, left alone
+            previous[signum] = signal.signal(signum, lambda n, f: caught.append((n, f)))
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        if caught:
+            signum, frame = caught[0]
+            handler = previous[signum]
+            if callable(handler):
+                handler(signum, frame)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(signum)
+
+
 class VideoWriter:
     """MP4 (H.264, yuv420p) or GIF writer chosen by the file suffix, written atomically.
 
@@ -904,8 +939,14 @@ class VideoWriter:
         self._done = False
 
     def write(self, frame: np.ndarray) -> None:
-        """Append one RGB frame."""
-        self._w.append_data(frame)
+        """Append one RGB frame.
+
+        A frame goes to the encoder whole: Ctrl-C or SIGTERM arriving during the write is
+        held until it is done (else the encoder gets a truncated frame, prints its own errors
+        and imageio turns the interrupt into an ``OSError``), then raised at the frame boundary.
+        """
+        with _signals_held():
+            self._w.append_data(frame)
         self.frames += 1
 
     def close(self) -> None:

@@ -374,6 +374,35 @@ def test_video_writer_is_atomic(tmp_path, suffix):
     assert len(imageio.mimread(out)) == 1
 
 
+class _Stop(Exception):
+    pass
+
+
+def test_signal_during_a_frame_write_waits_for_the_frame(tmp_path, capfd):
+    """SIGTERM landing while a frame is in the encoder's pipe (large frames keep the pipe full,
+    so it nearly always does) is raised by its own handler at the frame boundary: the encoder
+    gets no truncated frame (it printed corrupt-packet errors and imageio raised OSError)."""
+    import threading
+
+    def stop(signum, frame):
+        raise _Stop
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    timer = threading.Timer(0.3, os.kill, (os.getpid(), signal.SIGTERM))
+    frame = np.random.default_rng(0).integers(0, 256, (480, 960, 3), dtype=np.uint8)
+    try:
+        with pytest.raises(_Stop), VideoWriter(tmp_path / "x.mp4", fps=30) as w:
+            timer.start()
+            for _ in range(100_000):
+                w.write(frame)
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGTERM, previous)
+    assert w.frames > 0
+    assert capfd.readouterr().err == ""
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_video_writer_rejects_suffix(tmp_path):
     with pytest.raises(ValueError, match="suffix"):
         VideoWriter(tmp_path / "x.webm")
