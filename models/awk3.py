@@ -127,6 +127,31 @@ class Coefficients:
         return 1.0 / self.R4
 
     @cached_property
+    def E_wall(self):
+        """k_c/A_c² (mmHg/mL): the wall pressure one mL of plate travel takes off."""
+        return self.K * self.m_per_ml
+
+    @cached_property
+    def E_fill(self):
+        """k_c/A_c² + 1/C2 (mmHg/mL): the stiffness inflow meets in diastole (wall and C2 in parallel)."""
+        return self.E_wall + self.inv_C2
+
+    @cached_property
+    def P_ref_max(self) -> float:
+        """The highest P_ref of a batch (mmHg): above it no set's inlet valve passes anything."""
+        return float(np.max(self.P_ref))
+
+    @cached_property
+    def P_th_min(self) -> float:
+        """The lowest P_th of a batch (mmHg): below it no set's outlet valve passes anything."""
+        return float(np.min(self.P_th))
+
+    @cached_property
+    def inv_R3C2(self):
+        """1/(R3·C2) (1/s): the rate at which the wall's pressure relaxes through R3 into C2."""
+        return self.G3 * self.inv_C2
+
+    @cached_property
     def m_per_ml(self):
         """1/A_c: plate travel per mL (m/mL)."""
         return 1.0 / self.ml_per_m
@@ -297,7 +322,7 @@ def drive_systole(tau: float, z, c: Coefficients, advancing: bool):
         return x_c, dz
     if c.thermal:
         return c.dx1 * actuation.thermal_activation(z, c.theta_on, c.theta_full), (c.u_on - z) / c.tau_h
-    return c.dx * actuation.thermal_heating(tau, c.t_sys, c.tau_h), 0.0 * z
+    return c.dx * actuation.thermal_heating(tau, c.t_sys, c.tau_h), 0.0  # z plays no part (Eq. F8)
 
 
 def drive_diastole(tau: float, z, c: Coefficients, release=(0.0, 0.0, 1.0)):
@@ -320,7 +345,7 @@ def drive_diastole(tau: float, z, c: Coefficients, release=(0.0, 0.0, 1.0)):
         return c.dx1 * actuation.thermal_activation(z, c.theta_on, c.theta_full), np.where(on, scale * dz, 0.0), dz
     x = c.dx * actuation.thermal_cooling(tau, c.t_sys, c.t_cycle, c.tau_c)
     rate = c.dx * actuation.thermal_cooling_rate(tau, c.t_sys, c.t_cycle, c.tau_c)
-    return x, rate, 0.0 * z
+    return x, rate, 0.0
 
 
 def release_offset(x_offset, t_release, t_since):
@@ -368,7 +393,26 @@ def sea_release(P_sys_es, V_es, z_es, c: Coefficients, v_motor=None):
 
 def wall_pressure(x_drive, V, c: Coefficients):
     """P_wall = (k_c/A_c)·(x_drive − x_p) (mmHg), x_p = (V_rest − V)/A_c the plate's displacement."""
-    return c.K * (x_drive - (c.V_rest - V) / c.ml_per_m)
+    return wall_pressure_from_drive(c.K * x_drive, V, c)
+
+
+def wall_pressure_from_drive(P_drive, V, c: Coefficients):
+    """P_wall (mmHg) from the drive pressure P_drive = (k_c/A_c)·x_drive (mmHg).
+
+    P_drive is the wall pressure the drive makes with the plate at its rest (x_p = 0); the
+    plate's displacement takes (k_c/A_c²)·(V_rest − V) off it.
+    """
+    return P_drive - c.E_wall * (c.V_rest - V)
+
+
+def inlet_flow(P, c: Coefficients, maximum=np.maximum):
+    """Q_in (mL/s), the passive inlet valve of Eq. 12: max(0, (P_ref − P)/R4)."""
+    return maximum(0.0, (c.P_ref - P) * c.G4)
+
+
+def outlet_flow(P, c: Coefficients, maximum=np.maximum):
+    """Q_out (mL/s), the passive outlet valve of Eq. 6: max(0, (P − P_th)/R2)."""
+    return maximum(0.0, (P - c.P_th) * c.G2)
 
 
 def valve_flows(P, c: Coefficients, maximum=np.maximum):
@@ -376,46 +420,88 @@ def valve_flows(P, c: Coefficients, maximum=np.maximum):
 
     ``maximum`` is ``np.maximum`` for arrays; pass the builtin ``max`` for a fast scalar path.
     """
-    return maximum(0.0, (c.P_ref - P) * c.G4), maximum(0.0, (P - c.P_th) * c.G2)
+    return inlet_flow(P, c, maximum), outlet_flow(P, c, maximum)
 
 
-def hydraulic_rates_systole(P, V, x_drive, c: Coefficients, maximum=np.maximum):
-    """(dP/dt, dV/dt, P_wall, Q_in, Q_out) in systole for an actuator compression x_drive (m).
+def node_flows(P, c: Coefficients, maximum=np.maximum):
+    """(Q_in, Q_out, dV/dt = Q_in − Q_out) in mL/s at the chamber node."""
+    Q_in, Q_out = valve_flows(P, c, maximum)
+    return Q_in, Q_out, Q_in - Q_out
+
+
+def node_flows_batched(P, c: Coefficients, maximum=np.maximum):
+    """:func:`node_flows` for a batch, skipping a valve that is shut for every set.
+
+    A valve shut for every set (P ≥ max P_ref: no inflow anywhere; P ≤ min P_th: no outflow)
+    passes exactly nothing, reported as the scalar 0.0 instead of an array of zeros: the
+    batched solver's hot path saves its three array operations (and the subtraction) for
+    two reductions. The rates are bit for bit those of :func:`node_flows`.
+    """
+    inlet_shut = bool(P.min() >= c.P_ref_max)
+    outlet_shut = bool(P.max() <= c.P_th_min)
+    if inlet_shut and outlet_shut:
+        return 0.0, 0.0, 0.0 * P
+    if outlet_shut:
+        Q_in = inlet_flow(P, c, maximum)
+        return Q_in, 0.0, Q_in
+    if inlet_shut:
+        Q_out = outlet_flow(P, c, maximum)
+        return 0.0, Q_out, -Q_out
+    return node_flows(P, c, maximum)
+
+
+def systole_rates_from_drive(P, V, P_drive, c: Coefficients, maximum=np.maximum, flows=node_flows):
+    """(dP/dt, dV/dt, P_wall, Q_in, Q_out) in systole for the drive pressure P_drive (mmHg).
 
     Eq. 7 at the chamber node with both passive valves:
     ``R1·C1·dP/dt = P_wall − P − R1·(Q_out − Q_in)``, ``dV/dt = Q_in − Q_out``.
+    ``flows`` is :func:`node_flows` or, for a batch, :func:`node_flows_batched`.
     """
-    P_wall = c.K * (x_drive - (c.V_rest - V) * c.m_per_ml)
-    Q_in, Q_out = valve_flows(P, c, maximum)
-    dV = Q_in - Q_out
+    P_wall = wall_pressure_from_drive(P_drive, V, c)
+    Q_in, Q_out, dV = flows(P, c, maximum)
     return (P_wall - P) * c.inv_R1C1 + dV * c.inv_C1, dV, P_wall, Q_in, Q_out
 
 
-def hydraulic_rates_diastole(P, V, x_drive, dx_drive, c: Coefficients, maximum=np.maximum):
-    """(dP/dt, dV/dt, P_wall, Q_in, Q_out) in diastole for x_drive (m) and its rate (m/s).
+def diastole_rates_from_drive(P, V, P_drive, dP_drive, c: Coefficients, maximum=np.maximum, flows=node_flows):
+    """(dP/dt, dV/dt, P_wall, Q_in, Q_out) in diastole for P_drive (mmHg) and its rate (mmHg/s).
 
     Eq. 13 with both passive valves: ``dP/dt = dP_wall/dt + (Q_in − Q_out − (P − P_wall)/R3)/C2``
-    with ``dP_wall/dt = (k_c/A_c)·dx_drive/dt + (k_c/A_c²)·dV/dt`` (the plate moving back as
-    fluid enters). With the wall at rest (P_wall = 0) this is the paper's Eq. 14.
+    with ``dP_wall/dt = dP_drive/dt + (k_c/A_c²)·dV/dt`` (the plate moving back as fluid
+    enters); the two dV terms are gathered in ``E_fill``. With the wall at rest (P_wall = 0)
+    this is the paper's Eq. 14.
     """
-    P_wall = c.K * (x_drive - (c.V_rest - V) * c.m_per_ml)
-    Q_in, Q_out = valve_flows(P, c, maximum)
-    dV = Q_in - Q_out
-    dP_wall = c.K * (dx_drive + dV * c.m_per_ml)
-    return dP_wall + (dV - (P - P_wall) * c.G3) * c.inv_C2, dV, P_wall, Q_in, Q_out
+    P_wall = wall_pressure_from_drive(P_drive, V, c)
+    Q_in, Q_out, dV = flows(P, c, maximum)
+    return dP_drive + dV * c.E_fill - (P - P_wall) * c.inv_R3C2, dV, P_wall, Q_in, Q_out
 
 
-def rhs_systole(tau: float, P, V, z, c: Coefficients, advancing: bool = False):
+def hydraulic_rates_systole(P, V, x_drive, c: Coefficients, maximum=np.maximum, flows=node_flows):
+    """(dP/dt, dV/dt, P_wall, Q_in, Q_out) in systole for an actuator compression x_drive (m).
+
+    :func:`systole_rates_from_drive` with P_drive = (k_c/A_c)·x_drive.
+    """
+    return systole_rates_from_drive(P, V, c.K * x_drive, c, maximum, flows)
+
+
+def hydraulic_rates_diastole(P, V, x_drive, dx_drive, c: Coefficients, maximum=np.maximum, flows=node_flows):
+    """(dP/dt, dV/dt, P_wall, Q_in, Q_out) in diastole for x_drive (m) and its rate (m/s).
+
+    :func:`diastole_rates_from_drive` with P_drive = (k_c/A_c)·x_drive.
+    """
+    return diastole_rates_from_drive(P, V, c.K * x_drive, c.K * dx_drive, c, maximum, flows)
+
+
+def rhs_systole(tau: float, P, V, z, c: Coefficients, advancing: bool = False, flows=node_flows):
     """(dP/dt, dV/dt, dz/dt, P_wall, Q_in, Q_out) in systole (Eqs. 6–7)."""
     x_drive, dz = drive_systole(tau, z, c, advancing)
-    dP, dV, P_wall, Q_in, Q_out = hydraulic_rates_systole(P, V, x_drive, c)
+    dP, dV, P_wall, Q_in, Q_out = hydraulic_rates_systole(P, V, x_drive, c, flows=flows)
     return dP, dV, dz, P_wall, Q_in, Q_out
 
 
-def rhs_diastole(tau: float, P, V, z, c: Coefficients, release=NO_RELEASE):
+def rhs_diastole(tau: float, P, V, z, c: Coefficients, release=NO_RELEASE, flows=node_flows):
     """(dP/dt, dV/dt, dz/dt, P_wall, Q_in, Q_out) in diastole (Eqs. 12–13)."""
     x_drive, dx_drive, dz = drive_diastole(tau, z, c, release)
-    dP, dV, P_wall, Q_in, Q_out = hydraulic_rates_diastole(P, V, x_drive, dx_drive, c)
+    dP, dV, P_wall, Q_in, Q_out = hydraulic_rates_diastole(P, V, x_drive, dx_drive, c, flows=flows)
     return dP, dV, dz, P_wall, Q_in, Q_out
 
 

@@ -80,11 +80,12 @@ def segments(c: Coefficients) -> list[tuple[float, float, bool, bool]]:
     return [(0.0, c.t_sys, True, advancing), (c.t_sys, c.t_cycle, False, False)]
 
 
-def _eval(tau: float, y, c: Coefficients, systole: bool, advancing: bool, release=awk3.NO_RELEASE):
+def _eval(tau: float, y, c: Coefficients, systole: bool, advancing: bool, release=awk3.NO_RELEASE,
+          flows=awk3.node_flows):
     P, V, z = y
     if systole:
-        return awk3.rhs_systole(tau, P, V, z, c, advancing)
-    return awk3.rhs_diastole(tau, P, V, z, c, release)
+        return awk3.rhs_systole(tau, P, V, z, c, advancing, flows)
+    return awk3.rhs_diastole(tau, P, V, z, c, release, flows)
 
 
 # --------------------------------------------------------------------------- reference
@@ -519,15 +520,17 @@ def _rk4_segment(rate, state: list, t0: float, h: float, n: int, clamp, on_step)
     onto its bounds and ``on_step(t, state)`` sees every step.
     """
     half, sixth = 0.5 * h, h / 6.0
+    tau = t0
     for k in range(n):
-        tau = t0 + k * h
+        mid, tau_next = tau + half, t0 + (k + 1) * h  # tau_next: bit for bit the next step's tau
         k1 = rate(tau, state)
-        k2 = rate(tau + half, [y + half * d for y, d in zip(state, k1, strict=True)])
-        k3 = rate(tau + half, [y + half * d for y, d in zip(state, k2, strict=True)])
-        k4 = rate(tau + h, [y + h * d for y, d in zip(state, k3, strict=True)])
+        k2 = rate(mid, [y + half * d for y, d in zip(state, k1, strict=True)])
+        k3 = rate(mid, [y + half * d for y, d in zip(state, k2, strict=True)])
+        k4 = rate(tau_next, [y + h * d for y, d in zip(state, k3, strict=True)])
         state = [_rk4_combine(y, a, b, cc, d, sixth) for y, a, b, cc, d in zip(state, k1, k2, k3, k4, strict=True)]
         state = clamp(state)
-        on_step(tau + h, state)
+        tau = tau_next
+        on_step(tau, state)
     return state
 
 
@@ -536,16 +539,43 @@ def _refine_peak(P_max: np.ndarray, last: list, P: np.ndarray) -> None:
 
     A sample that is a local maximum of its neighbours (equal steps, no kink between them) is
     replaced by the vertex of the parabola through the three, so the peak between step points
-    is found to O(h³) rather than O(h²). ``last`` holds the two previous samples.
+    is found to O(h³) rather than O(h²). ``last`` holds the two previous samples and whether
+    the pressure fell into the previous one (None at the start of a run of equal steps).
     """
-    p1, p2 = last
-    if p2 is not None:
-        peak = (p1 >= p2) & (p1 > P)
+    p1, p2, fell = last
+    falling = p1 > P
+    if fell is not None:
+        peak = falling > fell  # rose (or held) into p1, falls after it
         if peak.any():
             curv = np.where(peak, 2.0 * p1 - p2 - P, 1.0)
             np.maximum(P_max, np.where(peak, p1 + (P - p2) ** 2 / (8.0 * curv), P_max), out=P_max)
     np.maximum(P_max, P, out=P_max)
-    last[0], last[1] = P, p1
+    last[0], last[1], last[2] = P, p1, falling
+
+
+def _template_drive(c: Coefficients, z, systole: bool):
+    """The Eq. F8 template's drive pressure as a function of time alone, each time once.
+
+    Returns ``drive(tau)``: P_drive (mmHg) in systole, (P_drive, dP_drive/dt) in diastole.
+    The template does not depend on the state, and RK4's stages share times (k2 and k3 the
+    midpoint, k4 the next step's k1), so each distinct time is evaluated once.
+    """
+    memo: dict[float, object] = {}
+
+    def drive(tau: float):
+        d = memo.get(tau)
+        if d is None:
+            if len(memo) > 2:
+                memo.clear()
+            if systole:
+                d = c.K * awk3.drive_systole(tau, z, c, False)[0]
+            else:
+                x, dx, _ = awk3.drive_diastole(tau, z, c)
+                d = (c.K * x, c.K * dx)
+            memo[tau] = d
+        return d
+
+    return drive
 
 
 def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bool = False):
@@ -565,11 +595,15 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bo
         release = awk3.NO_RELEASE if systole else awk3.sea_release(P, V, z, c)
 
         if z_static:
+            drive = _template_drive(c, z, systole)
 
-            def rate(tau, y, systole=systole, advancing=advancing, z=z):
+            def rate(tau, y, systole=systole, drive=drive):
                 if stages:
                     np.minimum(P_min, y[0], out=P_min)
-                r = _eval(tau, (y[0], y[1], z), c, systole, advancing)
+                if systole:
+                    r = awk3.systole_rates_from_drive(y[0], y[1], drive(tau), c, flows=awk3.node_flows_batched)
+                else:
+                    r = awk3.diastole_rates_from_drive(y[0], y[1], *drive(tau), c, flows=awk3.node_flows_batched)
                 return [r[0], r[1]]
 
             state = [P, V]
@@ -578,7 +612,7 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bo
             def rate(tau, y, systole=systole, advancing=advancing, release=release):
                 if stages:
                     np.minimum(P_min, y[0], out=P_min)
-                r = _eval(tau, y, c, systole, advancing, release)
+                r = _eval(tau, y, c, systole, advancing, release, awk3.node_flows_batched)
                 return [r[0], r[1], r[2]]
 
             state = [P, V, z]
@@ -593,7 +627,7 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bo
             def clamp(y):
                 return y
 
-        last = [P, None]  # P one and two steps back, within one run of equal steps
+        last = [P, None, None]  # P one and two steps back, within one run of equal steps
 
         def on_step(t, y, z=z, last=last):
             _refine_peak(P_max, last, y[0])
@@ -611,7 +645,7 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bo
         else:
             parts = [(t0, t1)]
         for a, b in parts:
-            last[0], last[1] = state[0], None
+            last[0], last[1], last[2] = state[0], None, None
             n = _steps(0.0, float(np.max(b - a)), dt)
             state = _rk4_segment(rate, state, a, (b - a) / n, n, clamp, on_step)
         P, V = state[0], state[1]
