@@ -245,6 +245,27 @@ def test_batched_solver_agrees_with_the_reference(preset):
         assert res.periodic_error[k] < 1e-4
 
 
+@pytest.mark.parametrize("P_range", [(12.0, 30.0), (-5.0, 4.0), (-5.0, 30.0), (5.5, 6.0)],
+                         ids=["inlet shut", "outlet shut", "both open somewhere", "both shut"])
+def test_batched_node_flows_skip_only_valves_that_pass_nothing(P_range):
+    """The batched solver's valve shortcut: a valve shut for every set of the batch is skipped,
+    and the node's rates are exactly those of both valves computed in full."""
+    from softventricle.models import awk3
+
+    rng = np.random.default_rng(3)
+    base = get_preset("tcpa")  # P_ref 5, P_th 10 mmHg; vary both across the batch
+    batch = [with_overrides(base, {"P_ref": rng.uniform(4.5, 5.5), "P_th": rng.uniform(10.0, 11.0),
+                                   "R2": rng.uniform(0.5, 2.0), "R4": rng.uniform(0.1, 0.3)}) for _ in range(64)]
+    c = stack_coefficients(batch)
+    P = rng.uniform(*P_range, size=64)
+    full = awk3.node_flows(P, c)
+    fast = awk3.node_flows_batched(P, c)
+    for a, b in zip(full, fast, strict=True):
+        assert np.array_equal(np.broadcast_to(b, a.shape), a)
+    inlet_shut, outlet_shut = P.min() >= c.P_ref.max(), P.max() <= c.P_th.min()
+    assert (np.ndim(fast[0]) == 0) == inlet_shut and (np.ndim(fast[1]) == 0) == outlet_shut
+
+
 def test_batched_solver_is_deterministic_and_batch_order_independent():
     base = get_preset("tcpa")
     batch = [with_overrides(base, {"F_ext": f}) for f in (0.0, 5.0, 10.0)]
