@@ -56,6 +56,13 @@ PRIOR_WEIGHT = 1e-3
 residuals are in units of their noise, thousands of them): negligible wherever the data
 determine a direction, it only holds the directions they do not."""
 
+NOISE_FLOOR = 1e-4
+"""Smallest noise level a channel is weighted by (mmHg for P, mL/s for the flows): far below
+what the mock loop's sensors resolve. A channel that reads next to nothing (a flow sensor
+behind a valve that never opens: 1e-13 mL/s of the solver's round-off) would otherwise be
+weighted by the inverse of that round-off, and its finite differences would make parameters
+look identified that the data cannot see."""
+
 FLAT_RTOL = 1e-8
 """Singular values below this fraction of the largest are numerically zero."""
 
@@ -377,8 +384,7 @@ def identify(
     model = _Model(base, names, measured, solver, dt, tol, fd_step, upper - 1e-12)
 
     for c in CHANNELS:
-        peak = float(np.max(np.abs(measured.channel(c))))
-        model.scale[c] = peak if peak > 0 else 1.0
+        model.scale[c] = max(float(np.max(np.abs(measured.channel(c)))), NOISE_FLOOR)
     opts = dict(bounds=(lower, upper), method="trf", x_scale=1.0, ftol=1e-6, xtol=1e-6, gtol=1e-8)
     # a weak anchor to the start (PRIOR_WEIGHT per unit of log-parameter) keeps a direction the
     # data do not see where it began instead of letting it drift to a bound, where the model's
@@ -393,7 +399,7 @@ def identify(
 
     sol = least_squares(fun, theta0, jac=jac, max_nfev=max_nfev, **opts)
     for c, sigma in model.noise_levels(sol.x).items():
-        model.scale[c] = sigma if sigma > 0 else model.scale[c]
+        model.scale[c] = max(sigma, NOISE_FLOOR)
     model.last = None
     sol = least_squares(fun, sol.x, jac=jac, max_nfev=max(3, max_nfev // 4), **opts)
     # trf evaluates the Jacobian at every accepted point, so at sol.x; the data's rows only

@@ -54,21 +54,27 @@ def test_sea_fit_recovers_known_parameters_from_noisy_traces():
 
 
 @pytest.mark.slow  # identification with the reference solver; the never-ejecting physics is fast in test_bad_inputs
-def test_a_valve_that_never_opens_leaves_its_resistance_and_threshold_unidentified():
+def test_a_valve_that_never_opens_leaves_only_the_two_time_constants_identified():
     """With P_th above every pressure reached nothing flows out, so in the periodic state nothing
     flows in either (the chamber has filled until the inlet stops opening): R2, P_th and R4 have
-    no effect on the data, and the fit says so instead of returning a confident number. With no
-    flow, Eq. 7 is R1·C1·dP/dt = P_wall − P: only the product R1·C1 acts, so neither alone is
-    identified either, while the diastolic R3 and C2 still are."""
-    base = with_overrides(get_preset("tcpa"), {"P_th": 100.0})
-    m = ident.synthetic_measurement(base, noise=0.01, seed=4)
+    no effect on the data. With no flow, Eq. 7 is R1·C1·dP/dt = P_wall − P and Eq. 13 is
+    dP/dt = dP_wall/dt − (P − P_wall)/(R3·C2): only the products act. The fit, started away
+    from the truth, says exactly that: no parameter identified on its own, the ratios R1/C1 and
+    R3/C2 flat, and the two time constants recovered from the pressure trace."""
+    truth = with_overrides(get_preset("tcpa"), {"P_th": 100.0})
+    m = ident.synthetic_measurement(truth, noise=0.01, seed=4)
     assert m.Q_out.max() == 0.0 and m.Q_in.max() < 1e-9  # the periodic pressure touches P_ref, no more
-    fit = ident.identify(m, base)
-    for n in ("R2", "P_th", "R4", "R1", "C1"):
+    start = with_overrides(truth, {"R1": 1.3 * truth.get("R1"), "R3": 1.25 * truth.get("R3"),
+                                   "C2": 0.9 * truth.get("C2")})
+    fit = ident.identify(m, start)
+    for n in ident.FIT_NAMES:
         assert fit.identifiable[n] is False and fit.values[n] is None and fit.sd[n] is None
         assert any(n in d["parameters"] for d in fit.flat_directions)
-    for n in ("R3", "C2"):
-        assert fit.identifiable[n] and fit.values[n] == pytest.approx(base.get(n), rel=0.05)
+    for a, b in (("R1", "C1"), ("R3", "C2")):
+        ratio = [d["parameters"] for d in fit.flat_directions if set(d["parameters"]) == {a, b}]
+        assert len(ratio) == 1 and ratio[0][a] == pytest.approx(-ratio[0][b], rel=0.02)  # a/b: opposite powers
+        product = fit.params.get(a) * fit.params.get(b)
+        assert product == pytest.approx(truth.get(a) * truth.get(b), rel=0.02)
     assert fit.to_json()["parameters"]["R2"]["identifiable"] is False
 
 
