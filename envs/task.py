@@ -40,6 +40,10 @@ OBS_SCALES: dict[str, float] = {"P": 50.0, "V": 10.0, "plate_position": 0.01, "p
 OBS_BOUND = 1.0e4
 """Observations are clipped to ±OBS_BOUND (far beyond any physical state once scaled)."""
 
+TASK_READOUTS: tuple[str, ...] = ("P", "V", "plate_position", "plate_velocity", "thermal_state", "motor_position",
+                                  "systole", "power")
+"""The physics read-outs the task reads (``observe`` and ``reward``)."""
+
 CYCLE_METRICS: tuple[str, ...] = ("SV", "P_max", "EDV", "ESV", "loop_error", "SV_error", "P_max_error", "energy_J")
 """Per-cycle metrics in ``info["cycle"]`` at each cycle's last step (mL, mmHg, mL, mL, 1, 1, 1, J)."""
 
@@ -128,6 +132,11 @@ class TrackingTask:
         self._table = np.zeros((2, n, self.steps_per_cycle))  # P*, V* at each control step of a cycle
         angle = 2.0 * np.pi * np.arange(self.steps_per_cycle) / self.steps_per_cycle  # one table: the same
         self._sin, self._cos = np.sin(angle), np.cos(angle)  # floats for every batch size
+        # the observation's columns that depend on the phase alone (phase, target ahead), scaled
+        # and clipped at each control step of a cycle when the target is set
+        self._static = slice(6, 8 + 2 * lookahead)
+        self._obs_table = np.zeros((n, self.steps_per_cycle, 2 + 2 * lookahead))
+        self._obs_table[:, :, 0], self._obs_table[:, :, 1] = self._sin, self._cos
 
     # ------------------------------------------------------------------ targets
 
@@ -137,6 +146,13 @@ class TrackingTask:
         self._tgt[i] = (target.P_span, target.V_span, target.SV, target.P_max)
         self._V_mean[i] = target.V_mean
         self._table[0, i], self._table[1, i] = target.at(np.arange(self.steps_per_cycle) / self.steps_per_cycle)
+        k = np.arange(self.steps_per_cycle)
+        ahead = np.mod(k[:, None] + self._ahead[None, :], self.steps_per_cycle)
+        cols = self._obs_table[i]
+        cols[:, 0], cols[:, 1] = self._sin, self._cos
+        cols[:, 2::2] = self._table[0, i, ahead] / OBS_SCALES["P"]
+        cols[:, 3::2] = (self._table[1, i, ahead] - self._V_mean[i]) / OBS_SCALES["V"]
+        np.clip(cols, -OBS_BOUND, OBS_BOUND, out=cols)
 
     def target_at_step(self, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(P*, V*) of each ventricle's target at cycle step k (arrays of shape (n,) or (n, j))."""
@@ -153,7 +169,6 @@ class TrackingTask:
     def observe(self, r: dict[str, np.ndarray], steps: np.ndarray) -> np.ndarray:
         """The observation of each ventricle (float32, shape (n, len(names)))."""
         k = np.mod(np.asarray(steps), self.steps_per_cycle)
-        P_t, V_t = self.target_at_step(np.mod(k[:, None] + self._ahead[None, :], self.steps_per_cycle))
         obs = np.empty((self.n, len(self.names)))
         obs[:, 0] = r["P"] / OBS_SCALES["P"]
         obs[:, 1] = (r["V"] - self._V_mean) / OBS_SCALES["V"]
@@ -161,16 +176,16 @@ class TrackingTask:
         obs[:, 3] = r["plate_velocity"] / OBS_SCALES["plate_velocity"]
         obs[:, 4] = r["thermal_state"] if self.kind == "tcpa" else r["motor_position"] / OBS_SCALES["motor_position"]
         obs[:, 5] = r["systole"]
-        obs[:, 6] = self._sin[k]
-        obs[:, 7] = self._cos[k]
-        obs[:, 8:8 + 2 * self.lookahead:2] = P_t / OBS_SCALES["P"]
-        obs[:, 9:8 + 2 * self.lookahead:2] = (V_t - self._V_mean[:, None]) / OBS_SCALES["V"]
+        obs[:, self._static] = self._obs_table[self._rows, k]
+        live = obs[:, :6]
         if self.feedback_obs:
             j = 8 + 2 * self.lookahead
-            obs[:, j] = (r["P"] - P_t[:, 0]) / self._tgt[:, 0]
-            obs[:, j + 1] = (r["V"] - V_t[:, 0]) / self._tgt[:, 1]
+            obs[:, j] = (r["P"] - self._table[0, self._rows, k]) / self._tgt[:, 0]
+            obs[:, j + 1] = (r["V"] - self._table[1, self._rows, k]) / self._tgt[:, 1]
             obs[:, j + 2:j + 5] = self.last
-        return np.clip(obs, -OBS_BOUND, OBS_BOUND).astype(np.float32)
+            live = obs  # the static columns are clipped already: clipping them again changes nothing
+        np.clip(live, -OBS_BOUND, OBS_BOUND, out=live)
+        return obs.astype(np.float32)
 
     # ------------------------------------------------------------------ reward
 
@@ -183,26 +198,29 @@ class TrackingTask:
             metrics ``{name: (n,)}`` (NaN for the others; empty when none finished).
         """
         w = self.weights
-        P_t, V_t = self.target_at_step(np.mod(np.asarray(steps), self.steps_per_cycle))
-        e2 = ((r["P"] - P_t) / self._tgt[:, 0]) ** 2 + ((r["V"] - V_t) / self._tgt[:, 1]) ** 2
+        k = np.mod(steps, self.steps_per_cycle)
+        P_t, V_t = self._table[:, self._rows, k]
+        P, V, power = r["P"], r["V"], r["power"]
+        e2 = ((P - P_t) / self._tgt[:, 0]) ** 2 + ((V - V_t) / self._tgt[:, 1]) ** 2
         acc = self.acc
         acc.sq_error += e2
         acc.steps += 1.0
-        np.maximum(acc.V_max, r["V"], out=acc.V_max)
-        np.minimum(acc.V_min, r["V"], out=acc.V_min)
-        np.maximum(acc.P_max, r["P"], out=acc.P_max)
-        acc.energy_J += r["power"] * self.control_dt
-        done = (np.mod(steps, self.steps_per_cycle) == 0) & (acc.steps > 0)
+        np.maximum(acc.V_max, V, out=acc.V_max)
+        np.minimum(acc.V_min, V, out=acc.V_min)
+        np.maximum(acc.P_max, P, out=acc.P_max)
+        acc.energy_J += power * self.control_dt
+        done = (k == 0) & (acc.steps > 0)
+        any_done = done.any()
         zero = np.zeros(self.n)
         terms = {
             "track": -w["track"] * np.minimum(1.0, e2),
-            "energy": -w["energy"] * np.minimum(1.0, r["power"] / self.power_max),
+            "energy": -w["energy"] * np.minimum(1.0, power / self.power_max),
             "sv": zero,
             "p_max": zero,
             "failure": np.where(failed, -w["failure"], zero) if failed.any() else zero,
         }
         metrics: dict[str, np.ndarray] = {}
-        if done.any():
+        if any_done:
             SV = acc.V_max - acc.V_min
             sv_err = np.abs(SV - self._tgt[:, 2]) / self._tgt[:, 2]
             p_err = np.abs(acc.P_max - self._tgt[:, 3]) / self._tgt[:, 3]
@@ -220,7 +238,7 @@ class TrackingTask:
                                (acc.P_max - self._tgt[:, 3]) / self._tgt[:, 3], metrics["loop_error"]], axis=1)
             self.last[done] = signed[done]
         reward = terms["track"] + terms["energy"] + terms["sv"] + terms["p_max"] + terms["failure"]
-        if done.any():
+        if any_done:
             acc.clear(done)
         return reward, terms, done, metrics
 

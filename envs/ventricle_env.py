@@ -11,7 +11,7 @@ import numpy as np
 from gymnasium import spaces
 
 from softventricle.envs import targets as targets_mod
-from softventricle.envs.task import CYCLE_METRICS, OBS_BOUND, REWARD_TERMS, TrackingTask
+from softventricle.envs.task import CYCLE_METRICS, OBS_BOUND, REWARD_TERMS, TASK_READOUTS, TrackingTask
 from softventricle.models.parameters import PARAMETERS, VentricleParams, get_preset, with_overrides
 from softventricle.models.physics import ReducedPhysics
 
@@ -344,7 +344,8 @@ class VentricleEnv(gym.Env):
 
     @staticmethod
     def _arrays(r: dict[str, float]) -> dict[str, np.ndarray]:
-        return {k: np.array([v], dtype=float) for k, v in r.items()}
+        """The task's read-outs as arrays over a batch of one."""
+        return {k: np.array([r[k]], dtype=float) for k in TASK_READOUTS}
 
     def step(self, action):
         """One control step; see the class docstring."""
