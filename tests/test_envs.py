@@ -274,6 +274,24 @@ def test_feedback_obs_appends_the_errors_now_and_of_the_last_cycle():
     assert np.array_equal(env.task.observe(env._arrays(env.physics.readouts()), np.array([300]))[0], obs)
 
 
+def test_observation_shows_the_phase_and_the_target_ahead_of_it():
+    env = VentricleEnv(backend="reduced", target="tcpa-train-03", lookahead=3, lookahead_dt=2.0)
+    env.reset(seed=0)
+    names, t, spc = env.task.names, env.target, env.task.steps_per_cycle
+    ahead = round(2.0 / env.control_dt)
+    for k in range(1, 2 * spc + 7, 37):  # across the cycle's wrap-around
+        while env._steps < k:
+            obs, *_ = env.step(np.array([0.3], np.float32))
+        col = dict(zip(names, obs, strict=True))
+        phase = (k % spc) / spc
+        assert col["phase_sin"] == pytest.approx(np.sin(2 * np.pi * phase), abs=1e-6)
+        assert col["phase_cos"] == pytest.approx(np.cos(2 * np.pi * phase), abs=1e-6)
+        for j in range(3):
+            P_t, V_t = t.at(phase + j * ahead / spc)
+            assert col[f"P_target_{j}"] == pytest.approx(P_t / 50.0, rel=1e-6)
+            assert col[f"V_target_{j}"] == pytest.approx((V_t - t.V_mean) / 10.0, rel=1e-5, abs=1e-6)
+
+
 def test_vector_twin_holds_with_the_controller_options():
     kw = {"preset": "tcpa", "randomize": {"R2": 0.3}, "target_plant": True, "feedback_obs": True,
           "control_dt": 0.5, "lookahead": 12, "lookahead_dt": 2.5}
