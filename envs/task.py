@@ -133,10 +133,14 @@ class TrackingTask:
         angle = 2.0 * np.pi * np.arange(self.steps_per_cycle) / self.steps_per_cycle  # one table: the same
         self._sin, self._cos = np.sin(angle), np.cos(angle)  # floats for every batch size
         # the observation's columns that depend on the phase alone (phase, target ahead), scaled
-        # and clipped at each control step of a cycle when the target is set
+        # and clipped at each control step of a cycle; tabulated at the first observation after
+        # a target is set (all new targets at once; never for a task that is only scored)
         self._static = slice(6, 8 + 2 * lookahead)
-        self._obs_table = np.zeros((n, self.steps_per_cycle, 2 + 2 * lookahead))
-        self._obs_table[:, :, 0], self._obs_table[:, :, 1] = self._sin, self._cos
+        k = np.arange(self.steps_per_cycle)
+        self._ahead_k = np.mod(k[:, None] + self._ahead[None, :], self.steps_per_cycle)  # (steps, lookahead)
+        self._obs_table: np.ndarray | None = None
+        self._new_target = np.ones(n, dtype=bool)
+        self._any_new = True
 
     # ------------------------------------------------------------------ targets
 
@@ -146,13 +150,28 @@ class TrackingTask:
         self._tgt[i] = (target.P_span, target.V_span, target.SV, target.P_max)
         self._V_mean[i] = target.V_mean
         self._table[0, i], self._table[1, i] = target.at(np.arange(self.steps_per_cycle) / self.steps_per_cycle)
-        k = np.arange(self.steps_per_cycle)
-        ahead = np.mod(k[:, None] + self._ahead[None, :], self.steps_per_cycle)
-        cols = self._obs_table[i]
-        cols[:, 0], cols[:, 1] = self._sin, self._cos
-        cols[:, 2::2] = self._table[0, i, ahead] / OBS_SCALES["P"]
-        cols[:, 3::2] = (self._table[1, i, ahead] - self._V_mean[i]) / OBS_SCALES["V"]
-        np.clip(cols, -OBS_BOUND, OBS_BOUND, out=cols)
+        self._new_target[i] = self._any_new = True
+
+    def _static_columns(self, k: np.ndarray) -> np.ndarray:
+        """The phase-only observation columns of each ventricle at cycle step k, shape (n, 2 + 2·lookahead)."""
+        if self._any_new:
+            if self._obs_table is None:
+                self._obs_table = np.empty((self.n, self.steps_per_cycle, 2 + 2 * self.lookahead))
+                self._new_target[:] = True
+            rows = np.flatnonzero(self._new_target)
+            every = rows.size == self.n
+            cols = self._obs_table if every else np.empty((rows.size,) + self._obs_table.shape[1:])
+            cols[:, :, 0], cols[:, :, 1] = self._sin, self._cos
+            P_ahead, V_ahead = cols[:, :, 2::2], cols[:, :, 3::2]
+            np.divide(np.take(self._table[0, rows], self._ahead_k, axis=1), OBS_SCALES["P"], out=P_ahead)
+            np.subtract(np.take(self._table[1, rows], self._ahead_k, axis=1), self._V_mean[rows, None, None],
+                        out=V_ahead)
+            np.divide(V_ahead, OBS_SCALES["V"], out=V_ahead)
+            np.clip(cols, -OBS_BOUND, OBS_BOUND, out=cols)
+            if not every:
+                self._obs_table[rows] = cols
+            self._new_target[:] = self._any_new = False
+        return self._obs_table[self._rows, k]
 
     def target_at_step(self, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(P*, V*) of each ventricle's target at cycle step k (arrays of shape (n,) or (n, j))."""
@@ -176,7 +195,7 @@ class TrackingTask:
         obs[:, 3] = r["plate_velocity"] / OBS_SCALES["plate_velocity"]
         obs[:, 4] = r["thermal_state"] if self.kind == "tcpa" else r["motor_position"] / OBS_SCALES["motor_position"]
         obs[:, 5] = r["systole"]
-        obs[:, self._static] = self._obs_table[self._rows, k]
+        obs[:, self._static] = self._static_columns(k)
         live = obs[:, :6]
         if self.feedback_obs:
             j = 8 + 2 * self.lookahead
