@@ -159,6 +159,7 @@ class RigidVentricle:
         self.model = mjcf.build_model(params, self.config, physics_dt, two_way=self.two_way)
         self.data = mujoco.MjData(self.model)
         self._warning_stats = [self.data.warning[w] for w in PHYSICS_WARNINGS]  # live views of the counters
+        self._warning_numbers = memoryview(self.data.warning.number)  # every counter, one live buffer
         m = self.model
         self.plate_qadr = int(m.jnt_qposadr[m.joint(mjcf.PLATE_JOINT).id])
         self.plate_dadr = int(m.jnt_dofadr[m.joint(mjcf.PLATE_JOINT).id])
@@ -264,17 +265,17 @@ class RigidVentricle:
     @property
     def plate_position(self) -> float:
         """Plate compression from its end-diastolic rest (m)."""
-        return float(self.data.qpos[self.plate_qadr])
+        return self._qpos[self.plate_qadr]
 
     @property
     def plate_velocity(self) -> float:
         """Plate compression rate (m/s)."""
-        return float(self.data.qvel[self.plate_dadr])
+        return self._qvel[self.plate_dadr]
 
     @property
     def motor_position(self) -> float:
         """SEA motor position x_act from its ED position (m); 0 for TCPAs."""
-        return float(self.data.qpos[self.motor_qadr]) if self.kind == "sea" else 0.0
+        return self._qpos[self.motor_qadr] if self.kind == "sea" else 0.0
 
     @property
     def thermal_state(self) -> float:
@@ -362,13 +363,15 @@ class RigidVentricle:
         lo, hi = self.action_range
         action = check_action(action, lo, hi)
         self._switch(action)
-        warned = self._warning_count()
+        counters = self._warning_numbers.tobytes()  # a cheap snapshot; counted only if it changes
         if self.two_way:
             self._run_two_way(self.n_sub)
         else:
             self._run_one_way(self.n_sub)
         self.n += self.n_sub
-        new = self._new_warnings() if self._warning_count() > warned else []
+        new = []
+        if self._warning_numbers.tobytes() != counters and self._warning_count() > self._warning_count(counters):
+            new = self._new_warnings()
         P, V = self.P, self.V
         if new or not (math.isfinite(P) and math.isfinite(V) and V >= 0.0 and abs(P) <= P_LIMIT_MMHG
                        and all(math.isfinite(x) for x in self._qpos)):
@@ -376,9 +379,12 @@ class RigidVentricle:
             raise ValueError(f"rigid-body state left its physical range at t={self.time:.4g} s (P={P:.4g} mmHg, "
                              f"V={V:.4g} mL{said}): check the stiffnesses, masses and physics_dt")
 
-    def _warning_count(self) -> int:
-        """The sum of MuJoCo's counters of the :data:`PHYSICS_WARNINGS` (cheap: read every control step)."""
-        return sum(s.number for s in self._warning_stats)
+    def _warning_count(self, counters: bytes | None = None) -> int:
+        """The sum of MuJoCo's counters of the :data:`PHYSICS_WARNINGS`, now or in a snapshot of them."""
+        if counters is None:
+            return sum(s.number for s in self._warning_stats)
+        numbers = np.frombuffer(counters, dtype=np.dtype(self._warning_numbers.format))
+        return int(sum(numbers[int(w)] for w in PHYSICS_WARNINGS))
 
     def _new_warnings(self) -> list[str]:
         """The names of the :data:`PHYSICS_WARNINGS` MuJoCo has raised since the last reset (on failure)."""
@@ -491,10 +497,10 @@ class RigidVentricle:
         q, v = self.plate_position, self.plate_velocity
         Q_in, Q_out = awk3.valve_flows(self.P, c, maximum=max)
         if self.two_way:
-            d, iv = self.data, self.plate_dadr
-            F = d.qfrc_actuator[iv] + d.qfrc_spring[iv] + self.k_c * (q - self.k_ref) - d.qfrc_bias[iv] \
-                + d.qfrc_gravcomp[iv]
-            P_wall = units.force_to_mmhg(float(F) - self.k_c * q, self.params.chamber.A_c)
+            iv = self.plate_dadr
+            F = self._f_act[iv] + self._f_spring[iv] + self.k_c * (q - self.k_ref) - self._f_bias[iv] \
+                + self._f_grav[iv]
+            P_wall = units.force_to_mmhg(F - self.k_c * q, self.params.chamber.A_c)
         else:
             off = 0.0 if self.systole else awk3.release_offset(self.x_offset, self.t_release,
                                                                self.time - self.t_switch)[0]
