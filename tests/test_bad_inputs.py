@@ -300,6 +300,21 @@ def test_reduced_physics_refuses_a_bad_step(kw, fragment):
     _refused(lambda: ReducedPhysics(_tcpa(), **kw), fragment)
 
 
+def test_only_a_warning_raised_during_the_step_refuses_it():
+    """MuJoCo's counters are compared before and after each control step: a counter left over
+    from before (restored state, earlier failure) does not refuse the next step; the names a
+    refusal gives are those of the counters that are set."""
+    import mujoco
+
+    from softventricle.models.rigid import RigidVentricle
+
+    sim = RigidVentricle(_tcpa())
+    sim.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 3  # left over, not from this step
+    sim.step(1.0)
+    assert sim.n == sim.n_sub  # the step ran to its end
+    assert sim._new_warnings() == ["bad acceleration"]
+
+
 def test_mujoco_instability_is_a_value_error_not_a_reset():
     """A model made unstable behind the builder's back: MuJoCo warns (bad acceleration) and
     would reset and run on; the step refuses instead, naming MuJoCo's warning."""
