@@ -53,7 +53,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     e = subparsers.add_parser(
         "evaluate", help="compare controllers on seeded plants: loop, SV and peak-pressure errors, energy",
         description="Run each controller on each target, every controller on the same seeded plants (each target's "
-        "own plant with R2 within ±30 %%), and score the last of the cycles; the other backend's figures beside.")
+        "own plant with R2 within ±30 %), and score the last of the cycles; the other backend's figures beside.")
     e.add_argument("--preset", required=True, choices=PRESETS)
     e.add_argument("--controller", default=None,
                    help=f"comma-separated, from {','.join(ev.CONTROLLERS)} (default: all with a policy available)")

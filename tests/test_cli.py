@@ -147,3 +147,17 @@ def test_atomic_outputs_get_the_permissions_of_a_plain_open(tmp_path):
         assert (path.stat().st_mode & 0o777) == (plain.stat().st_mode & 0o777) == 0o644
     finally:
         os.umask(mask)
+
+
+def test_every_help_text_reads_cleanly(capsys):
+    """Each subcommand's --help exits 0 and shows no unformatted ``%%`` or ``%(``."""
+    from softventricle.scripts.cli import build_parser
+
+    commands = build_parser()._subparsers._group_actions[0].choices
+    assert {"simulate", "bench", "render", "train", "evaluate", "isometric", "fit", "design"} <= set(commands)
+    for name in commands:
+        with pytest.raises(SystemExit) as done:
+            main([name, "--help"])
+        assert done.value.code == 0
+        text = capsys.readouterr().out
+        assert f"ventricle {name}" in text and "%%" not in text and "%(" not in text, name
