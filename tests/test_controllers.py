@@ -261,14 +261,15 @@ def test_kill_and_resume_loses_at_most_one_checkpoint_interval(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo", ["ppo"])
-def test_rl_learns_a_trivially_reachable_target_better_than_the_open_loop_protocol(algo):
+@pytest.mark.parametrize(("algo", "bar"), [("ppo", 0.5), ("sac", 0.75)])
+def test_rl_learns_a_trivially_reachable_target_better_than_the_open_loop_protocol(algo, bar):
     """The target is the preset's own loop under full heating for 6 s (a bang-bang law in the phase).
 
     The paper's protocol heats for 9 s; a policy that heats fully for the first fifth of the
-    cycle and not at all after reproduces the target exactly. SAC is not in the list: with
-    the same 12,000 steps it reached loop error 0.65 against the protocol's 0.52
-    (docs/controllers.md, what is approximate).
+    cycle and not at all after reproduces the target exactly. Both algorithms, 12,000 steps,
+    beat the protocol: PPO by more than half; SAC (γ = 0.9, four gradient steps per vector
+    step, 64-64 nets) gave 0.47, 0.34 and 0.47 of the protocol's loop error for seeds 0-2 and
+    0.51 with 20,000 steps, so its bar is 0.75 (docs/controllers.md, what is approximate).
     """
     from stable_baselines3 import PPO, SAC
 
@@ -286,8 +287,8 @@ def test_rl_learns_a_trivially_reachable_target_better_than_the_open_loop_protoc
         model = PPO("MlpPolicy", venv, n_steps=60, batch_size=120, n_epochs=4, learning_rate=3e-3, seed=0,
                     gamma=0.95, policy_kwargs={"net_arch": [16, 16]}, device="cpu")
     else:
-        model = SAC("MlpPolicy", venv, learning_starts=200, batch_size=64, seed=0, learning_rate=3e-3,
-                    policy_kwargs={"net_arch": [16, 16]}, device="cpu")
+        model = SAC("MlpPolicy", venv, learning_starts=200, batch_size=64, seed=0, learning_rate=1e-3,
+                    gamma=0.9, gradient_steps=4, policy_kwargs={"net_arch": [64, 64]}, device="cpu")
     model.learn(12_000)
 
     def loop_error(act) -> float:
@@ -300,7 +301,7 @@ def test_rl_learns_a_trivially_reachable_target_better_than_the_open_loop_protoc
     protocol = loop_error(lambda env, obs: np.array(
         [2 * PaperProtocol(env.plant, 0.5)(env.physics.readouts()) - 1], np.float32))
     learned = loop_error(lambda env, obs: rl.dead_band(model.predict(obs, deterministic=True)[0], "tcpa"))
-    assert learned < 0.5 * protocol
+    assert learned < bar * protocol
 
 
 # --------------------------------------------------------------------------- CLI
