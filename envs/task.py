@@ -139,8 +139,7 @@ class TrackingTask:
         k = np.arange(self.steps_per_cycle)
         self._ahead_k = np.mod(k[:, None] + self._ahead[None, :], self.steps_per_cycle)  # (steps, lookahead)
         self._obs_table: np.ndarray | None = None
-        self._new_target = np.ones(n, dtype=bool)
-        self._any_new = True
+        self._new_rows: set[int] = set()  # ventricles whose target changed since the table was made
 
     # ------------------------------------------------------------------ targets
 
@@ -150,33 +149,36 @@ class TrackingTask:
         self._tgt[i] = (target.P_span, target.V_span, target.SV, target.P_max)
         self._V_mean[i] = target.V_mean
         self._table[0, i], self._table[1, i] = target.at(np.arange(self.steps_per_cycle) / self.steps_per_cycle)
-        self._new_target[i] = self._any_new = True
+        self._new_rows.add(i)
 
     def _static_columns(self, k: np.ndarray) -> np.ndarray:
         """The phase-only observation columns of each ventricle at cycle step k, shape (n, 2 + 2·lookahead)."""
-        if self._any_new:
-            if self._obs_table is None:
-                self._obs_table = np.empty((self.n, self.steps_per_cycle, 2 + 2 * self.lookahead))
-                self._new_target[:] = True
-            rows = np.flatnonzero(self._new_target)
-            every = rows.size == self.n
-            cols = self._obs_table if every else np.empty((rows.size,) + self._obs_table.shape[1:])
-            cols[:, :, 0], cols[:, :, 1] = self._sin, self._cos
-            P_ahead, V_ahead = cols[:, :, 2::2], cols[:, :, 3::2]
-            np.divide(np.take(self._table[0, rows], self._ahead_k, axis=1), OBS_SCALES["P"], out=P_ahead)
-            np.subtract(np.take(self._table[1, rows], self._ahead_k, axis=1), self._V_mean[rows, None, None],
-                        out=V_ahead)
-            np.divide(V_ahead, OBS_SCALES["V"], out=V_ahead)
-            np.clip(cols, -OBS_BOUND, OBS_BOUND, out=cols)
-            if not every:
-                self._obs_table[rows] = cols
-            self._new_target[:] = self._any_new = False
+        if self._obs_table is None or self._new_rows:
+            self._tabulate_static_columns()
         return self._obs_table[self._rows, k]
 
+    def _tabulate_static_columns(self) -> None:
+        """Tabulate the phase-only columns of the ventricles with new targets (all, the first time)."""
+        if self._obs_table is None:
+            self._obs_table = np.empty((self.n, self.steps_per_cycle, 2 + 2 * self.lookahead))
+            rows = self._rows
+        else:
+            rows = np.array(sorted(self._new_rows))
+        self._new_rows.clear()
+        every = rows.size == self.n
+        cols = self._obs_table if every else np.empty((rows.size,) + self._obs_table.shape[1:])
+        cols[:, :, 0], cols[:, :, 1] = self._sin, self._cos
+        P_ahead, V_ahead = cols[:, :, 2::2], cols[:, :, 3::2]
+        np.divide(np.take(self._table[0, rows], self._ahead_k, axis=1), OBS_SCALES["P"], out=P_ahead)
+        np.subtract(np.take(self._table[1, rows], self._ahead_k, axis=1), self._V_mean[rows, None, None], out=V_ahead)
+        np.divide(V_ahead, OBS_SCALES["V"], out=V_ahead)
+        np.clip(cols, -OBS_BOUND, OBS_BOUND, out=cols)
+        if not every:
+            self._obs_table[rows] = cols
+
     def target_at_step(self, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(P*, V*) of each ventricle's target at cycle step k (arrays of shape (n,) or (n, j))."""
-        rows = self._rows if np.ndim(k) == 1 else self._rows[:, None]
-        return self._table[0, rows, k], self._table[1, rows, k]
+        """(P*, V*) of each ventricle's target at its cycle step k (arrays of shape (n,))."""
+        return self._table[0, self._rows, k], self._table[1, self._rows, k]
 
     def phase(self, steps: np.ndarray) -> np.ndarray:
         """The cycle phase in [0, 1) after ``steps`` control steps of the episode."""
@@ -199,8 +201,9 @@ class TrackingTask:
         live = obs[:, :6]
         if self.feedback_obs:
             j = 8 + 2 * self.lookahead
-            obs[:, j] = (r["P"] - self._table[0, self._rows, k]) / self._tgt[:, 0]
-            obs[:, j + 1] = (r["V"] - self._table[1, self._rows, k]) / self._tgt[:, 1]
+            P_t, V_t = self.target_at_step(k)
+            obs[:, j] = (r["P"] - P_t) / self._tgt[:, 0]
+            obs[:, j + 1] = (r["V"] - V_t) / self._tgt[:, 1]
             obs[:, j + 2:j + 5] = self.last
             live = obs  # the static columns are clipped already: clipping them again changes nothing
         np.clip(live, -OBS_BOUND, OBS_BOUND, out=live)
@@ -218,7 +221,7 @@ class TrackingTask:
         """
         w = self.weights
         k = np.mod(steps, self.steps_per_cycle)
-        P_t, V_t = self._table[:, self._rows, k]
+        P_t, V_t = self.target_at_step(k)
         P, V, power = r["P"], r["V"], r["power"]
         e2 = ((P - P_t) / self._tgt[:, 0]) ** 2 + ((V - V_t) / self._tgt[:, 1]) ** 2
         acc = self.acc

@@ -158,8 +158,7 @@ class RigidVentricle:
             self.action_range = (-1.0, 1.0)
         self.model = mjcf.build_model(params, self.config, physics_dt, two_way=self.two_way)
         self.data = mujoco.MjData(self.model)
-        self._warning_stats = [self.data.warning[w] for w in PHYSICS_WARNINGS]  # live views of the counters
-        self._warning_numbers = memoryview(self.data.warning.number)  # every counter, one live buffer
+        self._warning_numbers = memoryview(self.data.warning.number)  # MuJoCo's counters, one live buffer
         m = self.model
         self.plate_qadr = int(m.jnt_qposadr[m.joint(mjcf.PLATE_JOINT).id])
         self.plate_dadr = int(m.jnt_dofadr[m.joint(mjcf.PLATE_JOINT).id])
@@ -369,9 +368,9 @@ class RigidVentricle:
         else:
             self._run_one_way(self.n_sub)
         self.n += self.n_sub
-        new = []
-        if self._warning_numbers.tobytes() != counters and self._warning_count() > self._warning_count(counters):
-            new = self._new_warnings()
+        now = self._warning_numbers.tobytes()
+        raised = now != counters and self._warning_count(now) > self._warning_count(counters)
+        new = self._new_warnings() if raised else []
         P, V = self.P, self.V
         if new or not (math.isfinite(P) and math.isfinite(V) and V >= 0.0 and abs(P) <= P_LIMIT_MMHG
                        and all(math.isfinite(x) for x in self._qpos)):
@@ -379,16 +378,14 @@ class RigidVentricle:
             raise ValueError(f"rigid-body state left its physical range at t={self.time:.4g} s (P={P:.4g} mmHg, "
                              f"V={V:.4g} mL{said}): check the stiffnesses, masses and physics_dt")
 
-    def _warning_count(self, counters: bytes | None = None) -> int:
-        """The sum of MuJoCo's counters of the :data:`PHYSICS_WARNINGS`, now or in a snapshot of them."""
-        if counters is None:
-            return sum(s.number for s in self._warning_stats)
+    def _warning_count(self, counters: bytes) -> int:
+        """The sum of the :data:`PHYSICS_WARNINGS` counters in a snapshot of MuJoCo's counter buffer."""
         numbers = np.frombuffer(counters, dtype=np.dtype(self._warning_numbers.format))
         return int(sum(numbers[int(w)] for w in PHYSICS_WARNINGS))
 
     def _new_warnings(self) -> list[str]:
         """The names of the :data:`PHYSICS_WARNINGS` MuJoCo has raised since the last reset (on failure)."""
-        return [name for s, name in zip(self._warning_stats, PHYSICS_WARNINGS.values(), strict=True) if s.number > 0]
+        return [name for w, name in PHYSICS_WARNINGS.items() if self._warning_numbers[int(w)] > 0]
 
     def _thermal_factors(self) -> tuple[float, float]:
         """Exact per-step update θ ← u + (θ − u)·f of the thermal state (TCPA)."""
