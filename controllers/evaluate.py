@@ -42,6 +42,9 @@ CONTROLLERS: tuple[str, ...] = ("open_loop", "feedback", "optimised", "oracle", 
 EVAL_SEED = 1000
 """Seed of the first evaluation plant (target i gets EVAL_SEED + i)."""
 
+MAX_SEED = 2**32
+"""Plant seeds are below this (numpy's generators and gymnasium's ``reset`` take 32-bit seeds)."""
+
 EVAL_RANDOMIZE: dict[str, float] = {"R2": 0.3}
 """The evaluation plants' randomisation: R2 within ±30 %."""
 
@@ -72,6 +75,14 @@ class EvalSetup:
     target_plant: bool = True
     control_dt: float = 0.1
     _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        top = MAX_SEED - len(self.targets)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer) or not 0 <= self.seed < top:
+            raise ValueError(f"seed={self.seed!r} is out of range: must be a whole number in [0, {top}) (plant i "
+                             "is seeded seed + i, below 2^32)")
+        if isinstance(self.cycles, bool) or not isinstance(self.cycles, int | np.integer) or self.cycles < 1:
+            raise ValueError(f"cycles={self.cycles!r} is out of range: must be a whole number ≥ 1")
 
     def env(self, backend: str, **obs_kwargs) -> VentricleEnv:
         """An evaluation environment (``obs_kwargs``: a policy's observation arguments)."""

@@ -27,7 +27,7 @@ import numpy as np
 from softventricle.envs import EPISODE_CYCLES
 from softventricle.envs.targets import TargetLoop, library_targets
 from softventricle.envs.task import observation_names
-from softventricle.models.datafiles import atomic_write, write_text_atomic
+from softventricle.models.datafiles import atomic_write, read_json, write_text_atomic
 from softventricle.models.parameters import get_preset
 
 ALGOS: tuple[str, ...] = ("ppo", "sac")
@@ -103,6 +103,9 @@ DEFAULT_STEPS = {"ppo": 3_000_000, "sac": 300_000}
 CYCLE_STEPS = {"ppo": 256_000, "sac": 51_200}
 """Training steps (cycles) of ``ventricle train`` (cycle level) without ``--steps``."""
 
+MAX_SEED = 2**32
+"""Seeds are below this (numpy's and stable-baselines3's seeding take 32-bit seeds)."""
+
 DEAD_BAND = 0.05
 """Actions within this of the actuator's neutral command are that command (:func:`dead_band`)."""
 
@@ -167,12 +170,17 @@ class TrainConfig:
         """
         if self.algo not in ALGOS:
             raise ValueError(f"algo={self.algo!r} is not valid; valid: {', '.join(ALGOS)}")
+        get_preset(self.preset)
         if self.backend not in ("reduced", "rigid"):
             raise ValueError(f"backend={self.backend!r} is not valid; valid: reduced, rigid")
         for name in ("steps", "num_envs", "checkpoint_every", "eval_every"):
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise ValueError(f"{name}={v!r} is out of range: must be a whole number ≥ 1")
+        if not (isinstance(self.seed, int) and not isinstance(self.seed, bool)
+                and 0 <= self.seed < MAX_SEED - self.num_envs):
+            raise ValueError(f"seed={self.seed!r} is out of range: must be a whole number in [0, "
+                             f"{MAX_SEED - self.num_envs}) (sub-environment k is seeded seed + k, below 2^32)")
         if not (isinstance(self.extra_targets, int) and self.extra_targets >= 0):
             raise ValueError(f"extra_targets={self.extra_targets!r} is out of range: must be a whole number ≥ 0")
         if self.cycle_level:
@@ -370,11 +378,60 @@ def save_checkpoint(model, out: Path, cfg: TrainConfig) -> Path:
 
 
 def latest_checkpoint(out: Path) -> dict[str, Any] | None:
-    """The newest complete checkpoint's entry (``steps``, ``model``, ...), or None."""
+    """The newest complete checkpoint's entry (``steps``, ``model``, ...), or None.
+
+    Raises:
+        ValueError: naming the file, if ``checkpoints/latest.json`` exists but is not a
+            checkpoint entry (not JSON, a missing key, a step count that is not a whole number).
+    """
     f = Path(out) / "checkpoints" / "latest.json"
     if not f.is_file():
         return None
-    return json.loads(f.read_text())
+    entry = read_json(f, "a checkpoint entry", ("steps", "model"))
+    steps, model = entry["steps"], entry["model"]
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
+        raise ValueError(f"{f}: steps={steps!r} is not a whole number of steps ≥ 0")
+    if not isinstance(model, str) or Path(model).name != model:
+        raise ValueError(f"{f}: model={model!r} is not a file name in {f.parent}")
+    return entry
+
+
+def check_checkpoint(out: Path, entry: dict[str, Any], algo: str) -> None:
+    """Check that the files of a checkpoint entry are there and complete, before anything is set up.
+
+    Raises:
+        ValueError: naming the file, for a missing model (or SAC replay buffer) or one that is not
+            a complete stable-baselines3 archive.
+    """
+    d = Path(out) / "checkpoints"
+    files = [entry["model"]] + ([entry["replay"]] if algo == "sac" else [])
+    if algo == "sac" and "replay" not in entry:
+        raise ValueError(f"{d / 'latest.json'}: a SAC checkpoint needs its replay buffer (no key 'replay')")
+    for name in files:
+        path = d / str(name)
+        if not path.is_file():
+            raise ValueError(f"{path}: the checkpoint's file is missing (checkpoints/latest.json names it)")
+    check_archive(d / entry["model"], "checkpoint")
+
+
+def check_archive(path: Path, what: str = "policy") -> None:
+    """Check that ``path`` is a complete stable-baselines3 model archive (read, CRCs checked).
+
+    Raises:
+        ValueError: naming the file, for one that is not a zip archive, is truncated or
+            corrupt, or holds no model.
+    """
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            bad = z.testzip()
+            names = set(z.namelist())
+    except (zipfile.BadZipFile, OSError, EOFError) as exc:
+        raise ValueError(f"{path}: not a complete {what} ({exc})") from None
+    if bad is not None or not {"data", "policy.pth"} <= names:
+        raise ValueError(f"{path}: not a complete {what} (" + (f"{bad} is corrupt" if bad else
+                                                              "no model data in the archive") + ")")
 
 
 _SESSION = [time.monotonic(), 0.0]  # this session's start, and the wall time of the sessions before it (s)
@@ -407,11 +464,14 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
     cfg = cfg.validate()
     out = Path(out)
     saved = out / "config.json"
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"out={str(out)!r} is not a directory")
     entry = latest_checkpoint(out) if resume else None
     if resume:
         if entry is None or not saved.is_file():
             raise ValueError(f"--resume: {out} holds no checkpoint to resume from")
-        before = json.loads(saved.read_text())
+        check_checkpoint(out, entry, cfg.algo)  # before anything is set up or written
+        before = read_json(saved, "a training run's config", ("algo", "preset"))
         now = cfg.to_json()
         diff = [k for k in now if k != "steps" and before.get(k) != now[k]]
         if diff:
@@ -625,13 +685,8 @@ def load_policy(path: str | Path) -> Policy:
         raise ValueError(f"policy={str(path)!r} is not a file")
     if not meta_path.is_file():
         raise ValueError(f"policy={str(path)!r} has no metadata file {meta_path.name} beside it")
-    try:
-        meta = json.loads(meta_path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{meta_path}: not JSON ({exc.msg})") from None
-    missing = [k for k in ("format", "preset", "algo", "observation", "env") if k not in meta]
-    if missing:
-        raise ValueError(f"{meta_path}: not a policy's metadata (missing {', '.join(missing)})")
+    meta = read_json(meta_path, "a policy's metadata", ("format", "preset", "algo", "observation", "env"))
+    check_archive(path)
     if meta["format"] != POLICY_FORMAT:
         raise ValueError(f"{meta_path}: format={meta['format']!r} is not supported (expected {POLICY_FORMAT})")
     if meta["algo"] not in ALGOS:

@@ -6,12 +6,12 @@ plant of each preset, under open-loop schedules other than the paper's protocol 
 target is feasible by construction); train and held-out sets are separate draws of one
 seeded generator (``python -m softventricle.scripts.make_targets`` regenerates the file).
 Users bring their own loop as a CSV with the header ``phase,P,V`` (phase in [0, 1), P in
-mmHg, V in mL), validated row by row.
+mmHg, V in mL), read by the project's one CSV reader
+(:func:`~softventricle.models.datafiles.read_csv`) and validated row by row.
 """
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from dataclasses import dataclass, field
@@ -20,6 +20,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from softventricle.models.datafiles import read_csv, read_json
 
 TARGET_SETS: tuple[str, ...] = ("train", "held_out")
 """The library's sets; controllers are trained on ``train`` and evaluated on ``held_out``."""
@@ -93,39 +95,41 @@ class TargetLoop:
                 "V": self.V.tolist(), "meta": self.meta}
 
 
-def validate_loop(name: str, phase, P, V, t_cycle: float, rows: list[int] | None = None) -> TargetLoop:
+def validate_loop(name: str, phase, P, V, t_cycle: float, rows: list[int] | None = None,
+                  source: str | None = None) -> TargetLoop:
     """A :class:`TargetLoop` from arrays, checked: finite, in range, phases increasing, closed.
 
-    ``rows`` maps samples to the file's line numbers for the messages.
+    ``rows`` maps samples to the line numbers of the file ``source`` for the messages.
 
     Raises:
-        ValueError: one line naming the problem and the row.
+        ValueError: one line naming the problem and the row (``"FILE: line N: ..."`` with a
+            ``source``, else ``"target NAME row N: ..."``).
     """
     phase, P, V = (np.asarray(x, dtype=float) for x in (phase, P, V))
-    rows = rows or list(range(1, phase.size + 1))
+    rows = list(rows) if rows is not None else list(range(1, phase.size + 1))
+    at = (lambda k: f"{source}: line {rows[k]}") if source else (lambda k: f"target {name!r} row {rows[k]}")
     if not (phase.size == P.size == V.size) or phase.size < 4:
-        raise ValueError(f"target {name!r}: need at least 4 samples of phase, P and V (got {phase.size})")
+        raise ValueError(f"{source or f'target {name!r}'}: need at least 4 samples of phase, P and V "
+                         f"(got {phase.size})")
     for k in range(phase.size):
         for col, arr in (("phase", phase), ("P", P), ("V", V)):
             if not math.isfinite(arr[k]):
-                raise ValueError(f"target {name!r} row {rows[k]}: {col}={arr[k]} is not finite")
+                raise ValueError(f"{at(k)}: {col}={arr[k]} is not finite")
         if not 0.0 <= phase[k] < 1.0:
-            raise ValueError(f"target {name!r} row {rows[k]}: phase={phase[k]} is out of range: must be in [0, 1)")
+            raise ValueError(f"{at(k)}: phase={phase[k]} is out of range: must be in [0, 1)")
         if not P_RANGE_MMHG[0] <= P[k] <= P_RANGE_MMHG[1]:
-            raise ValueError(f"target {name!r} row {rows[k]}: P={P[k]} is out of range: must be in "
+            raise ValueError(f"{at(k)}: P={P[k]} is out of range: must be in "
                              f"[{P_RANGE_MMHG[0]}, {P_RANGE_MMHG[1]}] mmHg")
         if not V_RANGE_ML[0] < V[k] < V_RANGE_ML[1]:
-            raise ValueError(f"target {name!r} row {rows[k]}: V={V[k]} is out of range: must be in "
-                             f"({V_RANGE_ML[0]}, {V_RANGE_ML[1]}) mL")
+            raise ValueError(f"{at(k)}: V={V[k]} is out of range: must be in ({V_RANGE_ML[0]}, {V_RANGE_ML[1]}) mL")
         if k and phase[k] <= phase[k - 1]:
-            raise ValueError(f"target {name!r} row {rows[k]}: phase={phase[k]} does not increase "
-                             f"(previous {phase[k - 1]})")
+            raise ValueError(f"{at(k)}: phase={phase[k]} does not increase (previous {phase[k - 1]})")
     if not (math.isfinite(t_cycle) and t_cycle > 0):
         raise ValueError(f"t_cycle={t_cycle} is out of range: must be > 0 s")
     loop = TargetLoop(name, phase, P, V, float(t_cycle))
     gap = math.hypot((P[-1] - P[0]) / loop.P_span, (V[-1] - V[0]) / loop.V_span)
     if gap > CLOSURE_TOLERANCE:
-        raise ValueError(f"target {name!r} row {rows[-1]}: the loop is not closed: the last sample is "
+        raise ValueError(f"{at(phase.size - 1)}: the loop is not closed: the last sample is "
                          f"{gap:.2f} spans from the first (at most {CLOSURE_TOLERANCE})")
     return loop
 
@@ -134,46 +138,40 @@ def read_target_csv(path: str | Path, t_cycle: float) -> TargetLoop:
     """Read a user's loop, CSV header ``phase,P,V`` (1, mmHg, mL), for a cycle of ``t_cycle`` s.
 
     Raises:
-        ValueError: one line naming the file, the problem and the row.
+        ValueError: one line naming the file, the line and the problem (the CSV reader's, then
+            :func:`validate_loop`'s).
     """
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"target={str(path)!r} is not a file")
-    phase, P, V, rows = [], [], [], []
-    with path.open(newline="") as fh:
-        reader = csv.reader(fh)
-        header = next(reader, None)
-        if header is None or [h.strip() for h in header] != ["phase", "P", "V"]:
-            raise ValueError(f"{path} row 1: header must be phase,P,V (got {header})")
-        for line, row in enumerate(reader, start=2):
-            if not row or all(not x.strip() for x in row):
-                continue
-            if len(row) != 3:
-                raise ValueError(f"{path} row {line}: expected 3 values, got {len(row)}")
-            try:
-                vals = [float(x) for x in row]
-            except ValueError:
-                raise ValueError(f"{path} row {line}: {row} is not three numbers") from None
-            phase.append(vals[0])
-            P.append(vals[1])
-            V.append(vals[2])
-            rows.append(line)
-    return validate_loop(path.stem, phase, P, V, t_cycle, rows)
+    table = read_csv(path, ("phase", "P", "V"), min_rows=4)
+    c = table.columns
+    return validate_loop(path.stem, c["phase"], c["P"], c["V"], t_cycle, table.lines.tolist(), source=str(path))
 
 
 def load_library(path: str | Path | None = None) -> dict[str, dict[str, list[TargetLoop]]]:
-    """The target library: ``{preset: {"train": [...], "held_out": [...]}}``."""
+    """The target library: ``{preset: {"train": [...], "held_out": [...]}}``.
+
+    Raises:
+        ValueError: naming the file, for one that is not a target library (not JSON, a missing
+            key, a loop that is not valid).
+    """
     if path is None:
-        text = resources.files("softventricle.envs").joinpath("data", LIBRARY_FILE).read_text()
+        doc = json.loads(resources.files("softventricle.envs").joinpath("data", LIBRARY_FILE).read_text())
     else:
-        text = Path(path).read_text()
-    doc = json.loads(text)
+        doc = read_json(path, "a target library", ("presets",))
+    where = LIBRARY_FILE if path is None else str(path)
     out: dict[str, dict[str, list[TargetLoop]]] = {}
-    for preset, sets in doc["presets"].items():
-        out[preset] = {}
-        for name, loops in sets.items():
-            out[preset][name] = [TargetLoop(d["name"], np.array(d["phase"]), np.array(d["P"]), np.array(d["V"]),
-                                            float(d["t_cycle"]), d.get("meta", {})) for d in loops]
+    try:
+        for preset, sets in doc["presets"].items():
+            out[preset] = {}
+            for name, loops in sets.items():
+                out[preset][name] = [TargetLoop(d["name"], np.array(d["phase"], dtype=float),
+                                                np.array(d["P"], dtype=float), np.array(d["V"], dtype=float),
+                                                float(d["t_cycle"]), d.get("meta", {})) for d in loops]
+    except (AttributeError, KeyError, TypeError, ValueError) as exc:
+        what = f"no key {exc}" if isinstance(exc, KeyError) else str(exc)
+        raise ValueError(f"{where}: not a target library: {what}") from None
     return out
 
 

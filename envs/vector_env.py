@@ -21,6 +21,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from softventricle.envs import targets as targets_mod
+from softventricle.envs.arguments import check_env_arguments
 from softventricle.envs.task import CYCLE_METRICS, OBS_BOUND, REWARD_TERMS, TrackingTask
 from softventricle.envs.ventricle_env import (
     DEFAULT_PHYSICS_DT,
@@ -82,6 +83,10 @@ class VectorVentricleEnv(VectorEnv):
             raise ValueError(f"max_episode_steps={max_episode_steps!r} is out of range: must be a whole number ≥ 1")
         if target_set not in targets_mod.TARGET_SETS:
             raise ValueError(f"target_set={target_set!r} is not valid; valid: {', '.join(targets_mod.TARGET_SETS)}")
+        check_env_arguments(coupling=coupling, params=params, target=target, randomize=randomize,
+                            control_dt=control_dt, physics_dt=physics_dt, tcpa_action=tcpa_action, I_max=I_max,
+                            weights=weights, lookahead=lookahead, lookahead_dt=lookahead_dt,
+                            targets_file=targets_file, target_plant=target_plant, feedback_obs=feedback_obs)
         self.num_envs = num_envs
         self.base = build_params(preset, params)
         self.preset, self.kind = self.base.preset, self.base.kind

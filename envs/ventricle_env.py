@@ -11,6 +11,7 @@ import numpy as np
 from gymnasium import spaces
 
 from softventricle.envs import targets as targets_mod
+from softventricle.envs.arguments import check_env_arguments
 from softventricle.envs.task import CYCLE_METRICS, OBS_BOUND, REWARD_TERMS, TASK_READOUTS, TrackingTask
 from softventricle.models.parameters import PARAMETERS, VentricleParams, get_preset, with_overrides
 from softventricle.models.physics import ReducedPhysics
@@ -48,6 +49,8 @@ def check_randomize(randomize: dict[str, float] | None, kind: str) -> dict[str, 
             valid = [n for n in RANDOMIZABLE if not PARAMETERS[n].kinds or kind in PARAMETERS[n].kinds]
             raise ValueError(f"randomize has {name!r}, which cannot be randomised for a {kind.upper()}; "
                              f"valid: {', '.join(valid)}")
+        if isinstance(f, bool) or not isinstance(f, int | float | np.integer | np.floating):
+            raise ValueError(f"randomize[{name!r}]={f!r} is not a number: must be a fraction in [0, 0.9]")
         f = float(f)
         if not (math.isfinite(f) and 0.0 <= f <= 0.9):
             raise ValueError(f"randomize[{name!r}]={f} is out of range: must be in [0, 0.9]")
@@ -258,8 +261,11 @@ class VentricleEnv(gym.Env):
     ) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend={backend!r} is not valid; valid: {', '.join(BACKENDS)}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode={render_mode!r} is not valid; valid: rgb_array or None")
+        check_env_arguments(coupling=coupling, params=params, target=target, randomize=randomize,
+                            control_dt=control_dt, physics_dt=physics_dt, tcpa_action=tcpa_action, I_max=I_max,
+                            weights=weights, lookahead=lookahead, lookahead_dt=lookahead_dt,
+                            targets_file=targets_file, target_plant=target_plant, feedback_obs=feedback_obs,
+                            render_mode=render_mode, camera=camera, width=width, height=height)
         if target_set not in targets_mod.TARGET_SETS:
             raise ValueError(f"target_set={target_set!r} is not valid; valid: {', '.join(targets_mod.TARGET_SETS)}")
         self.base = build_params(preset, params)

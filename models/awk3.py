@@ -538,14 +538,22 @@ def label_phases(t, Q_in, Q_out, t_sys: float):
 
     IVC until the outlet valve first opens; ejection from then until the end of systole or,
     if the outlet is still open when the actuator releases, until it closes; IVR — both
-    valves shut while the pressure falls — until the inlet valve first opens in diastole;
-    filling from then on. A valve is open where its flow exceeds :data:`NO_FLOW_ML_S`.
+    valves shut while the pressure falls — until the inlet valve first opens in diastole
+    after the outlet has closed; filling from then on. A valve is open where its flow
+    exceeds :data:`NO_FLOW_ML_S`. (An outlet that opens only after the actuator releases, as
+    when R1·C1 is so long that the pressure follows the wall only in diastole, still makes
+    an ejection phase: the sample at t_sys carries the systolic inflow and starts no filling.)
     """
     t = np.asarray(t)
     Q_in, Q_out = np.asarray(Q_in), np.asarray(Q_out)
     n = t.size
     dia = t >= t_sys
-    fill = np.flatnonzero(dia & (Q_in > NO_FLOW_ML_S))
+    after = np.ones(n, dtype=bool)
+    outflow = np.flatnonzero(Q_out > NO_FLOW_ML_S)
+    if outflow.size:  # filling starts once the outlet, open at some point, has closed in diastole
+        closed = np.flatnonzero(dia & (np.arange(n) > outflow[0]) & (Q_out <= NO_FLOW_ML_S))
+        after = np.arange(n) >= (closed[0] if closed.size else n)
+    fill = np.flatnonzero(dia & after & (Q_in > NO_FLOW_ML_S))
     i_fill = int(fill[0]) if fill.size else n
     opened = np.flatnonzero(Q_out[:i_fill] > NO_FLOW_ML_S)
     labels = np.full(n, "IVR", dtype=object)

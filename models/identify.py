@@ -1,7 +1,11 @@
 """Identify the circulation (Table 2's R1, R2, C1, P_th, R3, R4, C2) from measured traces.
 
 The mock loop measures the chamber pressure P(t) and, with two flow sensors, the outflow
-Q_out(t) and the inflow Q_in(t) (both ≥ 0), optionally the plate position x(t). The fit is
+Q_out(t) and the inflow Q_in(t), optionally the plate position x(t). Behind a shut check
+valve the flow is zero, but a real sensor reads noise around zero there, small negative
+values included: readings down to :data:`FLOW_NOISE_FLOOR` of the flow channels' range are
+taken as that noise (they enter the fit as residuals like any other); lower ones are a
+flow backwards through a check valve, which no sensor noise explains, and are refused. The fit is
 an *output-error* fit: the periodic cycle the model predicts for a parameter vector is
 compared with the measured channels at the measured times, and
 :func:`scipy.optimize.least_squares` minimises the weighted residuals over the logarithms
@@ -32,7 +36,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from softventricle.models.awk3 import stack_coefficients
-from softventricle.models.datafiles import increasing, non_negative, read_csv_table, write_csv_columns
+from softventricle.models.datafiles import at_least, increasing, read_csv, within, write_csv_columns
 from softventricle.models.parameters import PARAMETERS, VentricleParams, with_overrides
 from softventricle.models.simulate import simulate
 from softventricle.models.solvers import CycleTrace, solve_batched
@@ -65,6 +69,27 @@ look identified that the data cannot see."""
 
 FLAT_RTOL = 1e-8
 """Singular values below this fraction of the largest are numerically zero."""
+
+FLOW_NOISE_FLOOR = 0.05
+"""Lowest flow reading taken as sensor noise around zero flow, as a fraction of the flow
+channels' range (the largest reading of either flow channel; both sensors measure the same
+loop): −0.28 mL/s for a 5.5 mL/s peak. Gaussian noise of 1 % of the peak reads down to about
+−3.5 % in a 3,000-sample cycle, so 5 % leaves a margin of 5 standard deviations; a reading
+further below zero is a flow backwards through a check valve and is refused."""
+
+MEASURED_RANGES: dict[str, tuple[float, float, str, str]] = {
+    "P": (-760.0, 1500.0, "mmHg", "a gauge pressure above vacuum and below 2 bar, where a soft bellows bursts"),
+    "Q_out": (-math.inf, 1000.0, "mL/s", "at most 60 L/min"),
+    "Q_in": (-math.inf, 1000.0, "mL/s", "at most 60 L/min"),
+    "x": (-1.0, 1.0, "m", "a plate travel within a metre"),
+}
+"""Physical range of each measured channel: (lo, hi, unit, why); a reading outside is not a
+measurement of the mock loop (a unit slip, a corrupt file) and is refused."""
+
+CYCLE_COVERAGE = 0.05
+"""The samples must cover the cycle: the first at most this fraction of t_cycle after 0, the
+last at most this before t_cycle, and no gap between samples longer than this (1.5 s of a
+30 s cycle). A fit of all seven parameters needs systole and diastole both."""
 
 
 @dataclass(frozen=True)
@@ -115,12 +140,28 @@ def read_measured_csv(path: str | Path, t_cycle: float | None = None) -> Measure
     """Read ``t,P,Q_out,Q_in[,x]`` (s, mmHg, mL/s, mL/s, m).
 
     Raises:
-        ValueError: one line naming the file, the line and the problem: a missing column,
-            a field that is not a finite number, a time that does not increase, a negative
-            flow, or (with ``t_cycle``) a time outside the cycle [0, t_cycle].
+        ValueError: one line naming the file, the line and the problem: what
+            :func:`~softventricle.models.datafiles.read_csv` refuses (bytes that are not text, a
+            missing column, a field that is not a finite number, more than
+            :data:`~softventricle.models.datafiles.MAX_ROWS` rows), a time that does not
+            increase, a reading outside :data:`MEASURED_RANGES`, a flow below the noise floor
+            (:data:`FLOW_NOISE_FLOOR`), or (with ``t_cycle``) a time outside the cycle
+            [0, t_cycle] or samples that do not cover it (:data:`CYCLE_COVERAGE`).
     """
-    checks = [increasing("t", "s"), non_negative("Q_out", "mL/s", "the outflow sensor reads ≥ 0"),
-              non_negative("Q_in", "mL/s", "the inflow sensor reads ≥ 0")]
+    def flow_floor(cols: dict[str, np.ndarray]) -> float:
+        return -FLOW_NOISE_FLOOR * max(float(np.max(cols["Q_out"])), float(np.max(cols["Q_in"])), 0.0)
+
+    def noise_floor(name: str):
+        def check(cols):
+            floor = flow_floor(cols)
+            return at_least(name, floor, "mL/s", f"the noise floor: {100 * FLOW_NOISE_FLOOR:g} % of the flow "
+                            f"channels' range {-floor / FLOW_NOISE_FLOOR:.4g} mL/s; a lower reading is a flow "
+                            "backwards through a check valve, not sensor noise")(cols)
+        return check
+
+    checks = [increasing("t", "s"), *(within(c, lo, hi, unit, why) for c, (lo, hi, unit, why)
+                                      in MEASURED_RANGES.items()),
+              noise_floor("Q_out"), noise_floor("Q_in")]
     if t_cycle is not None:
         def in_cycle(cols):
             bad = np.flatnonzero((cols["t"] < 0) | (cols["t"] > t_cycle + 1e-9))
@@ -129,8 +170,23 @@ def read_measured_csv(path: str | Path, t_cycle: float | None = None) -> Measure
                 return k, (f"t = {cols['t'][k]:g} s is outside the cycle [0, {t_cycle:g}] s "
                            "(one cycle, t = 0 at the onset of systole)")
             return None
-        checks.append(in_cycle)
-    cols = read_csv_table(path, MEASURED_COLUMNS, ("x",), checks, min_rows=10)
+
+        def gaps(cols):
+            gap = np.diff(cols["t"])
+            k = int(np.argmax(gap))
+            if gap[k] > CYCLE_COVERAGE * t_cycle:
+                return k + 1, (f"t jumps from {cols['t'][k]:g} s to {cols['t'][k + 1]:g} s: samples at most "
+                               f"{CYCLE_COVERAGE * t_cycle:g} s apart ({100 * CYCLE_COVERAGE:g} % of the cycle)")
+            return None
+        checks += [in_cycle, gaps]
+    table = read_csv(path, MEASURED_COLUMNS, ("x",), checks, min_rows=10)
+    cols = table.columns
+    if t_cycle is not None:
+        t, margin = cols["t"], CYCLE_COVERAGE * t_cycle
+        if t[0] > margin or t[-1] < t_cycle - margin:
+            raise ValueError(f"{path}: the samples span t = {t[0]:g} to {t[-1]:g} s of the {t_cycle:g} s cycle: a "
+                             f"fit needs the whole cycle (first sample at ≤ {margin:g} s, last at ≥ "
+                             f"{t_cycle - margin:g} s)")
     return MeasuredTraces(cols["t"], cols["P"], cols["Q_out"], cols["Q_in"], cols.get("x"))
 
 
@@ -142,13 +198,14 @@ def write_measured_csv(path: str | Path, m: MeasuredTraces) -> Path:
     return write_csv_columns(path, cols)
 
 
-def synthetic_measurement(params: VentricleParams, noise: float = 0.01, seed: int = 0, samples: int = 3001
-                          ) -> MeasuredTraces:
+def synthetic_measurement(params: VentricleParams, noise: float = 0.01, seed: int = 0, samples: int = 3001,
+                          clip: bool = True) -> MeasuredTraces:
     """Sensor readings of the model's own periodic cycle (reference solver) with seeded noise.
 
-    Each channel gets Gaussian noise of standard deviation ``noise`` times its peak; the
-    flows are then clipped at zero, as a flow sensor behind a valve reads no negative flow.
-    Samples are equally spaced over [0, t_cycle].
+    Each channel gets Gaussian noise of standard deviation ``noise`` times its peak. With
+    ``clip`` the flows are then clipped at zero (a sensor that reads no negative flow);
+    without, they keep the small negative readings a real sensor gives around zero flow
+    (see :data:`FLOW_NOISE_FLOOR`). Samples are equally spaced over [0, t_cycle].
     """
     trace = simulate(params, samples=samples).trace
     t = np.linspace(0.0, params.protocol.t_cycle, samples)
@@ -158,7 +215,7 @@ def synthetic_measurement(params: VentricleParams, noise: float = 0.01, seed: in
     for c in CHANNELS:
         y = clean.channel(c)
         y = y + noise * np.max(np.abs(y)) * rng.standard_normal(y.shape)
-        noisy[c] = y if c == "P" else np.maximum(y, 0.0)
+        noisy[c] = y if c == "P" or not clip else np.maximum(y, 0.0)
     return MeasuredTraces(t, noisy["P"], noisy["Q_out"], noisy["Q_in"])
 
 

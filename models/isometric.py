@@ -240,6 +240,22 @@ def antagonistic_stroke_closed_form_m(E_p: float, E_t: float, F_M0: float, lengt
     return length_m * (F_M0 + (E_t - E_p) * prestrain) / (E_p + E_t)
 
 
+def check_options(length_m: float | None = None, coils: float | None = None,
+                  shear_modulus: float | None = None, prestrain: float = 0.0) -> None:
+    """Check the analysis options of an isometric test before anything is read or fitted.
+
+    Raises:
+        ValueError: naming the option: a length, coil count or shear modulus that is not a
+            finite number > 0, or a prestrain outside [0, 1) (a strain, the fraction of the
+            length both muscles are stretched by before heating).
+    """
+    for name, value, unit in (("length", length_m, "m"), ("coils", coils, ""), ("shear_modulus", shear_modulus, "Pa")):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{name}={value} is out of range: must be a finite number > 0 {unit}".rstrip())
+    if not (math.isfinite(prestrain) and 0.0 <= prestrain < 1.0):
+        raise ValueError(f"prestrain={prestrain} is out of range: must be a strain in [0, 1)")
+
+
 def antagonistic_stroke_m(fit: IsometricFit, length_m: float, prestrain: float = 0.0,
                           data: IsometricData | None = None) -> dict[str, float]:
     """Stroke (m) where the idle muscle's passive curve meets the heated one's flipped total curve.
@@ -253,8 +269,7 @@ def antagonistic_stroke_m(fit: IsometricFit, length_m: float, prestrain: float =
         ValueError: if the heated muscle cannot shorten against the idle one (F_M0 ≤ 0) or
             for a non-positive length.
     """
-    if not (math.isfinite(length_m) and length_m > 0):
-        raise ValueError(f"length={length_m} is out of range: must be > 0 m")
+    check_options(length_m, prestrain=prestrain)
 
     def measured(column, line):
         """The measured curve where ``data`` covers the strain, the fitted line elsewhere."""

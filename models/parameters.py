@@ -415,18 +415,58 @@ PARAMETERS: dict[str, ParamSpec] = {
 
 ALIASES: dict[str, str] = {
     "R2_scale": "scale of R2 relative to the preset's Table 2 value (1)",
-    "PWM": "PWM command 0–255 (sets duty = PWM/255)",
+    "PWM": "PWM command 0–255 of the SEA motor (sets duty = PWM/255)",
     "EDV": "end-diastolic rest volume in mL, the preload (sets x_ED for the SEA, F_ext for TCPAs)",
 }
-"""Names accepted by :func:`with_overrides` that set another parameter."""
+"""Names accepted by :func:`with_overrides` that set another parameter (:func:`parameter_set_by`)."""
+
+
+def _valid_names(kind: str) -> list[str]:
+    return [n for n, s in PARAMETERS.items() if not s.kinds or kind in s.kinds] + [
+        a for a in ALIASES if a != "PWM" or kind == "sea"]
 
 
 def _spec(name: str, kind: str) -> ParamSpec:
     spec = PARAMETERS.get(name)
     if spec is None or (spec.kinds and kind not in spec.kinds):
-        valid = [n for n, s in PARAMETERS.items() if not s.kinds or kind in s.kinds] + list(ALIASES)
-        raise ValueError(f"unknown parameter {name!r} for a {kind.upper()} preset; valid: {', '.join(valid)}")
+        valid = ", ".join(_valid_names(kind))
+        raise ValueError(f"unknown parameter {name!r} for a {kind.upper()} preset; valid: {valid}")
     return spec
+
+
+def parameter_set_by(name: str, kind: str) -> str:
+    """The parameter that the flat name ``name`` sets on a preset of ``kind``: itself, or an alias's target.
+
+    ``R2_scale`` sets R2, ``PWM`` the SEA's duty, ``EDV`` the SEA's x_ED or the TCPAs' F_ext.
+
+    Raises:
+        ValueError: for a name that is neither a parameter of ``kind`` nor one of its aliases.
+    """
+    if name == "PWM" and kind != "sea":
+        _spec(name, kind)  # the TCPAs have no motor: PWM is unknown there (and raises)
+    target = {"R2_scale": "R2", "PWM": "duty", "EDV": "x_ED" if kind == "sea" else "F_ext"}.get(name, name)
+    _spec(target, kind)
+    return target
+
+
+def check_each_set_once(settings: dict[str, Any], kind: str) -> dict[str, str]:
+    """``{name: the parameter it sets}`` for every name of ``settings``, each parameter set once.
+
+    Aliases resolve first, so ``R2_scale`` and ``R2`` (or ``PWM`` and ``duty``, ``EDV`` and
+    the preload it sets) cannot both be given.
+
+    Raises:
+        ValueError: for an unknown name, or two names that set the same parameter.
+    """
+    seen: dict[str, str] = {}
+    for name in settings:
+        target = parameter_set_by(name, kind)
+        if target in seen:
+            other = seen[target]
+            raise ValueError(f"{other}={settings[other]} and {name}={settings[name]} both set {target}: give one of "
+                             "them")
+        seen[target] = name
+    return {name: target for target, name in seen.items()}
 
 
 def get_preset(name: str) -> VentricleParams:
@@ -460,22 +500,25 @@ def _coerce(name: str, value: Any, target: type) -> Any:
 def with_overrides(params: VentricleParams, overrides: dict[str, Any]) -> VentricleParams:
     """Apply flat ``{NAME: VALUE}`` settings; values may be strings (from the CLI).
 
-    ``R2_scale`` multiplies the preset's Table 2 R2; ``PWM`` sets ``duty = PWM/255``.
+    ``R2_scale`` multiplies the preset's Table 2 R2; ``PWM`` sets ``duty = PWM/255``; ``EDV``
+    sets the preload that gives that rest volume, with every other setting applied first.
+    Each parameter is set once: an alias and the parameter it sets cannot both be given.
 
     Raises:
-        ValueError: naming the parameter for an unknown name, a malformed value or a value
-            out of its valid range.
+        ValueError: naming the parameter for an unknown name, a parameter set twice, a
+            malformed value or a value out of its valid range.
     """
+    check_each_set_once(overrides, params.kind)
     groups: dict[str, dict[str, Any]] = {"hydraulics": {}, "chamber": {}, "protocol": {}, "actuator": {}}
     for name, raw in overrides.items():
+        if name == "EDV":
+            continue
         if name == "R2_scale":
             scale = _coerce(name, raw, float)
-            if not scale > 0:
+            if not (math.isfinite(scale) and scale > 0):
                 raise ValueError(f"R2_scale={raw} is out of range: must be > 0")
             groups["hydraulics"]["R2"] = get_preset(params.preset).hydraulics.R2 * scale
             continue
-        if name == "EDV":
-            name, raw = _preload_setting(params, _coerce(name, raw, float), groups)
         if name == "PWM":
             pwm = _coerce(name, raw, float)
             if not 0 <= pwm <= 255:
@@ -483,6 +526,12 @@ def with_overrides(params: VentricleParams, overrides: dict[str, Any]) -> Ventri
             name, raw = "duty", pwm / 255.0
         spec = _spec(name, params.kind)
         groups[spec.group][spec.attr] = _coerce(name, raw, spec.kind_of_value)
+    if "EDV" in overrides:
+        edv = _coerce("EDV", overrides["EDV"], float)
+        if not math.isfinite(edv):
+            raise ValueError(f"EDV={overrides['EDV']} is out of range: must be a finite volume (mL)")
+        name, value = _preload_setting(params, edv, groups)
+        groups["actuator"][name] = value
     return VentricleParams(
         preset=params.preset,
         hydraulics=replace(params.hydraulics, **groups["hydraulics"]),
@@ -504,25 +553,6 @@ def _preload_setting(params: VentricleParams, edv_ml: float, groups: dict) -> tu
     if isinstance(a, SEAActuator):
         return "x_ED", -dx * (a.k_s + parallel_stiffness(c, a)) / a.k_s
     return "F_ext", dx * parallel_stiffness(c, a)
-
-
-def parse_assignments(items: list[str]) -> dict[str, str]:
-    """``["R2=3", "x_ED=0.02"]`` -> ``{"R2": "3", "x_ED": "0.02"}``.
-
-    Raises:
-        ValueError: for an item that is not ``NAME=VALUE``, or a name given twice.
-    """
-    out: dict[str, str] = {}
-    for item in items:
-        name, sep, value = item.partition("=")
-        if not sep or not name.strip() or not value.strip():
-            raise ValueError(f"--set {item!r} is malformed: expected NAME=VALUE, e.g. R2=3.0")
-        name = name.strip()
-        if name in out:
-            raise ValueError(f"--set {name} is given twice ({name}={out[name]}, {name}={value.strip()}): give each "
-                             "name once")
-        out[name] = value.strip()
-    return out
 
 
 def parse_values(text: str, option: str = "--values") -> list[str]:

@@ -152,6 +152,21 @@ def _client(scheduler):
     return Client(scheduler, timeout=CONNECT_TIMEOUT_S), True
 
 
+def connect(scheduler: str):
+    """A ``distributed.Client`` of the scheduler at ``scheduler`` (e.g. ``tcp://host:8786``).
+
+    Connect before anything is computed, so that an address that does not answer is
+    refused within :data:`CONNECT_TIMEOUT_S` rather than after the work that precedes its use.
+
+    Raises:
+        ValueError: naming the address if it is malformed or no scheduler answers there.
+    """
+    try:
+        return _client(scheduler)[0]
+    except (OSError, ValueError, TypeError) as exc:
+        raise ValueError(f"scheduler={scheduler!r}: cannot connect ({exc})") from None
+
+
 def map_chunks(fn: Callable, tasks: Sequence, scheduler=None, progress: bool = False, desc: str = "") -> list:
     """``[fn(t) for t in tasks]``, in order, in this process or on a Dask cluster.
 

@@ -248,12 +248,16 @@ def _read_user_file(path: Path) -> tuple[dict[str, TCPAType], dict[str, dict]]:
     hit = _CACHE.get(path)
     if hit is not None and hit[0] == mtime:
         return hit[1], hit[2]
+    from softventricle.models.datafiles import read_json
+
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-        entries = doc["types"]
+        entries = read_json(path, "a saved TCPA types file", ("types",))["types"]
         types = {e["name"]: TCPAType(**{k: e[k] for k in _FIELDS}) for e in entries}
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ValueError(f"saved TCPA types file {path} is unreadable ({exc}); fix or remove it") from None
+    except KeyError as exc:
+        raise ValueError(f"{path}: not a saved TCPA types file: a type has no key {exc}; fix or remove it") from None
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"{exc}; fix or remove the saved TCPA types file" if str(exc).startswith(str(path))
+                         else f"{path}: not a saved TCPA types file ({exc}); fix or remove it") from None
     extras = {e["name"]: {k: v for k, v in e.items() if k not in _FIELDS} for e in entries}
     _CACHE[path] = (mtime, types, extras)
     return types, extras

@@ -3,27 +3,34 @@
 Subcommands: ``simulate``, ``sweep``, ``figures``, ``bench``, ``demo`` (and ``compare``,
 ``render`` from the rigid-body model; ``isometric``, ``fit``, ``design`` from the design
 framework, scripts/design_cli.py). Library errors (``ValueError``) become one line on
-stderr and exit code 2, never a traceback; Ctrl-C exits with 130 and one line. The options
-every subcommand shares are in scripts/common.py.
+stderr and exit code 2, never a traceback; Ctrl-C exits with 130 and one line (SIGTERM
+143), also while the modules are still loading (scripts/entry.py, the console script). The
+options every subcommand shares are in scripts/common.py.
 """
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
-import signal
-import sys
-import threading
-import warnings
+if __name__ == "__main__":  # `python -m softventricle.scripts.cli`: a signal during the imports below is one line
+    from softventricle.scripts.entry import stop_on_signals
+
+    stop_on_signals()
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import os  # noqa: E402
+import signal  # noqa: E402
+import sys  # noqa: E402
+import threading  # noqa: E402
+import warnings  # noqa: E402
 
 # offscreen rendering by default (EGL works on CPU machines through Mesa); before mujoco loads
 os.environ.setdefault("MUJOCO_GL", "egl")
 from tqdm import tqdm  # noqa: E402
 
-from softventricle.models.parameters import get_preset, with_overrides
-from softventricle.models.simulate import SOLVERS, CycleResult, simulate
-from softventricle.scripts.common import (
+from softventricle import __version__  # noqa: E402
+from softventricle.models.parameters import get_preset, with_overrides  # noqa: E402
+from softventricle.models.simulate import SOLVERS, CycleResult, simulate  # noqa: E402
+from softventricle.scripts.common import (  # noqa: E402
     UsageError,
     add_coupling_option,
     add_model_options,
@@ -37,6 +44,7 @@ from softventricle.scripts.common import (
     params_from_args,
     resolve_backend,
     sweep_points,
+    undo_outputs,
 )
 
 BACKENDS = ("reduced", "rigid")
@@ -150,6 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``ventricle``."""
     p = _Parser(prog="ventricle", description="Soft robotic ventricle simulator (AWK3 reduced-order model and "
                 "MuJoCo rigid-body model).")
+    p.add_argument("--version", action="version", version=f"ventricle {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     def model(sp: argparse.ArgumentParser, quiet: bool = False) -> None:
@@ -208,47 +217,66 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     print(f"warning: {message}", file=sys.stderr)
 
 
+def _stopped(exc: BaseException) -> str:
+    """What an interrupted command left: the note the command added, or that no file was written."""
+    notes = getattr(exc, "__notes__", None)
+    return notes[-1] if notes else "no file written"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``ventricle`` console script.
 
     Exit codes: 0 done; 2 a library or usage error (one line on stderr, no traceback);
     130 Ctrl-C and 143 SIGTERM (one line; no output file is left behind, every writer being
-    atomic); 141 a closed stdout pipe. Warnings print as one line each.
+    atomic and what a command added to its output directories removed again); 141 a closed
+    stdout pipe. Warnings print as one line each.
     """
     import mujoco  # loaded with the rigid-body commands anyway
 
+    parser = build_parser()  # imports every subcommand: still under the console script's signal handlers
     command = "ventricle"
+    args = None
+    done = False
     # MuJoCo's physics warnings are ValueErrors from RigidVentricle.step (one line); not printed twice
     mujoco_warning = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(lambda message: None)
     main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
+    previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, _raise_terminated),
+                signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler)} if main_thread else {}
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _one_line_warning
-            args = build_parser().parse_args(argv)
+            args = parser.parse_args(argv)
             command = f"ventricle {args.command}"
-            return int(args.func(args) or 0)
+            code = int(args.func(args) or 0)
+            done = True
+            return code
     except ValueError as exc:  # library errors and usage errors: one line, exit 2
+        undo_outputs(args)
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # a file that cannot be read or written, a full disk
         if isinstance(exc, BrokenPipeError):  # `ventricle ... | head`: stop quietly
             sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - stdout stays open to the end
             return 141
+        undo_outputs(args)
         where = f" {exc.filename!r}" if exc.filename else ""
         print(f"error: {command}:{where} {exc.strerror or exc}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"{command}: interrupted; no file written", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        undo_outputs(args)
+        print(f"{command}: interrupted; {_stopped(exc)}", file=sys.stderr)
         return 130
-    except _Terminated:
-        print(f"{command}: terminated; no file written", file=sys.stderr)
+    except _Terminated as exc:
+        undo_outputs(args)
+        print(f"{command}: terminated; {_stopped(exc)}", file=sys.stderr)
         return 143
     finally:
+        if not done:
+            undo_outputs(args)
         mujoco.set_mju_user_warning(mujoco_warning)
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
 
 
 if __name__ == "__main__":

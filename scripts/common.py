@@ -8,16 +8,21 @@
   ``--mkdir`` (create a missing output directory; without it a missing one is an error),
   ``--quiet`` (no progress bar);
 * sweeps: ``--param NAME --values V1,V2,...`` (no empty items; every value is applied and
-  checked before the first simulation).
+  checked before the first simulation; a parameter that ``--set`` also sets is an error).
 
 Every check raises ``ValueError`` (:class:`UsageError` for usage), which the ``ventricle``
 entry point prints as one line with exit code 2; output paths are checked before anything
-is computed and files are written atomically, so a failed command leaves nothing behind.
+is computed and files are written atomically. The directories ``--mkdir`` creates and the
+files a command adds to an output directory are recorded on its arguments
+(:func:`make_parent`); :func:`undo_outputs` removes them again when the command fails or is
+interrupted, so a failed command leaves nothing behind.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 from pathlib import Path
 from typing import Any
 
@@ -27,7 +32,7 @@ from softventricle.models.parameters import (
     PARAMETERS,
     VentricleParams,
     get_preset,
-    parse_assignments,
+    parameter_set_by,
     parse_values,
     with_overrides,
 )
@@ -86,11 +91,45 @@ def add_sweep_options(p: argparse.ArgumentParser, required: bool = True) -> None
 # --------------------------------------------------------------------------- checks
 
 
+def parse_assignments(items: list[str], option: str = "--set") -> dict[str, str]:
+    """``["R2=3", "x_ED=0.02"]`` -> ``{"R2": "3", "x_ED": "0.02"}`` (``option`` names the flag in messages).
+
+    Raises:
+        UsageError: for an item that is not ``NAME=VALUE``, or a name given twice.
+    """
+    out: dict[str, str] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip() or not value.strip():
+            raise UsageError(f"{option} {item!r} is malformed: expected NAME=VALUE, e.g. R2=3.0")
+        name = name.strip()
+        if name in out:
+            raise UsageError(f"{option} {name} is given twice ({name}={out[name]}, {name}={value.strip()}): give "
+                             "each name once")
+        out[name] = value.strip()
+    return out
+
+
 def params_from_args(args: argparse.Namespace) -> VentricleParams:
-    """The preset with the ``--set`` overrides applied (each checked; repeated names are an error)."""
+    """The preset with the ``--set`` overrides applied (each checked; repeated names are an error).
+
+    Aliases resolve first (``R2_scale`` sets R2, ``PWM`` duty, ``EDV`` the preload), so a
+    parameter set twice under two names is refused too, and so is a ``--param`` that a
+    ``--set`` also sets (the sweep would override it silently).
+    """
     if getattr(args, "preset", None) is None:
         raise UsageError(f"{_prog(args)}: --preset is required here (sea or tcpa)")
-    return with_overrides(get_preset(args.preset), parse_assignments(args.set or []))
+    base = get_preset(args.preset)
+    settings = parse_assignments(args.set or [])
+    params = with_overrides(base, settings)
+    param = getattr(args, "param", None)
+    if param is not None:
+        target = parameter_set_by(param, base.kind)
+        clash = [n for n in settings if parameter_set_by(n, base.kind) == target]
+        if clash:
+            raise UsageError(f"{_prog(args)}: --param {param} and --set {clash[0]}={settings[clash[0]]} both set "
+                             f"{target}: give it in one place")
+    return params
 
 
 def sweep_points(base: VentricleParams, param: str, text: str) -> list[tuple[str, VentricleParams]]:
@@ -112,9 +151,45 @@ def check_out_dir(args: argparse.Namespace, attr: str = "out") -> Path:
 
 
 def make_parent(path: Path | None, args: argparse.Namespace, is_dir: bool = False) -> None:
-    """Create the checked output's directory when ``--mkdir`` asked for it (just before writing)."""
-    if path is not None and getattr(args, "mkdir", False):
-        (path if is_dir else path.parent).mkdir(parents=True, exist_ok=True)
+    """Create the checked output's directory when ``--mkdir`` asked for it (just before writing).
+
+    What this creates is recorded on ``args`` for :func:`undo_outputs`; so is, for an output
+    directory (``is_dir``), what it holds now, so that the files the command adds to it can be
+    removed again.
+    """
+    if path is None:
+        return
+    directory = Path(path) if is_dir else Path(path).parent
+    record = args.__dict__.setdefault("_outputs", {"dirs": [], "contents": []})
+    if is_dir:
+        record["contents"].append((directory, set(os.listdir(directory)) if directory.is_dir() else set()))
+    if getattr(args, "mkdir", False):
+        missing = [d for d in (directory, *directory.parents) if not d.exists()]  # deepest first
+        directory.mkdir(parents=True, exist_ok=True)
+        record["dirs"].extend(missing)
+
+
+def undo_outputs(args: argparse.Namespace | None) -> None:
+    """Remove what a failed or interrupted command wrote (see :func:`make_parent`).
+
+    That is the files it added to its output directories and the directories it created
+    (once empty). Files written elsewhere need nothing: every writer is atomic, so an interrupted one
+    leaves the old file or none.
+    """
+    record = getattr(args, "_outputs", None) if args is not None else None
+    if not record:
+        return
+    for directory, before in record["contents"]:
+        with contextlib.suppress(OSError):
+            for name in set(os.listdir(directory)) - before:
+                entry = directory / name
+                if entry.is_file() and not entry.is_symlink():
+                    entry.unlink(missing_ok=True)
+    for directory in record["dirs"]:
+        with contextlib.suppress(OSError):
+            directory.rmdir()  # only if empty
+    record["dirs"].clear()
+    record["contents"].clear()
 
 
 def resolve_backend(args: argparse.Namespace) -> None:

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import shutil
 import sys
 from pathlib import Path
 from typing import Any
@@ -20,6 +22,7 @@ from softventricle.controllers import evaluate as ev
 from softventricle.controllers import rl
 from softventricle.envs.targets import TARGET_SETS, library_targets
 from softventricle.envs.ventricle_env import BACKENDS, resolve_target
+from softventricle.models.datafiles import check_output_path
 from softventricle.scripts.common import add_output_options, check_plot, make_parent
 
 PRESETS = ("tcpa", "sea")
@@ -78,18 +81,59 @@ def _progress(args: argparse.Namespace) -> bool:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    """``ventricle train``."""
+    """``ventricle train``.
+
+    Everything is checked before the environments are built: the config, the run folder (a
+    writable place, no other run there without ``--resume``) and, with ``--resume``, the
+    checkpoint. A fresh run that fails or is interrupted before its first checkpoint leaves
+    nothing behind; after one, the run folder is kept and the message says where to resume.
+    """
     cfg = rl.default_config(args.preset, args.algo, args.level, steps=args.steps, seed=args.seed,
                             backend=args.backend, checkpoint_every=args.checkpoint_every,
                             eval_every=args.checkpoint_every)
     out = Path(args.out or f"runs/{args.preset}-{args.algo}-seed{args.seed}")
+    check_output_path(out, None, mkdir=True, name="--out")
+    missing = [d for d in (out, *out.parents) if not d.exists()]  # deepest first
+    before = set(os.listdir(out)) if out.is_dir() else set()
     command = rl.reproduce_command(cfg)
-    policy = rl.train(cfg, out, resume=args.resume, progress=_progress(args), command=command)
+    try:
+        policy = rl.train(cfg, out, resume=args.resume, progress=_progress(args), command=command)
+    except BaseException as exc:
+        entry = _checkpoint_or_none(out)
+        if entry is not None:
+            exc.add_note(f"the run in {out} is kept at its checkpoint of step {entry['steps']:,} (continue with "
+                         "--resume)")
+        elif not args.resume:
+            _remove_new(out, before, missing)
+        raise
     meta = json.loads(policy.with_suffix(".json").read_text())
     best = out / "best.json"
     note = f"; best training-set loop error {json.loads(best.read_text())['loop_error']:.4g}" if best.is_file() else ""
     print(f"wrote {policy} ({meta['steps']:,} steps, {meta['train_wall_s'] / 60:.1f} min of training{note})")
     return 0
+
+
+def _checkpoint_or_none(out: Path) -> dict[str, Any] | None:
+    try:
+        return rl.latest_checkpoint(out)
+    except ValueError:
+        return None
+
+
+def _remove_new(out: Path, before: set[str], missing: list[Path]) -> None:
+    """Remove what a fresh run that never reached a checkpoint wrote in ``out`` (and the folders it made)."""
+    if out.is_dir():
+        for name in set(os.listdir(out)) - before:
+            entry = out / name
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry, ignore_errors=True)
+            else:
+                entry.unlink(missing_ok=True)
+    for d in missing:
+        try:
+            d.rmdir()
+        except OSError:
+            break
 
 
 # --------------------------------------------------------------------------- evaluate
@@ -137,6 +181,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     """``ventricle evaluate``."""
     if not (isinstance(args.cycles, int) and args.cycles >= 1):
         raise ValueError(f"--cycles {args.cycles} is out of range: must be ≥ 1")
+    if not 0 <= args.seed < ev.MAX_SEED:
+        raise ValueError(f"--seed={args.seed} is out of range: must be in [0, 2^32) (plant i is seeded seed + i)")
     plot = check_plot(args)
     controllers = _controllers(args)
     policies = _policies(args, controllers)

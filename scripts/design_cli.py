@@ -11,10 +11,12 @@ partial output. docs/design.md describes the framework.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import statistics
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -23,9 +25,9 @@ import numpy as np
 from softventricle.models import design as design_mod
 from softventricle.models import identify as ident
 from softventricle.models import isometric as iso
-from softventricle.models.datafiles import check_output_path
+from softventricle.models.datafiles import check_output_path, read_json
 from softventricle.models.metrics import METRIC_UNITS
-from softventricle.models.parameters import get_preset, parse_assignments, with_overrides
+from softventricle.models.parameters import get_preset, parameter_set_by, with_overrides
 from softventricle.models.simulate import simulate
 from softventricle.models.tcpa_types import check_new_type_name, get_tcpa_type, save_user_type, types_file
 from softventricle.models.uncertainty import (
@@ -42,6 +44,7 @@ from softventricle.scripts.common import (
     check_plot,
     make_parent,
     params_from_args,
+    parse_assignments,
 )
 
 BAND_GRID = 200
@@ -125,12 +128,23 @@ def _progress(args: argparse.Namespace) -> bool:
 def _check_sampling(args: argparse.Namespace) -> None:
     if not 1 <= args.samples <= MAX_SAMPLES:
         raise ValueError(f"--samples={args.samples} is out of range: must be in [1, {MAX_SAMPLES}]")
-    if args.seed < 0:
-        raise ValueError(f"--seed={args.seed} is out of range: must be ≥ 0")
+    if not 0 <= args.seed < 2**32:
+        raise ValueError(f"--seed={args.seed} is out of range: must be in [0, 2^32)")
 
 
-def _vs(value, sd, unit: str) -> dict[str, Any]:
-    return {"value": value, "sd": sd, "unit": unit}
+@contextlib.contextmanager
+def _connected(args: argparse.Namespace) -> Iterator[Any]:
+    """The Dask client of ``--scheduler``, connected before anything is computed (None: in-process)."""
+    if not args.scheduler:
+        yield None
+        return
+    from softventricle.models.scaleout import connect
+
+    client = connect(args.scheduler)
+    try:
+        yield client
+    finally:
+        client.close()
 
 
 # --------------------------------------------------------------------------- isometric
@@ -187,6 +201,9 @@ def cmd_isometric(args: argparse.Namespace) -> int:
     """``ventricle isometric``: fit, report, optionally plot and save a type."""
     if args.replace and not args.write_type:
         raise UsageError("ventricle isometric: --replace applies with --write-type only")
+    if args.write_type and args.length is None:
+        raise UsageError("ventricle isometric: --write-type needs --length (k_p and k_t in N/m)")
+    iso.check_options(args.length, args.coils, args.shear_modulus, args.prestrain)
     plot = check_plot(args)
     if args.write_type and args.types_file:
         check_output_path(args.types_file, (".json",), args.mkdir, "--types-file")
@@ -259,27 +276,32 @@ def cmd_fit(args: argparse.Namespace) -> int:
     _check_sampling(args)
     base = params_from_args(args)
     plot = check_plot(args)
-    measured = ident.read_measured_csv(args.data, base.protocol.t_cycle)
     names = ident.FIT_NAMES if not args.params else tuple(n.strip() for n in args.params.split(",") if n.strip())
-    fit = ident.identify(measured, base, names, solver=args.solver)
-    prop = ident.propagate_fit(fit, args.samples, args.seed, grid=BAND_GRID if plot else 0,
-                               scheduler=args.scheduler, progress=_progress(args))
-    result = simulate(fit.params)
-    doc = {"preset": base.preset, "file": str(args.data), "n_samples_measured": int(measured.t.size),
-           **fit.to_json(), "metrics": result.metrics, "metric_units": METRIC_UNITS, **prop.intervals,
-           "uncertainty": prop.to_json()}
-    if plot:
-        from softventricle.scripts.design_plots import plot_fit
+    bad = [n for n in names if n not in ident.FIT_NAMES]
+    if bad or not names or len(set(names)) < len(names):
+        raise UsageError(f"ventricle fit: --params {args.params!r} is not valid: a comma-separated subset of "
+                         f"{','.join(ident.FIT_NAMES)}, each once")
+    measured = ident.read_measured_csv(args.data, base.protocol.t_cycle)
+    with _connected(args) as scheduler:
+        fit = ident.identify(measured, base, names, solver=args.solver)
+        prop = ident.propagate_fit(fit, args.samples, args.seed, grid=BAND_GRID if plot else 0,
+                                   scheduler=scheduler, progress=_progress(args))
+        result = simulate(fit.params)
+        doc = {"preset": base.preset, "file": str(args.data), "n_samples_measured": int(measured.t.size),
+               **fit.to_json(), "metrics": result.metrics, "metric_units": METRIC_UNITS, **prop.intervals,
+               "uncertainty": prop.to_json()}
+        if plot:
+            from softventricle.scripts.design_plots import plot_fit
 
-        make_parent(plot, args)
-        V_meas = ident.measured_volume(measured, result.metrics["EDV"], base.chamber.A_c)
-        plot_fit(measured, V_meas, result.trace, ident.predicted(result.trace, measured.t),
-                 _band_of(prop, base.protocol.t_cycle), plot, f"{base.preset.upper()} fit: {Path(args.data).name}")
-    if args.json:
-        print(json.dumps(doc))
+            make_parent(plot, args)
+            V_meas = ident.measured_volume(measured, result.metrics["EDV"], base.chamber.A_c)
+            plot_fit(measured, V_meas, result.trace, ident.predicted(result.trace, measured.t),
+                     _band_of(prop, base.protocol.t_cycle), plot, f"{base.preset.upper()} fit: {Path(args.data).name}")
+        if args.json:
+            print(json.dumps(doc))
+            return 0
+        print(_fit_text(doc))
         return 0
-    print(_fit_text(doc))
-    return 0
 
 
 def _fmt_interval(doc: dict, key: str, unit: str) -> str:
@@ -310,18 +332,62 @@ def load_fit_json(path: str | Path) -> dict[str, Any]:
     """The values and log-covariance of a ``ventricle fit --json`` document.
 
     Raises:
-        ValueError: if the file is not such a document.
+        ValueError: ``"--hydraulics FILE: ..."`` if the file is not such a document: not JSON,
+            no ``covariance_log`` with ``names`` (fitted Table 2 names, each once),
+            ``log_values`` (finite numbers, one per name) and ``matrix`` (a finite, symmetric
+            square matrix of that size).
     """
+    what = "a `ventricle fit --json` document"
     try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-        cov = doc["covariance_log"]
-        names, log_values, matrix = cov["names"], np.array(cov["log_values"]), np.array(cov["matrix"])
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ValueError(f"--hydraulics {path}: not a `ventricle fit --json` document ({exc})") from None
-    if matrix.shape != (len(names), len(names)) or log_values.shape != (len(names),):
-        raise ValueError(f"--hydraulics {path}: covariance_log has inconsistent shapes")
+        doc = read_json(path, what, ("covariance_log",))
+    except ValueError as exc:
+        raise ValueError(f"--hydraulics {exc}") from None
+    cov = doc["covariance_log"]
+    if not isinstance(cov, dict) or set(cov) < {"names", "log_values", "matrix"}:
+        keys = sorted(cov) if isinstance(cov, dict) else type(cov).__name__
+        raise ValueError(f"--hydraulics {path}: not {what}: covariance_log must hold names, log_values and matrix "
+                         f"(it has {keys})")
+    names = cov["names"]
+    if not (isinstance(names, list) and names and all(n in ident.FIT_NAMES for n in names)
+            and len(set(names)) == len(names)):
+        raise ValueError(f"--hydraulics {path}: covariance_log.names={names!r} is not valid: fitted parameters "
+                         f"among {', '.join(ident.FIT_NAMES)}, each once")
+    try:
+        log_values = np.array(cov["log_values"], dtype=float)
+        matrix = np.array(cov["matrix"], dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"--hydraulics {path}: covariance_log.log_values and .matrix must be numbers") from None
+    if log_values.shape != (len(names),) or matrix.shape != (len(names), len(names)):
+        raise ValueError(f"--hydraulics {path}: covariance_log has inconsistent shapes: {len(names)} names, "
+                         f"log_values {log_values.shape}, matrix {matrix.shape}")
+    if not (np.all(np.isfinite(log_values)) and np.all(np.isfinite(matrix)) and np.allclose(matrix, matrix.T)):
+        raise ValueError(f"--hydraulics {path}: covariance_log must be finite with a symmetric matrix")
     return {"names": names, "log_values": log_values, "log_cov": matrix,
             "values": dict(zip(names, np.exp(log_values).tolist(), strict=True))}
+
+
+def check_uncertain(params, uncertain: list[str], fit: dict | None) -> dict[str, str]:
+    """``--uncertain`` as ``{name: range}``, each checked against ``params`` before any search.
+
+    Raises:
+        ValueError: for a malformed item or range, an unknown name, a name given twice (or
+            under an alias), or one that ``--hydraulics`` samples too.
+    """
+    settings = parse_assignments(uncertain, "--uncertain")
+    targets: dict[str, str] = {}
+    for k, v in settings.items():
+        target = parameter_set_by(k, params.kind)
+        if target != k:
+            raise UsageError(f"--uncertain {k}: give the parameter itself ({target}), not an alias")
+        if isinstance(params.get(k), str):
+            raise UsageError(f"--uncertain {k}: {k} is a name, not a number that can be uncertain")
+        parse_range(k, v, float(params.get(k)))
+        targets[k] = v
+    if fit is not None:
+        both = set(targets) & set(fit["names"])
+        if both:
+            raise UsageError(f"--uncertain {', '.join(sorted(both))} is also in --hydraulics: give it once")
+    return targets
 
 
 def design_draws(params, uncertain: list[str], fit: dict | None, n: int, seed: int
@@ -331,15 +397,12 @@ def design_draws(params, uncertain: list[str], fit: dict | None, n: int, seed: i
     Raises:
         ValueError: for a malformed range or a parameter given by both sources.
     """
-    settings = parse_assignments(uncertain)
+    settings = check_uncertain(params, uncertain, fit)
     ranges = {k: parse_range(k, v, float(params.get(k))) for k, v in settings.items()}
     rng = np.random.default_rng(seed)
     draws = uniform_draws(ranges, n, rng) if ranges else [{} for _ in range(n)]
     sources = [f"{k}: uniform {lo:.4g}..{hi:.4g}" for k, (lo, hi) in ranges.items()]
     if fit is not None:
-        both = set(ranges) & set(fit["names"])
-        if both:
-            raise ValueError(f"--uncertain {', '.join(sorted(both))} is also in --hydraulics: give it once")
         logn = lognormal_draws(fit["names"], fit["log_values"], fit["log_cov"], n, rng)
         draws = [{**a, **b} for a, b in zip(draws, logn, strict=True)]
         sources.append(f"{', '.join(fit['names'])}: log-normal with the fit's covariance")
@@ -348,8 +411,11 @@ def design_draws(params, uncertain: list[str], fit: dict | None, n: int, seed: i
 
 def cmd_design(args: argparse.Namespace) -> int:
     """``ventricle design``: search, rank, uncertainty for the best, plot."""
-    if args.top < 1:
-        raise ValueError(f"--top={args.top} is out of range: must be ≥ 1")
+    for name in ("top", "budget", "chunk_size"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name.replace('_', '-')}={getattr(args, name)} is out of range: must be ≥ 1")
+    if args.uncertainty_top < 0:
+        raise ValueError(f"--uncertainty-top={args.uncertainty_top} is out of range: must be ≥ 0")
     _check_sampling(args)
     plot = check_plot(args)
     with types_file(args.types_file):
@@ -357,34 +423,36 @@ def cmd_design(args: argparse.Namespace) -> int:
         fit = load_fit_json(args.hydraulics) if args.hydraulics else None
         if fit is not None:
             base = with_overrides(base, fit["values"])
+        check_uncertain(base, args.uncertain, fit)  # before the search, not after it
         loop = design_mod.read_target_loop(args.target_loop) if args.target_loop else None
         target = design_mod.make_target(args.target_sv, args.target_pmax, loop)
         axes = design_mod.default_axes(base.kind)
         for a in args.axis:
             name, values = design_mod.parse_axis(a)
             axes[name] = values
-        result = design_mod.search(base, target, axes, args.budget, args.seed, args.scheduler, _progress(args),
-                                   args.chunk_size)
-        rows = result.rows[: args.top]
-        band = None
-        if args.uncertain or fit is not None:
-            for k, row in enumerate(rows[: max(0, args.uncertainty_top)]):
-                draws, sources = design_draws(result.params[k], args.uncertain, fit, args.samples, args.seed)
-                prop = propagate(result.params[k], draws, args.seed, sources, grid=BAND_GRID if k == 0 else 0,
-                                 scheduler=args.scheduler, progress=_progress(args), chunk_size=args.chunk_size)
-                row.update(prop.intervals)
-                row["uncertainty"] = prop.to_json()
-                if k == 0 and plot:
-                    band = _band_of(prop, base.protocol.t_cycle)
-        if plot:
-            from softventricle.scripts.design_plots import plot_design
+        with _connected(args) as scheduler:
+            result = design_mod.search(base, target, axes, args.budget, args.seed, scheduler, _progress(args),
+                                       args.chunk_size)
+            rows = result.rows[: args.top]
+            band = None
+            if args.uncertain or fit is not None:
+                for k, row in enumerate(rows[: max(0, args.uncertainty_top)]):
+                    draws, sources = design_draws(result.params[k], args.uncertain, fit, args.samples, args.seed)
+                    prop = propagate(result.params[k], draws, args.seed, sources, grid=BAND_GRID if k == 0 else 0,
+                                     scheduler=scheduler, progress=_progress(args), chunk_size=args.chunk_size)
+                    row.update(prop.intervals)
+                    row["uncertainty"] = prop.to_json()
+                    if k == 0 and plot:
+                        band = _band_of(prop, base.protocol.t_cycle)
+            if plot:
+                from softventricle.scripts.design_plots import plot_design
 
-            loops = [(f"#{r['rank']} " + ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
-                                                   for k, v in r["design"].items()), simulate(p).trace)
-                     for r, p in zip(rows[:3], result.params[:3], strict=False)]
-            make_parent(plot, args)
-            plot_design(result.rows, loops, target, band, plot,
-                        f"{base.preset.upper()}: {result.n_evaluated} designs of {result.n_grid}")
+                loops = [(f"#{r['rank']} " + ", ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}"
+                                                       for k, v in r["design"].items()), simulate(p).trace)
+                         for r, p in zip(rows[:3], result.params[:3], strict=False)]
+                make_parent(plot, args)
+                plot_design(result.rows, loops, target, band, plot,
+                            f"{base.preset.upper()}: {result.n_evaluated} designs of {result.n_grid}")
     if args.json:
         print(json.dumps(rows))
         return 0

@@ -253,7 +253,7 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.stills is not None:
         not_with(args, "--stills", {"preset": None, "set": [], "cycles": None, "camera": None, "traces": False,
                                     "fps": None, "speed": None})
-        check_stills_dir(args.stills, args.mkdir)
+        make_parent(check_stills_dir(args.stills, args.mkdir), args, is_dir=True)  # undone if interrupted
         paths = render_stills(args.stills, width=args.width, height=args.height, mode=args.coupling, mkdir=args.mkdir)
         if args.json:
             json.dump({"stills": [str(p) for p in paths]}, sys.stdout)
@@ -262,8 +262,9 @@ def cmd_render(args: argparse.Namespace) -> int:
             for path in paths:
                 print(f"wrote {path}")
         return 0
-    check_output(args.out, args.mkdir)  # before anything is simulated
+    out = check_output(args.out, args.mkdir)  # before anything is simulated
     params = params_from_args(args)
+    make_parent(out, args)  # undone if interrupted
     info = render_video(
         params,
         args.out,
@@ -273,7 +274,7 @@ def cmd_render(args: argparse.Namespace) -> int:
         height=args.height,
         fps=30.0 if args.fps is None else args.fps,
         speed=5.0 if args.speed is None else args.speed,
-        progress=not args.quiet and not args.json,
+        progress=not args.quiet and not args.json and sys.stderr.isatty(),
         camera=scenery.DEFAULT_CAMERA if args.camera is None else args.camera,
         traces=args.traces,
         mkdir=args.mkdir,

@@ -1,107 +1,45 @@
 """Every input gets an answer: one line naming the parameter and its range (exit 2), or physics.
 
-Each row of :data:`REFUSED` is a command line that must fail before computing anything: exit
-code 2, exactly one line on stderr that names the parameter (the row's fragment) and no
-traceback, and nothing created in the working directory or at the paths it names. Each row
-of :data:`EXTREME` is legal but extreme and must give the physical answer instead: a valve
-that never opens (P_th = 1e9, R2 = 1e30) or a motor that never runs (duty 0) ejects nothing,
-SV = 0 and t_ejection = 0, on both backends alike.
+Each row of :data:`~softventricle.scripts.bad_inputs.REFUSED` is a command line that must
+fail before computing anything: exit code 2, exactly one line on stderr that names the
+parameter (the row's fragment) and no traceback, and nothing created or changed in the
+working directory or at the paths it names; each row of ``ENV_REFUSED`` is a
+``gymnasium.make`` that must raise one such ``ValueError``. Each row of :data:`NEVER_EJECTS` is
+legal but extreme and must give the physical answer instead: a valve that never opens
+(P_th = 1e9, R2 = 1e30) or a motor that never runs (duty 0) ejects nothing, SV = 0 and
+t_ejection = 0, on both backends alike.
 
-The fast suite runs every row in this process (``main``) under a 20 s alarm; the slow suite
-runs them again as ``python -m softventricle.scripts.cli`` subprocesses with a 20 s timeout,
-for the exit codes and stderr as a user sees them.
+The fast suite runs every row in this process (``main``); the slow suite runs them again as
+``python -m softventricle.scripts.cli`` subprocesses, for the exit codes and stderr as a
+user sees them. No test here times anything: the alarms are hang guards at five times and
+more the slowest case's quiet time, and the 30 s goal for a refusal is checked outside the
+suite by ``python -m softventricle.scripts.bad_inputs`` (CI runs it).
 """
 
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
 from contextlib import contextmanager
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from softventricle.models.parameters import get_preset, with_overrides
 from softventricle.models.rigid import simulate_rigid
+from softventricle.scripts.bad_inputs import ENV_ID, ENV_REFUSED, REFUSED, make_fixtures, run_row, snapshot
 from softventricle.scripts.cli import main
 
-TIMEOUT_S = 20
-READ_ONLY = "/proc"  # a directory no one can create files in, not even root (chmod does not stop root)
+REFUSAL_GUARD_S = 60
+"""Hang guard of a refusal: the slowest row takes about 2 s in this process here (the 10^6-row
+file; most take 0.01-0.5 s), so 60 s is 30 times that."""
 
-REFUSED = [
-    # stiffness and cycle length: a work budget names the parameter responsible (these hung)
-    (["simulate", "--preset", "sea", "--set", "R2=1e-9"], "R2=1e-09 mmHg·s/mL is out of range for the reference"),
-    (["simulate", "--preset", "sea", "--set", "R2=1e-9", "--solver", "batched"], "R2=1e-09 mmHg·s/mL is out of range"),
-    (["simulate", "--preset", "tcpa", "--set", "t_cycle=1e9"], "t_cycle=1e+09 s is out of range"),
-    (["simulate", "--preset", "tcpa", "--set", "t_cycle=1e9", "--solver", "batched"], "t_cycle=1e+09 s is out of"),
-    (["simulate", "--preset", "tcpa", "--set", "t_cycle=1e9", "--backend", "rigid"], "t_cycle=1e+09 s is out of"),
-    (["simulate", "--preset", "sea", "--set", "t_cycle=1", "--backend", "rigid"], "t_advance=1.5 is out of range"),
-    (["simulate", "--preset", "tcpa", "--set", "k_c=1e8", "--backend", "rigid"], "k_c=1e+08 N/m is out of range"),
-    (["simulate", "--preset", "sea", "--set", "k_s=1e7", "--backend", "rigid"], "k_s=1e+07 N/m is out of range"),
-    (["compare", "--preset", "tcpa", "--physics-dt", "0"], "physics_dt=0.0 is out of range"),
-    (["compare", "--preset", "tcpa", "--physics-dt", "1"], "physics_dt=1.0 is out of range"),
-    # values out of their physical range
-    (["simulate", "--preset", "tcpa", "--set", "V_free=1e-6"], "V_free=1e-06 mL is out of range"),
-    (["simulate", "--preset", "sea", "--set", "V_free=1e-6"], "V_free=1e-06 mL is out of range"),
-    (["simulate", "--preset", "tcpa", "--set", "I=1e3"], "I=1000.0 A is out of range"),
-    (["simulate", "--preset", "tcpa", "--set", "I=1e3", "--backend", "rigid"], "I=1000.0 A is out of range"),
-    (["simulate", "--preset", "sea", "--set", "R1=nan"], "R1=nan is out of range"),
-    (["simulate", "--preset", "sea", "--set", "C2=inf"], "C2=inf is out of range"),
-    (["simulate", "--preset", "tcpa", "--set", "phi_M=2.5"], "phi_M='2.5' must be a whole number"),
-    (["simulate", "--preset", "tcpa", "--set", "phi_M=0"], "phi_M=0 is out of range"),
-    (["simulate", "--preset", "sea", "--set", "x_ED=abc"], "x_ED='abc' is not a number"),
-    (["simulate", "--preset", "tcpa", "--set", "P_ref=40"], "P_ref=40.0 is out of range"),
-    (["simulate", "--preset", "tcpa", "--set", "systole_fraction=1"], "systole_fraction=1.0 is out of range"),
-    (["simulate", "--preset", "tcpa", "--set", "F_ext=-1"], "F_ext=-1.0 is out of range"),
-    (["simulate", "--preset", "tcpa", "--set", "tau_h=0"], "tau_h=0.0 is out of range"),
-    (["simulate", "--preset", "tcpa", "--set", "drive=magic"], "drive='magic' is not valid"),
-    (["simulate", "--preset", "sea", "--set", "L_max=0.01"], "x_ED=0.015 is out of range"),
-    (["simulate", "--preset", "sea", "--set", "EDV=1000"], "x_ED=-"),
-    (["simulate", "--preset", "sea", "--set", "R2_scale=0"], "R2_scale=0 is out of range"),
-    (["simulate", "--preset", "sea", "--set", "PWM=300"], "PWM=300 is out of range"),
-    (["simulate", "--preset", "sea", "--set", "I=0.4"], "unknown parameter 'I' for a SEA preset"),
-    # command-line hygiene: every value and path checked before anything is computed
-    (["simulate", "--preset", "sea", "--set", "R2=3", "--set", "R2=4"], "--set R2 is given twice"),
-    (["simulate", "--preset", "sea", "--backend", "rigid", "--solver", "batched"], "--solver applies to --backend"),
-    (["simulate", "--preset", "sea", "--coupling", "one-way"], "--coupling applies to --backend rigid only"),
-    (["sweep", "--preset", "sea", "--param", "x_ED", "--values", "0.015,,0.02"], "--values '0.015,,0.02' is malformed"),
-    (["sweep", "--preset", "sea", "--param", "x_ED", "--values", "0.015,0.02,-1"], "x_ED=-1.0 is out of range"),
-    (["sweep", "--preset", "sea", "--param", "nope", "--values", "1"], "unknown parameter 'nope'"),
-    (["sweep", "--preset", "sea", "--param", "x_ED", "--values", " "], "--values ' ' is malformed"),
-    (["compare", "--preset", "tcpa", "--param", "I", "--values", "0.4,,0.45"], "--values '0.4,,0.45' is malformed"),
-    (["compare", "--preset", "tcpa", "--param", "I"], "--param and --values go together"),
-    (["compare", "--preset", "tcpa", "--mode", "one-way"], "unrecognized arguments: --mode"),
-    (["simulate", "--preset", "tcpa", "--plot", "missing/x.png"], "--plot='missing/x.png': directory 'missing' does"),
-    (["simulate", "--preset", "tcpa", "--plot", "out.txt"], "--plot='out.txt' has an unsupported suffix"),
-    (["simulate", "--preset", "tcpa", "--plot", f"{READ_ONLY}/x.png"], f"directory '{READ_ONLY}' is not writable"),
-    (["sweep", "--preset", "sea", "--param", "x_ED", "--values", "0.02", "--plot", "x.gif"], "unsupported suffix"),
-    (["figures", "--out", "missing/figs"], "--out='missing/figs': directory 'missing/figs' does not exist"),
-    (["demo", "--out", READ_ONLY], f"directory '{READ_ONLY}' is not writable"),
-    (["render", "--preset", "tcpa", "--out", "missing/dir/x.mp4"], "directory 'missing/dir' does not exist"),
-    (["render", "--preset", "tcpa", "--out", f"{READ_ONLY}/x.mp4"], f"directory '{READ_ONLY}' is not writable"),
-    (["render", "--preset", "tcpa", "--out", "x.avi"], "out='x.avi' has an unsupported suffix"),
-    (["render", "--preset", "tcpa", "--out", "."], "out='.' has an unsupported suffix"),
-    (["render", "--preset", "tcpa", "--out", "x.mp4", "--fps", "1e-9"], "fps=1e-09 is out of range"),
-    (["render", "--preset", "tcpa", "--out", "x.mp4", "--cycles", "1000000000"], "cycles=1000000000 is out of range"),
-    (["render", "--out", "x.mp4"], "--preset is required"),
-    (["render", "--stills", "st", "--cycles", "2"], "--cycles does not apply with --stills"),
-    (["render", "--stills", "st", "--preset", "sea", "--camera", "side"], "--preset, --camera do not apply"),
-    (["render", "--preset", "tcpa", "--out", "x.mp4", "--set", "F_stall=1"], "unknown parameter 'F_stall' for a TCPA"),
-    (["fit", "missing.csv", "--preset", "tcpa"], "missing.csv: cannot read"),
-    (["fit", "missing.csv", "--preset", "tcpa", "--samples", "0"], "--samples=0 is out of range"),
-    (["design", "--preset", "tcpa", "--target-sv", "5", "--target-pmax", "40", "--axis", "I=0:1:1e-12"],
-     "--axis 'I=0:1:1e-12' is out of range"),
-    (["design", "--preset", "tcpa", "--target-sv", "5", "--target-pmax", "40", "--axis", "phi_M=2,,4"],
-     "--axis phi_M '2,,4' is malformed"),
-    (["design", "--preset", "tcpa", "--target-sv", "5", "--target-pmax", "40", "--axis", "phi_M=2.5"],
-     "phi_M takes whole numbers"),
-    (["isometric", "missing.csv", "--replace"], "--replace applies with --write-type only"),
-]
+COMPUTE_GUARD_S = 120
+"""Hang guard of a computed extreme: the slowest, the SEA with F_stall = 1 on the batched solver
+(16 cycles at 0.76 s each), took 12-14 s here alone, so 120 s is more than 8 times that."""
 
-# legal but extreme: (argv, backend) -> SV = 0 and t_ejection = 0
+# legal but extreme (NEVER_EJECTS x BACKENDS): SV = 0 and t_ejection = 0
 NEVER_EJECTS = [
     pytest.param(["--preset", "tcpa", "--set", "P_th=1e9"], id="tcpa-P_th=1e9"),
     pytest.param(["--preset", "sea", "--set", "P_th=1e9"], id="sea-P_th=1e9"),
@@ -133,34 +71,42 @@ def alarm(seconds: int):
         signal.signal(signal.SIGALRM, previous)
 
 
-def _listing(root: Path) -> list[str]:
-    return sorted(str(p.relative_to(root)) for p in root.rglob("*"))
-
-
-@pytest.mark.parametrize(("argv", "fragment"), REFUSED, ids=[" ".join(a)[:60] for a, _ in REFUSED])
-def test_refused_before_computing_with_one_line(argv, fragment, tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize("row", REFUSED, ids=[r.id for r in REFUSED])
+def test_refused_before_computing_with_one_line(row, tmp_path, monkeypatch, capsys):
+    make_fixtures(row.files, tmp_path)
     monkeypatch.chdir(tmp_path)
-    before = _listing(tmp_path)
-    with alarm(TIMEOUT_S):
-        code = main(argv)
+    before = snapshot(tmp_path)
+    with alarm(REFUSAL_GUARD_S):
+        code = main(list(row.argv))
     out, err = capsys.readouterr()
     assert code == 2, err
     assert len(err.splitlines()) == 1 and err.startswith("error: "), err
-    assert fragment in err and "Traceback" not in err
+    assert row.fragment in err and "Traceback" not in err
     assert out == ""
-    assert _listing(tmp_path) == before  # nothing created, not even a directory
+    assert snapshot(tmp_path) == before  # nothing created or changed, not even a directory
+
+
+@pytest.mark.parametrize("row", ENV_REFUSED, ids=[r.id for r in ENV_REFUSED])
+def test_the_environment_refuses_bad_arguments_when_made(row, tmp_path, monkeypatch):
+    import gymnasium as gym
+
+    import softventricle.envs  # noqa: F401 - registers the ids
+
+    make_fixtures(row.files, tmp_path)
+    monkeypatch.chdir(tmp_path)
+    before = snapshot(tmp_path)
+    with alarm(REFUSAL_GUARD_S), pytest.raises(ValueError) as err:
+        gym.make(ENV_ID, **row.kwargs)
+    assert row.fragment in str(err.value) and "\n" not in str(err.value)
+    assert snapshot(tmp_path) == before
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("argv", "fragment"), REFUSED, ids=[" ".join(a)[:60] for a, _ in REFUSED])
-def test_refused_as_a_console_command(argv, fragment, tmp_path):
-    """The same rows as a user runs them: exit code 2 and one line on stderr, within 20 s."""
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    p = subprocess.run([sys.executable, "-m", "softventricle.scripts.cli", *argv], capture_output=True, text=True,
-                       cwd=tmp_path, timeout=TIMEOUT_S, env=env)
-    assert p.returncode == 2, p.stderr
-    assert len(p.stderr.splitlines()) == 1 and fragment in p.stderr and "Traceback" not in p.stderr
-    assert list(tmp_path.iterdir()) == []
+@pytest.mark.parametrize("row", REFUSED + ENV_REFUSED, ids=[r.id for r in REFUSED + ENV_REFUSED])
+def test_refused_as_a_console_command(row, tmp_path):
+    """The same rows as a user runs them, each in a fresh process: exit code 2 and one line."""
+    outcome = run_row(row, [sys.executable, "-m", "softventricle.scripts.cli"], tmp_path, timeout_s=REFUSAL_GUARD_S)
+    assert outcome.problems(goal_s=None) == [], outcome.stderr
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -168,7 +114,7 @@ def test_refused_as_a_console_command(argv, fragment, tmp_path):
 def test_nothing_ejected_is_the_same_answer_on_every_backend(argv, backend, capsys):
     """No outflow: SV = 0 and no ejection phase; the chamber has filled until the inlet stops
     opening, so the cycle closes and nothing flows in either."""
-    with alarm(TIMEOUT_S):
+    with alarm(COMPUTE_GUARD_S):
         code = main(["simulate", *argv, *backend, "--json", "--trace"])
     out, err = capsys.readouterr()
     assert code == 0 and err == "", err
@@ -186,7 +132,7 @@ def test_nothing_ejected_is_the_same_answer_on_every_backend(argv, backend, caps
 
 def test_nothing_ejected_is_the_same_on_the_rigid_body():
     """The fast suite's rigid-body row of the table above: a SEA whose outlet never opens."""
-    with alarm(TIMEOUT_S):
+    with alarm(COMPUTE_GUARD_S):
         rigid = simulate_rigid(with_overrides(get_preset("sea"), {"P_th": 1e9}))
     assert rigid.metrics["SV"] == pytest.approx(0.0, abs=1e-6) and rigid.metrics["t_ejection"] == 0.0
     assert -0.02 < np.min(rigid.trace.P) - 5.0 < 0.3 and np.trapezoid(rigid.trace.Q_in, rigid.trace.t) < 2e-4
@@ -212,7 +158,7 @@ def _tcpa():
 
 
 def _refused(fn, fragment):
-    with alarm(TIMEOUT_S), pytest.raises(ValueError, match=fragment):
+    with alarm(REFUSAL_GUARD_S), pytest.raises(ValueError, match=fragment):
         fn()
 
 
@@ -418,6 +364,6 @@ def test_ctrl_c_during_a_sweep_exits_130_with_one_line(tmp_path):
     time.sleep(3.0)
     assert proc.poll() is None
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=TIMEOUT_S)
+    out, err = proc.communicate(timeout=REFUSAL_GUARD_S)
     assert proc.returncode == 130 and err == "ventricle sweep: interrupted; no file written\n" and out == ""
     assert list(tmp_path.iterdir()) == []

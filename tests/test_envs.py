@@ -205,19 +205,19 @@ def test_user_csv_target(tmp_path):
     env.reset(seed=0)
     assert env.target.name == "loop"
     cases = {
-        "phase,P\n0,1\n": "header must be phase,P,V",
-        "phase,P,V\n0,5,60\n0.5,nan,60\n0.6,5,60\n0.7,5,60\n": "row 3: P=nan is not finite",
-        "phase,P,V\n0,5,60\n0.5,5,60\n0.4,5,60\n0.7,5,60\n": "row 4: phase=0.4 does not increase",
-        "phase,P,V\n0,5,60\n0.2,40,55\n0.5,40,50\n0.9,5,50\n": "row 5: the loop is not closed",
-        "phase,P,V\n0,5,60\n0.2,400,55\n0.5,40,50\n0.9,5,60\n": "row 3: P=400.0 is out of range",
-        "phase,P,V\n0,5,60\n1.0,5,60\n": "need at least 4 samples",
+        "phase,P\n0,1\n": "line 1: missing column(s) V; the header must name phase,P,V",
+        "phase,P,V\n0,5,60\n0.5,nan,60\n0.6,5,60\n0.7,5,60\n": "line 3: column P: nan is not a finite number",
+        "phase,P,V\n0,5,60\n0.5,5,60\n0.4,5,60\n0.7,5,60\n": "line 4: phase=0.4 does not increase",
+        "phase,P,V\n0,5,60\n0.2,40,55\n0.5,40,50\n0.9,5,50\n": "line 5: the loop is not closed",
+        "phase,P,V\n0,5,60\n0.2,400,55\n0.5,40,50\n0.9,5,60\n": "line 3: P=400.0 is out of range",
+        "phase,P,V\n0,5,60\n1.0,5,60\n": "2 data row(s): need at least 4",
     }
     for text, fragment in cases.items():
         bad = tmp_path / "bad.csv"
         bad.write_text(text)
         with pytest.raises(ValueError) as err:
             T.read_target_csv(bad, 30.0)
-        assert fragment in str(err.value) and "\n" not in str(err.value)
+        assert fragment in str(err.value) and str(err.value).startswith(f"{bad}: ") and "\n" not in str(err.value)
 
 
 # --------------------------------------------------------------------------- options for controllers

@@ -123,7 +123,8 @@ GOOD = [f"{0.1 * k:.1f},{10 + k},{0.0},{0.5}" for k in range(12)]
     (["t,P,Q_out"] + [r.rsplit(",", 1)[0] for r in GOOD], "line 1: missing column(s) Q_in"),
     (["t,P,Q_out,Q_in"] + GOOD[:5] + ["0.3,15,0,0.5"] + GOOD[6:], "line 7: t = 0.3 s is not after"),
     (["t,P,Q_out,Q_in"] + GOOD[:3] + ["0.3,NaN,0,0.5"] + GOOD[4:], "line 5: column P: NaN is not a finite number"),
-    (["t,P,Q_out,Q_in"] + GOOD[:8] + ["0.8,18,-0.2,0.5"] + GOOD[9:], "line 10: column Q_out: negative value -0.2"),
+    (["t,P,Q_out,Q_in"] + GOOD[:8] + ["0.8,18,-0.2,0.5"] + GOOD[9:],
+     "line 10: column Q_out: -0.2 mL/s is below -0.025 mL/s (the noise floor"),
     (["t,P,Q_out,Q_in"] + GOOD + ["40,12,0,0.5"], "line 14: t = 40 s is outside the cycle [0, 30] s"),
 ])
 def test_malformed_trace_csv_is_one_line_and_writes_nothing(tmp_path, capsys, rows, fragment):

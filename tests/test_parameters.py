@@ -8,10 +8,10 @@ from softventricle.models.parameters import (
     ILLUSTRATIVE,
     PARAMETERS,
     get_preset,
-    parse_assignments,
     with_overrides,
 )
 from softventricle.models.tcpa_types import TCPA_TYPES, get_tcpa_type
+from softventricle.scripts.common import parse_assignments
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
 
