@@ -7,13 +7,13 @@ STAMP := $(VENV)/.installed
 FLOORS := .venv-floors
 FLOORS_STAMP := $(FLOORS)/.installed
 
-.PHONY: demo test test-floors lint bench figures clean
+.PHONY: demo test test-floors lint bench figures dist clean
 
 # torch first, pinned: stable-baselines3 needs it and an unpinned torch pulls a CUDA build;
 # then the project with the exact versions it was tested with
 $(STAMP): pyproject.toml constraints/tested.txt
 	test -d $(VENV) || $(PY) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -c constraints/tested.txt --upgrade pip
 	$(BIN)/pip install --quiet torch==2.13.0
 	$(BIN)/pip install --quiet -c constraints/tested.txt -e '.[dev]'
 	touch $(STAMP)
@@ -46,5 +46,10 @@ bench: $(STAMP)
 figures: $(STAMP)
 	$(BIN)/ventricle figures --out out/figures --mkdir
 
+# the sdist and the wheel in dist/ (.ci/run checks that the build prints no warnings)
+dist: $(STAMP)
+	rm -rf dist
+	$(BIN)/python -m build
+
 clean:
-	rm -rf $(VENV) $(FLOORS) out .pytest_cache
+	rm -rf $(VENV) $(FLOORS) out dist build .pytest_cache

@@ -87,9 +87,10 @@ MEASURED_RANGES: dict[str, tuple[float, float, str, str]] = {
 measurement of the mock loop (a unit slip, a corrupt file) and is refused."""
 
 CYCLE_COVERAGE = 0.05
-"""The samples must cover the cycle: the first at most this fraction of t_cycle after 0, the
-last at most this before t_cycle, and no gap between samples longer than this (1.5 s of a
-30 s cycle). A fit of all seven parameters needs systole and diastole both."""
+"""The samples must cover what a fit needs (:func:`check_coverage`): the first at most this
+fraction of t_cycle after 0, the last at most this before the end of the phases fitted (the
+cycle, or systole for the systolic parameters alone), no gap longer than this (1.5 s of a
+30 s cycle)."""
 
 
 @dataclass(frozen=True)
@@ -146,7 +147,8 @@ def read_measured_csv(path: str | Path, t_cycle: float | None = None) -> Measure
             :data:`~softventricle.models.datafiles.MAX_ROWS` rows), a time that does not
             increase, a reading outside :data:`MEASURED_RANGES`, a flow below the noise floor
             (:data:`FLOW_NOISE_FLOOR`), or (with ``t_cycle``) a time outside the cycle
-            [0, t_cycle] or samples that do not cover it (:data:`CYCLE_COVERAGE`).
+            [0, t_cycle] or a gap between samples longer than :data:`CYCLE_COVERAGE` of it.
+            Whether the samples cover what a fit needs is :func:`check_coverage`'s question.
     """
     def flow_floor(cols: dict[str, np.ndarray]) -> float:
         return -FLOW_NOISE_FLOOR * max(float(np.max(cols["Q_out"])), float(np.max(cols["Q_in"])), 0.0)
@@ -179,15 +181,40 @@ def read_measured_csv(path: str | Path, t_cycle: float | None = None) -> Measure
                                f"{CYCLE_COVERAGE * t_cycle:g} s apart ({100 * CYCLE_COVERAGE:g} % of the cycle)")
             return None
         checks += [in_cycle, gaps]
-    table = read_csv(path, MEASURED_COLUMNS, ("x",), checks, min_rows=10)
-    cols = table.columns
-    if t_cycle is not None:
-        t, margin = cols["t"], CYCLE_COVERAGE * t_cycle
-        if t[0] > margin or t[-1] < t_cycle - margin:
-            raise ValueError(f"{path}: the samples span t = {t[0]:g} to {t[-1]:g} s of the {t_cycle:g} s cycle: a "
-                             f"fit needs the whole cycle (first sample at ≤ {margin:g} s, last at ≥ "
-                             f"{t_cycle - margin:g} s)")
+    cols = read_csv(path, MEASURED_COLUMNS, ("x",), checks, min_rows=10).columns
     return MeasuredTraces(cols["t"], cols["P"], cols["Q_out"], cols["Q_in"], cols.get("x"))
+
+
+def check_coverage(measured: MeasuredTraces, base: VentricleParams, names: Sequence[str] = FIT_NAMES) -> None:
+    """Check that the samples cover the phases whose parameters ``names`` are (:data:`CYCLE_COVERAGE`).
+
+    Systolic parameters need systole from its onset (t = 0) to its end (t_sys); a diastolic
+    one needs the whole cycle. A record that cannot show a parameter is refused at once
+    rather than fitted for minutes to report it unidentified.
+
+    Raises:
+        ValueError: for times outside [0, t_cycle], samples that start late or end early, or
+            a gap between samples longer than the coverage margin.
+    """
+    t, t_cycle, t_sys = measured.t, base.protocol.t_cycle, base.protocol.t_sys
+    margin = CYCLE_COVERAGE * t_cycle
+    if t.min() < 0 or t.max() > t_cycle + 1e-9:
+        raise ValueError(f"measured t spans [{t.min():g}, {t.max():g}] s: it must lie within one "
+                         f"cycle [0, {t_cycle:g}] s of the preset")
+    diastolic = [n for n in names if n in DIASTOLIC]
+    end = t_cycle if diastolic else t_sys
+    if t[0] > margin or t[-1] < end - margin:
+        what = (f"the whole cycle (diastole for {', '.join(diastolic)})" if diastolic
+                else f"systole, t = 0 to t_sys = {t_sys:g} s")
+        hint = f"; to fit systole alone, --params {','.join(SYSTOLIC)}" if diastolic and t[-1] >= t_sys - margin else ""
+        raise ValueError(f"the samples span t = {t[0]:g} to {t[-1]:g} s of the {t_cycle:g} s cycle: fitting "
+                         f"{', '.join(names)} needs {what} (first sample at ≤ {margin:g} s, last at ≥ "
+                         f"{end - margin:g} s){hint}")
+    gap = np.diff(t)
+    if gap.size and gap.max() > margin:
+        k = int(np.argmax(gap))
+        raise ValueError(f"measured t jumps from {t[k]:g} s to {t[k + 1]:g} s: samples at most {margin:g} s apart "
+                         f"({100 * CYCLE_COVERAGE:g} % of the cycle)")
 
 
 def write_measured_csv(path: str | Path, m: MeasuredTraces) -> Path:
@@ -419,7 +446,7 @@ def identify(
 
     Raises:
         ValueError: for an unknown solver, a name that is not a fittable hydraulic
-            parameter, or measured times outside the base protocol's cycle.
+            parameter, or samples that do not cover the phases fitted (:func:`check_coverage`).
     """
     if solver not in ("reference", "batched"):
         raise ValueError(f"solver={solver!r} is unknown; valid: reference, batched")
@@ -427,10 +454,7 @@ def identify(
     bad = [n for n in names if n not in FIT_NAMES]
     if bad:
         raise ValueError(f"cannot fit {', '.join(bad)}: the fit identifies {', '.join(FIT_NAMES)}")
-    t_cycle = base.protocol.t_cycle
-    if measured.t.min() < 0 or measured.t.max() > t_cycle + 1e-9:
-        raise ValueError(f"measured t spans [{measured.t.min():g}, {measured.t.max():g}] s: it must lie within one "
-                         f"cycle [0, {t_cycle:g}] s of the preset")
+    check_coverage(measured, base, names)
     start = {n: float(base.get(n)) for n in names}
     theta0 = np.log([start[n] for n in names])
     lower, upper = theta0 - math.log(10.0), theta0 + math.log(10.0)

@@ -269,7 +269,8 @@ REFUSED: list[Bad] = _rows([
     # --- issue 17: accepted garbage
     (["simulate", "--preset", "sea", "--set", "R2_scale=2", "--set", "R2=3"], "R2_scale=2 and R2=3 both set R2"),
     (["fit", "p1e300.csv", "--preset", "tcpa"], "column P: 1e+300 mmHg is out of range", ["p1e300.csv"]),
-    (["fit", "one-second.csv", "--preset", "tcpa"], "a fit needs the whole cycle", ["one-second.csv"]),
+    (["fit", "one-second.csv", "--preset", "tcpa"], "needs the whole cycle (diastole for R3, R4, C2)",
+     ["one-second.csv"]),
     (["sweep", "--preset", "tcpa", "--param", "I", "--set", "I=0.4", "--values", "0.45,0.42"],
      "--param I and --set I=0.4 both set I"),
     # --- issue 17: files
@@ -283,6 +284,8 @@ REFUSED: list[Bad] = _rows([
     (["compare", "--preset", "tcpa", "--param", "F_ext", "--set", "EDV=70", "--values", "1,2"],
      "--param F_ext and --set EDV=70 both set F_ext"),
     (["fit", "backflow.csv", "--preset", "tcpa"], "column Q_out: -2 mL/s is below", ["backflow.csv"]),
+    (["fit", "one-second.csv", "--preset", "tcpa", "--params", "R1,R2,C1,P_th"], "needs systole, t = 0 to t_sys = 9 s",
+     ["one-second.csv"]),
     (["fit", "binary.csv", "--preset", "tcpa", "--params", "R1,R9"], "--params 'R1,R9' is not valid"),
     (_DESIGN + ["--scheduler", "nonsense"], "scheduler='nonsense': cannot connect"),
     (_DESIGN + ["--budget", "0"], "--budget=0 is out of range"),

@@ -282,6 +282,10 @@ def cmd_fit(args: argparse.Namespace) -> int:
         raise UsageError(f"ventricle fit: --params {args.params!r} is not valid: a comma-separated subset of "
                          f"{','.join(ident.FIT_NAMES)}, each once")
     measured = ident.read_measured_csv(args.data, base.protocol.t_cycle)
+    try:
+        ident.check_coverage(measured, base, names)
+    except ValueError as exc:
+        raise ValueError(f"{args.data}: {exc}") from None
     with _connected(args) as scheduler:
         fit = ident.identify(measured, base, names, solver=args.solver)
         prop = ident.propagate_fit(fit, args.samples, args.seed, grid=BAND_GRID if plot else 0,

@@ -90,9 +90,23 @@ def test_train_checks_the_seed_before_writing_its_config(tmp_path, monkeypatch, 
 def test_fit_checks_its_parameters_and_file_before_fitting(tmp_path, monkeypatch, capsys):
     _forbid(monkeypatch, ident, "identify")
     make_fixtures(["one-second.csv", "p1e300.csv"], tmp_path)
-    for name, fragment in (("one-second.csv", "a fit needs the whole cycle"), ("p1e300.csv", "1e+300 mmHg")):
+    for name, fragment in (("one-second.csv", "needs the whole cycle (diastole for R3, R4, C2)"),
+                           ("p1e300.csv", "1e+300 mmHg")):
         assert main(["fit", str(tmp_path / name), "--preset", "tcpa"]) == 2
         _one_line(capsys, fragment)
+
+
+def test_the_samples_must_cover_the_phases_fitted():
+    """A record of systole alone serves the systolic parameters; the diastolic ones need the cycle."""
+    m = _noisy_trace(get_preset("tcpa"), 0.01, seed=1, samples=301)
+    systole = ident.MeasuredTraces(*(x[m.t <= 9.0] for x in (m.t, m.P, m.Q_out, m.Q_in)))
+    base = get_preset("tcpa")
+    ident.check_coverage(systole, base, ident.SYSTOLIC)
+    with pytest.raises(ValueError, match=r"needs the whole cycle \(diastole for R3, R4, C2\).*--params R1,R2,C1,P_th"):
+        ident.check_coverage(systole, base)
+    gappy = ident.MeasuredTraces(*(x[(m.t < 10) | (m.t > 12)] for x in (m.t, m.P, m.Q_out, m.Q_in)))
+    with pytest.raises(ValueError, match="jumps from 9.9 s to 12.1 s"):
+        ident.check_coverage(gappy, base)
 
 
 def test_design_connects_to_its_scheduler_before_the_search(monkeypatch, capsys):

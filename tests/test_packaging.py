@@ -45,3 +45,59 @@ def test_the_readme_python_example_runs():
     assert python["sim"].readouts()["t"] == pytest.approx(30.0) and python["r"].metrics["SV"] > 0
     envs = next(ns for ns in spaces if "vec" in ns)
     assert envs["env"].observation_space.contains(envs["obs"]) and envs["vec"].num_envs == 1024
+
+
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+
+
+def test_the_version_is_written_once_and_printed(capsys):
+    """`ventricle --version` exited 2, and the version was written twice."""
+    import importlib.metadata
+    import tomllib
+
+    import softventricle
+    from softventricle.scripts.cli import main
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert "version" not in project and "version" in project["dynamic"]
+    assert importlib.metadata.version("softventricle") == softventricle.__version__
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0 and capsys.readouterr().out == f"ventricle {softventricle.__version__}\n"
+
+
+def test_the_metadata_is_complete():
+    """`license = "MIT"` with no LICENSE file; no classifiers or authors."""
+    import importlib.metadata
+
+    meta = importlib.metadata.metadata("softventricle")
+    assert meta["License-Expression"] == "MIT" and "Permission is hereby granted" in (ROOT / "LICENSE").read_text()
+    assert meta["License-File"] == "LICENSE"
+    assert meta["Author"] or meta["Author-email"]
+    classifiers = meta.get_all("Classifier")
+    assert "Programming Language :: Python :: 3.11" in classifiers and "Topic :: Scientific/Engineering" in classifiers
+
+
+def test_run_leftovers_are_not_committed():
+    """MUJOCO_LOG.TXT, a NaN warning from an old run, was committed and not ignored."""
+    ignored = (ROOT / ".gitignore").read_text().split()
+    assert "MUJOCO_LOG.TXT" in ignored and "dist/" in ignored
+    tracked = subprocess.run(["git", "ls-files"], capture_output=True, text=True, cwd=ROOT).stdout.split()
+    assert "MUJOCO_LOG.TXT" not in tracked
+
+
+@pytest.mark.slow  # builds an sdist (a few seconds)
+def test_the_sdist_carries_what_make_test_needs(tmp_path):
+    """The sdist lacked docs/, constraints/, the Makefile and tests/conftest.py."""
+    import tarfile
+
+    subprocess.run([sys.executable, "-m", "build", "--sdist", "--no-isolation", "--outdir", str(tmp_path), str(ROOT)],
+                   check=True, capture_output=True, text=True)
+    [sdist] = tmp_path.glob("softventricle-*.tar.gz")
+    with tarfile.open(sdist) as tar:
+        names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
+    needed = {"Makefile", "LICENSE", "README.md", "pyproject.toml", "constraints/tested.txt", "constraints/floors.txt",
+              ".ci/run", "envs/data/targets.json", "controllers/policies/tcpa-ppo.zip"}
+    needed |= {str(p.relative_to(ROOT)) for p in (ROOT / "tests").glob("*.py")}
+    needed |= {str(p.relative_to(ROOT)) for p in (ROOT / "docs").rglob("*") if p.is_file()}
+    assert needed <= names, sorted(needed - names)
