@@ -185,8 +185,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         raise ValueError(f"--seed={args.seed} is out of range: must be in [0, 2^32) (plant i is seeded seed + i)")
     plot = check_plot(args)
     controllers = _controllers(args)
+    targets = _targets(args.preset, args.targets)  # the user's file before the policies are loaded
     policies = _policies(args, controllers)
-    targets = _targets(args.preset, args.targets)
     setup = ev.EvalSetup(args.preset, targets, seed=args.seed, cycles=args.cycles,
                          target_plant=args.plants == "target")
     backends = [args.backend] + ([] if args.no_gap else [b for b in BACKENDS if b != args.backend])

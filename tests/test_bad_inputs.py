@@ -32,8 +32,9 @@ from softventricle.scripts.bad_inputs import ENV_ID, ENV_REFUSED, REFUSED, make_
 from softventricle.scripts.cli import main
 
 REFUSAL_GUARD_S = 60
-"""Hang guard of a refusal: the slowest row takes about 2 s in this process here (the 10^6-row
-file; most take 0.01-0.5 s), so 60 s is 30 times that."""
+"""Hang guard of a refusal: the slowest rows took 1.8 s in this process here (the first
+`evaluate` and `train`, which import the controllers; the 10^6-row file 0.9 s; most
+0.01-0.5 s), so 60 s is over 30 times that."""
 
 COMPUTE_GUARD_S = 120
 """Hang guard of a computed extreme: the slowest, the SEA with F_stall = 1 on the batched solver
