@@ -261,16 +261,28 @@ def test_kill_and_resume_loses_at_most_one_checkpoint_interval(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("algo", "bar"), [("ppo", 0.5), ("sac", 0.75)])
-def test_rl_learns_a_trivially_reachable_target_better_than_the_open_loop_protocol(algo, bar):
+@pytest.mark.parametrize(("algo", "steps", "bar"), [("ppo", 24_000, 0.6), ("sac", 24_000, 1.0)])
+def test_rl_learns_a_trivially_reachable_target_better_than_the_open_loop_protocol(algo, steps, bar):
     """The target is the preset's own loop under full heating for 6 s (a bang-bang law in the phase).
 
-    The paper's protocol heats for 9 s; a policy that heats fully for the first fifth of the
-    cycle and not at all after reproduces the target exactly. Both algorithms, 12,000 steps,
-    beat the protocol: PPO by more than half; SAC (γ = 0.9, four gradient steps per vector
-    step, 64-64 nets) gave 0.47, 0.34 and 0.47 of the protocol's loop error for seeds 0-2 and
-    0.51 with 20,000 steps, so its bar is 0.75 (docs/controllers.md, what is approximate).
+    The paper's protocol heats for 9 s (loop error 0.518); a policy that heats fully for the
+    first fifth of the cycle and not at all after reproduces the target exactly. Which loop
+    error a run reaches is a draw: it moves with the seed and with the CPU (another CPU's
+    floating point moves a run as another seed does), so the budget and the bar are set from
+    the spread over seeds, measured with this set-up and one torch thread (one or two threads
+    gave the same value, seed 0): as a fraction of the protocol's loop error,
+
+    * PPO, 12,000 steps, seeds 0-6: 0.37 0.30 0.20 0.48 0.25 1.45 0.65 (the old bar 0.5 held by
+      luck); 24,000 steps: 0.13 0.32 0.21 0.34 0.41 0.47 0.35, so 24,000 steps and a bar of 0.6;
+    * SAC (γ = 0.9, four gradient steps per vector step, 64-64 nets), 12,000 steps, seeds 0-9:
+      0.47 0.34 0.47 0.71 0.90 0.98 0.47 0.82 1.32 1.10 (five above the old bar 0.75, the
+      failures on other machines); 24,000 steps, seeds 0-5 and 7-9: 0.50 0.43 0.30 0.54 0.49
+      0.82 0.72 0.78 0.82, so 24,000 steps and a bar of 1.0: it learns to beat the protocol
+      in every seed, not by a margin every seed reaches.
+
+    Each bar is about 1.25 times the worst seed's value (docs/controllers.md, what is approximate).
     """
+    import torch
     from stable_baselines3 import PPO, SAC
 
     from softventricle.envs.sb3 import SB3VecEnv
@@ -289,7 +301,12 @@ def test_rl_learns_a_trivially_reachable_target_better_than_the_open_loop_protoc
     else:
         model = SAC("MlpPolicy", venv, learning_starts=200, batch_size=64, seed=0, learning_rate=1e-3,
                     gamma=0.9, gradient_steps=4, policy_kwargs={"net_arch": [64, 64]}, device="cpu")
-    model.learn(12_000)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as rl.train does: a run must not depend on the machine's core count
+    try:
+        model.learn(steps)
+    finally:
+        torch.set_num_threads(threads)
 
     def loop_error(act) -> float:
         env = VentricleEnv(backend="reduced", **kw)
