@@ -34,6 +34,7 @@ from softventricle.controllers.feedback import CycleFeedback, fit_jacobians
 from softventricle.controllers.open_loop import PaperProtocol, Schedule
 from softventricle.controllers.optimise import EVAL_CYCLES, optimise_schedules, simulate_schedules
 from softventricle.envs.targets import TargetLoop
+from softventricle.envs.task import loop_error
 from softventricle.envs.ventricle_env import VentricleEnv, env_action, target_base
 
 CONTROLLERS: tuple[str, ...] = ("open_loop", "feedback", "optimised", "oracle", "ppo", "sac")
@@ -142,14 +143,18 @@ class Offline:
         self._oracle: list[dict[str, float]] | None = None
         self._jacobians: list[np.ndarray] | None = None
 
-    def feedback(self, i: int, tcpa_action: str = "duty") -> CycleFeedback:
-        """A fresh feedback controller for target i (its nominal-model J found with all others)."""
+    def feedback(self, i: int, tcpa_action: str = "duty", target: TargetLoop | None = None) -> CycleFeedback:
+        """A fresh feedback controller for target i (its nominal-model J found with all others).
+
+        ``target`` is the loop it drives to: the target as the backend driven traces it
+        (``env.target``); by default the setup's (reduced-model) loop.
+        """
         s = self.setup
         if self._jacobians is None:
             fresh = [CycleFeedback(p, s.control_dt, t, tcpa_action=tcpa_action, jacobian=np.zeros((3, 2)))
                      for p, t in zip(s.nominal(), s.targets, strict=True)]
             self._jacobians = fit_jacobians(fresh)
-        return CycleFeedback(s.nominal()[i], s.control_dt, s.targets[i], tcpa_action=tcpa_action,
+        return CycleFeedback(s.nominal()[i], s.control_dt, target or s.targets[i], tcpa_action=tcpa_action,
                              jacobian=self._jacobians[i])
 
     def _optimise(self) -> None:
@@ -233,7 +238,10 @@ def _controller(name: str, setup: EvalSetup, offline: Offline, i: int, driver, e
 
     Offline are clocked on the plant's own timing (and, SEA, its Eq. E7 release); what a
     controller may know of the plant beyond that is its design: the nominal model for
-    ``feedback``, the drawn plant for ``oracle`` (through the schedules found for it).
+    ``feedback``, the drawn plant for ``oracle`` (through the schedules found for it). The
+    closed-loop controllers (``feedback``, a cycle-level policy) aim at ``env.target``, the
+    target as the backend driven traces it; the schedules are the knobs that make the target
+    on its plant, whichever backend runs them.
     """
     dt, kind = setup.control_dt, env.kind
     if name in ("ppo", "sac"):
@@ -241,15 +249,34 @@ def _controller(name: str, setup: EvalSetup, offline: Offline, i: int, driver, e
             driver.reset()
             return lambda obs, r: driver(obs)
         # a cycle-level policy corrects the nominal optimum (the ``optimised`` knobs) each cycle
-        law = driver.bind(env.plant, dt, setup.targets[i], _schedule_knobs(kind, offline.nominal[i]))
+        law = driver.bind(env.plant, dt, env.target, _schedule_knobs(kind, offline.nominal[i]))
     elif name == "open_loop":
         law = PaperProtocol(env.plant, dt, env.tcpa_action)
-    elif name == "feedback":
-        law = offline.feedback(i, env.tcpa_action)
+    elif name == "feedback":  # aims at the target as the backend driven traces it
+        law = offline.feedback(i, env.tcpa_action, env.target)
     else:
         knobs = (offline.nominal if name == "optimised" else offline.oracle)[i]
         law = Schedule(env.plant, dt, tcpa_action=env.tcpa_action, **_schedule_knobs(kind, knobs))
     return lambda obs, r: env_action(kind, env.tcpa_action, env.I_max, [law(r)])
+
+
+def reduced_loop_errors(setup: EvalSetup, rows: list[dict[str, Any]], episodes: dict[str, Episode]
+                        ) -> list[dict[str, Any]]:
+    """The rows' loop errors against each target's *reduced-model* loop: the sim-to-sim gap.
+
+    On the rigid backend every episode is scored against its target's rigid loop (the same
+    schedule on the same plant traced there); scoring the same cycles against the reduced
+    model's loops instead measures what a controller would see if it took the reduced model's
+    prediction for the real pump.
+    """
+    by_name = {t.name: t.for_backend("reduced") for t in setup.targets}
+    out = []
+    for r in rows:
+        ep = episodes[f"{r['controller']}/{r['target']}"]
+        finite = np.isfinite(r["loop_error"])
+        out.append({"controller": r["controller"], "target": r["target"],
+                    "loop_error": loop_error(ep.P, ep.V, by_name[r["target"]]) if finite else float("inf")})
+    return out
 
 
 def mean_loop_error(rows: list[dict[str, Any]]) -> dict[str, float]:

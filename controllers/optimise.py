@@ -137,7 +137,7 @@ def _grid(kind: str, stage: int, centre: dict[str, float] | None) -> dict[str, n
     for k in KNOBS[kind]:
         step = k.steps[stage]
         if centre is None:
-            ax = np.arange(k.lo, k.hi + 1e-9, step)
+            ax = np.minimum(np.arange(k.lo, k.hi + 1e-9, step), k.hi)  # 0.3 + 7·0.1 is 1.0000000000000002
         else:
             prev = k.steps[stage - 1]
             half = max(1, round(prev / step))

@@ -1,10 +1,15 @@
 """Target pressure–volume loops: a closed curve (P, V) sampled over one cycle's phase.
 
 A target is what a controller should make the pump trace. The library in
-``envs/data/targets.json`` is generated from the reduced-order model itself, on the nominal
-plant of each preset, under open-loop schedules other than the paper's protocol (so every
-target is feasible by construction); train and held-out sets are separate draws of one
-seeded generator (``python -m softventricle.scripts.make_targets`` regenerates the file).
+``envs/data/targets.json`` is generated from the model itself, on the nominal plant of each
+preset, under open-loop schedules other than the paper's protocol (so every target is feasible
+by construction); train and held-out sets are separate draws of one seeded generator
+(``python -m softventricle.scripts.make_targets`` regenerates the file). Each library target
+holds its loop on both backends, the same schedule on the same plant: the reduced model's
+(``P``, ``V``) and the rigid-body model's (``backends["rigid"]``), because the rigid model's
+mechanics move the loop (the push-back lowers the TCPA's EDV by about 6 %, most of the loop's
+volume span); an environment scores against the loop of the backend it drives
+(:meth:`TargetLoop.for_backend`).
 Users bring their own loop as a CSV with the header ``phase,P,V`` (phase in [0, 1), P in
 mmHg, V in mL), validated row by row.
 """
@@ -46,7 +51,9 @@ class TargetLoop:
         P: pressure at each phase (mmHg).
         V: volume at each phase (mL).
         t_cycle: the cycle period the phases refer to (s).
-        meta: how it was made (preset, schedule knobs, plant parameters), plain data.
+        meta: how it was made (preset, schedule knobs, plant parameters, backend), plain data.
+        backends: the same target's loop on other backends, ``{backend: (P, V)}`` at the same
+            phases (mmHg, mL); ``P`` and ``V`` are the reduced model's (or the user's).
     """
 
     name: str
@@ -55,6 +62,18 @@ class TargetLoop:
     V: np.ndarray
     t_cycle: float
     meta: dict[str, Any] = field(default_factory=dict)
+    backends: dict[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+
+    def for_backend(self, backend: str) -> TargetLoop:
+        """The target as traced on ``backend``: its loop there if the library holds one, else itself.
+
+        A user's loop (a CSV) is the same on every backend; a library target made on the reduced
+        model carries the rigid model's loop under the same schedule and plant.
+        """
+        if backend not in self.backends:
+            return self
+        P, V = self.backends[backend]
+        return TargetLoop(self.name, self.phase, P, V, self.t_cycle, {**self.meta, "backend": backend}, self.backends)
 
     def at(self, phase) -> tuple[np.ndarray, np.ndarray]:
         """(P, V) at ``phase`` (any real; periodic, linear between samples)."""
@@ -89,8 +108,11 @@ class TargetLoop:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data for JSON."""
-        return {"name": self.name, "t_cycle": self.t_cycle, "phase": self.phase.tolist(), "P": self.P.tolist(),
-                "V": self.V.tolist(), "meta": self.meta}
+        out = {"name": self.name, "t_cycle": self.t_cycle, "phase": self.phase.tolist(), "P": self.P.tolist(),
+               "V": self.V.tolist(), "meta": self.meta}
+        if self.backends:
+            out["backends"] = {b: {"P": P.tolist(), "V": V.tolist()} for b, (P, V) in self.backends.items()}
+        return out
 
 
 def validate_loop(name: str, phase, P, V, t_cycle: float, rows: list[int] | None = None) -> TargetLoop:
@@ -161,6 +183,13 @@ def read_target_csv(path: str | Path, t_cycle: float) -> TargetLoop:
     return validate_loop(path.stem, phase, P, V, t_cycle, rows)
 
 
+def loop_from_dict(d: dict[str, Any]) -> TargetLoop:
+    """A :class:`TargetLoop` from the plain data of :meth:`TargetLoop.to_dict` (the library's entries)."""
+    backends = {b: (np.array(x["P"]), np.array(x["V"])) for b, x in d.get("backends", {}).items()}
+    return TargetLoop(d["name"], np.array(d["phase"]), np.array(d["P"]), np.array(d["V"]), float(d["t_cycle"]),
+                      d.get("meta", {}), backends)
+
+
 def load_library(path: str | Path | None = None) -> dict[str, dict[str, list[TargetLoop]]]:
     """The target library: ``{preset: {"train": [...], "held_out": [...]}}``."""
     if path is None:
@@ -172,8 +201,7 @@ def load_library(path: str | Path | None = None) -> dict[str, dict[str, list[Tar
     for preset, sets in doc["presets"].items():
         out[preset] = {}
         for name, loops in sets.items():
-            out[preset][name] = [TargetLoop(d["name"], np.array(d["phase"]), np.array(d["P"]), np.array(d["V"]),
-                                            float(d["t_cycle"]), d.get("meta", {})) for d in loops]
+            out[preset][name] = [loop_from_dict(d) for d in loops]
     return out
 
 

@@ -54,6 +54,27 @@ FEEDBACK_OBS: tuple[str, ...] = ("P_error", "V_error", "SV_error_last", "P_max_e
 loop error (0 before the first cycle ends)."""
 
 
+def squared_error(P, V, P_t, V_t, P_span, V_span):
+    """e² = ((P − P*)/ΔP*)² + ((V − V*)/ΔV*)², the phase-aligned distance to a target loop (1).
+
+    P, P* in mmHg, V, V* in mL, the spans ΔP*, ΔV* of the target (:attr:`TargetLoop.P_span`,
+    :attr:`~TargetLoop.V_span`); the ``track`` reward is −min(1, e²) and a cycle's loop error the
+    root of e²'s mean over its control steps.
+    """
+    return ((P - P_t) / P_span) ** 2 + ((V - V_t) / V_span) ** 2
+
+
+def loop_error(P: np.ndarray, V: np.ndarray, target: TargetLoop) -> float:
+    """The loop error of one cycle's samples against ``target`` (1), as the task scores a cycle.
+
+    ``P[k]``, ``V[k]`` (mmHg, mL) are the state after k control steps of the cycle (k = 0 its
+    start), compared with the target at phase k/len(P).
+    """
+    P, V = np.asarray(P, dtype=float), np.asarray(V, dtype=float)
+    P_t, V_t = target.at(np.arange(P.size) / P.size)
+    return float(np.sqrt(np.mean(squared_error(P, V, P_t, V_t, target.P_span, target.V_span))))
+
+
 def observation_names(lookahead: int, feedback_obs: bool = False) -> tuple[str, ...]:
     """Names of the observation vector's entries, in order."""
     ahead = tuple(f"{q}_target_{k}" for k in range(lookahead) for q in ("P", "V"))
@@ -223,7 +244,7 @@ class TrackingTask:
         k = np.mod(steps, self.steps_per_cycle)
         P_t, V_t = self.target_at_step(k)
         P, V, power = r["P"], r["V"], r["power"]
-        e2 = ((P - P_t) / self._tgt[:, 0]) ** 2 + ((V - V_t) / self._tgt[:, 1]) ** 2
+        e2 = squared_error(P, V, P_t, V_t, self._tgt[:, 0], self._tgt[:, 1])
         acc = self.acc
         acc.sq_error += e2
         acc.steps += 1.0

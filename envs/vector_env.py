@@ -23,6 +23,7 @@ from gymnasium.vector.utils import batch_space
 from softventricle.envs import targets as targets_mod
 from softventricle.envs.task import CYCLE_METRICS, OBS_BOUND, REWARD_TERMS, TrackingTask
 from softventricle.envs.ventricle_env import (
+    DEFAULT_BACKEND,
     DEFAULT_PHYSICS_DT,
     P_SAFE_MMHG,
     build_params,
@@ -55,7 +56,7 @@ class VectorVentricleEnv(VectorEnv):
         self,
         num_envs: int = 1,
         preset: str = "tcpa",
-        backend: str = "reduced",
+        backend: str = DEFAULT_BACKEND,
         params: dict[str, Any] | None = None,
         target=None,
         target_set: str = "train",
@@ -83,6 +84,7 @@ class VectorVentricleEnv(VectorEnv):
         if target_set not in targets_mod.TARGET_SETS:
             raise ValueError(f"target_set={target_set!r} is not valid; valid: {', '.join(targets_mod.TARGET_SETS)}")
         self.num_envs = num_envs
+        self.backend = backend
         self.base = build_params(preset, params)
         self.preset, self.kind = self.base.preset, self.base.kind
         self.randomize = check_randomize(randomize, self.kind)

@@ -15,8 +15,12 @@ from softventricle.envs.task import CYCLE_METRICS, OBS_BOUND, REWARD_TERMS, TASK
 from softventricle.models.parameters import PARAMETERS, VentricleParams, get_preset, with_overrides
 from softventricle.models.physics import ReducedPhysics
 
-BACKENDS: tuple[str, ...] = ("rigid", "reduced")
-"""Physics backends: the MuJoCo rigid-body model (default) or the reduced-order AWK3."""
+BACKENDS: tuple[str, ...] = ("reduced", "rigid")
+"""Physics backends: the reduced-order AWK3 (default, as the native vector env's) or the MuJoCo
+rigid-body model (the same pump with its mechanics)."""
+
+DEFAULT_BACKEND = "reduced"
+"""The backend of ``gymnasium.make(id)`` and ``gymnasium.make_vec(id)`` alike."""
 
 DEFAULT_PHYSICS_DT = {"rigid": 1e-3, "reduced": 0.01}
 """Physics step of each backend (s)."""
@@ -76,11 +80,13 @@ def draw_episode(env, options: dict[str, Any], rng: np.random.Generator):
     """(plant, target) of a new episode of ``env`` (a single or vector env), from ``rng``.
 
     The preset's plant is drawn first, then the target (unless fixed); with
-    ``env.target_plant`` the target comes first and the plant is the one it was made on.
+    ``env.target_plant`` the target comes first and the plant is the one it was made on. The
+    target is the loop on ``env.backend`` (:meth:`~softventricle.envs.targets.TargetLoop.for_backend`).
     """
     def target():
         t = resolve_target(options.get("target"), env.preset, env.t_cycle) or env.fixed_target
-        return env.pool[int(rng.integers(len(env.pool)))] if t is None else t
+        t = env.pool[int(rng.integers(len(env.pool)))] if t is None else t
+        return t.for_backend(env.backend)
 
     if not env.target_plant:
         params = sample_params(env.base, env.randomize, rng)
@@ -142,8 +148,11 @@ class VentricleEnv(gym.Env):
     ``t_cycle`` (30 s). The goal is the target loop (P*, V*) of the task, phase by phase,
     with little energy. The systolic and diastolic circuits switch with the actuator
     (systole while it is driven), so the agent chooses the cycle's timing itself. Physics:
-    the MuJoCo rigid-body model (``backend="rigid"``, default) or the reduced-order AWK3
-    (``backend="reduced"``), behind one interface (``softventricle.models.physics``).
+    the reduced-order AWK3 (``backend="reduced"``, the default of ``gymnasium.make`` and
+    ``gymnasium.make_vec`` alike) or the MuJoCo rigid-body model of the same pump, the AWK3
+    circuit plus the plate's and actuator's mechanics (``backend="rigid"``), behind one
+    interface (``softventricle.models.physics``). A library target is scored against its loop
+    on the backend driven (the same schedule on the same plant traced there).
 
     ## Action space
 
@@ -204,8 +213,8 @@ class VentricleEnv(gym.Env):
     randomize={"R2": 0.3}, ...)``:
 
     * ``preset`` — ``"tcpa"`` or ``"sea"`` (set by the id).
-    * ``backend`` — ``"rigid"`` (default) or ``"reduced"``; ``coupling`` for the rigid model
-      (``"two-way"`` or ``"one-way"``).
+    * ``backend`` — ``"reduced"`` (default) or ``"rigid"``; ``coupling`` for the rigid model
+      (``"two-way"``: every mechanical effect, or ``"one-way"``: without the fluid's push-back).
     * ``params`` — flat ``{NAME: VALUE}`` overrides of the preset (``ventricle simulate
       --set`` names), or a whole :class:`~softventricle.models.parameters.VentricleParams`.
     * ``target`` — a library name, a CSV path (header ``phase,P,V``) or a
@@ -227,7 +236,10 @@ class VentricleEnv(gym.Env):
 
     ## Version history
 
-    * v0: initial version.
+    * v0: initial version. Revised in place (issue 15): the rigid backend's fluid is the AWK3
+      circuit (it was a one-node fluid of its own), ``gymnasium.make`` defaults to the reduced
+      backend as ``gymnasium.make_vec`` does, library targets are scored against the loop of
+      the backend driven, and the environment pickles and deep-copies.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
@@ -235,7 +247,7 @@ class VentricleEnv(gym.Env):
     def __init__(
         self,
         preset: str = "tcpa",
-        backend: str = "rigid",
+        backend: str = DEFAULT_BACKEND,
         coupling: str = "two-way",
         params: dict[str, Any] | VentricleParams | None = None,
         target=None,
@@ -417,6 +429,14 @@ class VentricleEnv(gym.Env):
         self.task.last[:] = state["last"]
         self.np_random.bit_generator.state = state["rng"]
         self._last_obs = state["obs"].copy()
+
+    # ------------------------------------------------------------------ pickling
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Everything but the renderer (an OpenGL context; made again on the next ``render()``)."""
+        state = self.__dict__.copy()
+        state["_view"] = None
+        return state
 
     # ------------------------------------------------------------------ render
 

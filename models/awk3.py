@@ -505,6 +505,34 @@ def rhs_diastole(tau: float, P, V, z, c: Coefficients, release=NO_RELEASE, flows
     return dP, dV, dz, P_wall, Q_in, Q_out
 
 
+def scalar_circuit(c: Coefficients):
+    """The circuit's rates for one parameter set on plain floats: the hot loop of a coupled model.
+
+    Returns ``rates(P, V, x_drive, dx_drive, systole) -> (dP/dt, dV/dt, P_wall)``, the rates of
+    :func:`hydraulic_rates_systole` (``systole`` true) or :func:`hydraulic_rates_diastole`
+    with every coefficient bound once as a float: the passive valves (Eqs. 6, 12), Eq. 7 or
+    Eq. 13 at the node. A simulator that advances the circuit once per physics step (the
+    rigid-body coupling, about 30,000 calls per cycle) calls this one function; the results
+    equal the array functions' bit for bit (tested).
+    """
+    if c.size is not None:
+        raise ValueError("scalar_circuit takes the coefficients of one parameter set, not a batch")
+    P_th, G2, P_ref, G4 = float(c.P_th), float(c.G2), float(c.P_ref), float(c.G4)
+    K, E_wall, V_rest = float(c.K), float(c.E_wall), float(c.V_rest)
+    inv_R1C1, inv_C1, E_fill, inv_R3C2 = float(c.inv_R1C1), float(c.inv_C1), float(c.E_fill), float(c.inv_R3C2)
+
+    def rates(P: float, V: float, x_drive: float, dx_drive: float, systole: bool) -> tuple[float, float, float]:
+        P_wall = K * x_drive - E_wall * (V_rest - V)
+        Q_in = (P_ref - P) * G4 if P < P_ref else 0.0
+        Q_out = (P - P_th) * G2 if P > P_th else 0.0
+        dV = Q_in - Q_out
+        if systole:
+            return (P_wall - P) * inv_R1C1 + dV * inv_C1, dV, P_wall
+        return K * dx_drive + dV * E_fill - (P - P_wall) * inv_R3C2, dV, P_wall
+
+    return rates
+
+
 def rest_pressure(c: Coefficients):
     """Diastolic equilibrium pressure P_ref·R3/(R3 + R4) of Eq. 14 (mmHg)."""
     return c.P_ref * c.R3 / (c.R3 + c.R4)

@@ -35,12 +35,13 @@ no shadows) only matter to :mod:`softventricle.envs.rendering`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import mujoco
 
-from softventricle.models import actuation, awk3, units
+from softventricle.models import actuation, awk3
 from softventricle.models.parameters import SEAActuator, TCPAActuator, VentricleParams, validate, with_overrides
+from softventricle.models.solvers import fastest_rate
 
 GRAVITY = 9.81
 """Gravitational acceleration of the model (m/s²); the dead weight's mass is F_ext/GRAVITY."""
@@ -84,10 +85,6 @@ class RigidConfig:
         collapse_fraction: compression at which the bellows is fully collapsed, as a
             fraction of its rest height V_rest/A_c (1); the upper limit of the plate joint.
         spring_length: free length of the SEA parallel springs, only geometry (m).
-        chamber_compliance: compliance of the fluid node the plate pushes into in the two-way
-            model (mL/mmHg): the volume the plate sweeps with both valves shut, per mmHg.
-            Table 2's C1 cannot be it (docs/rigid.md): filling C1 = 0.25 mL/mmHg to the SEA's
-            P_th = 40 mmHg would take 10 mL of plate travel, more than the end stop allows.
     """
 
     plate_mass: float = 0.05
@@ -97,11 +94,10 @@ class RigidConfig:
     plate_stop_timeconst_steps: float = 5.0
     collapse_fraction: float = 0.8
     spring_length: float = 0.06
-    chamber_compliance: float = 0.03
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first bad field and its range."""
-        for name in ("plate_mass", "motor_mass", "spring_length", "chamber_compliance"):
+        for name in ("plate_mass", "motor_mass", "spring_length"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name}={value} is out of range: must be > 0")
@@ -164,21 +160,19 @@ def _geom(body, name: str, gtype, size, pos=(0, 0, 0), rgba=(0.7, 0.7, 0.7, 1), 
     )
 
 
-def plate_damping(params: VentricleParams, config: RigidConfig, two_way: bool) -> float:
-    """Damping of the plate's slide joint (N·s/m).
+def plate_damping(params: VentricleParams, config: RigidConfig, mass_scale: float = 1.0) -> float:
+    """Structural damping of the plate's slide joint (N·s/m).
 
-    A structural part, ``damping_ratio`` of critical for the plate's end-diastolic stiffness
-    and mass, and in the two-way model the paper's own dashpot c1 = R1·A_c² (Eq. 1, the
-    mechanical analogue of R1): the plate is the actuator's contact with the fluid.
+    ``damping_ratio`` of critical for the plate's end-diastolic stiffness and mass (plate and
+    dead weight, times ``mass_scale``). The plate carries no hydraulic dashpot: R1 is in the
+    circuit (Eq. 7), which the plate drives.
     """
-    a, c = params.actuator, params.chamber
+    a = params.actuator
     stiff_ed = params.k_par
     if isinstance(a, SEAActuator):
         stiff_ed += a.k_s  # the motor is near-rigid (servo or brake) behind the series spring
-    m_weight = a.F_ext / GRAVITY
-    structural = 2.0 * config.damping_ratio * math.sqrt(stiff_ed * (config.plate_mass + m_weight))
-    c1 = params.hydraulics.R1 * units.PA_PER_MMHG / units.M3_PER_ML * c.A_c**2 if two_way else 0.0
-    return structural + c1
+    mass = (config.plate_mass + a.F_ext / GRAVITY) * mass_scale
+    return 2.0 * config.damping_ratio * math.sqrt(stiff_ed * mass)
 
 
 def plate_stiffnesses(params: VentricleParams) -> dict[str, float]:
@@ -199,59 +193,121 @@ def plate_stiffnesses(params: VentricleParams) -> dict[str, float]:
 
 
 def _fastest_mode(params: VentricleParams, config: RigidConfig, physics_dt: float,
-                  two_way: bool) -> tuple[float, dict[str, float]]:
+                  mass_scale: float = 1.0) -> tuple[float, dict[str, float]]:
     """The plate's (or SEA carriage's) fastest mass–spring angular frequency (rad/s) and the plate's stiffnesses."""
-    a, c = params.actuator, params.chamber
+    a = params.actuator
     parts = plate_stiffnesses(params)
-    if two_way:
-        parts["A_c²/chamber_compliance"] = c.A_c**2 * units.PA_PER_MMHG / (config.chamber_compliance * units.M3_PER_ML)
     # the implicit dashpot's share of the effective mass
-    m_eff = config.plate_mass + a.F_ext / GRAVITY + plate_damping(params, config, two_way) * physics_dt
+    mass = (config.plate_mass + a.F_ext / GRAVITY) * mass_scale
+    m_eff = mass + plate_damping(params, config, mass_scale) * physics_dt
     omega = math.sqrt(sum(parts.values()) / m_eff)
     if isinstance(a, SEAActuator):
-        omega = max(omega, math.sqrt(a.k_s / config.motor_mass))
+        omega = max(omega, math.sqrt(a.k_s / (config.motor_mass * mass_scale)))
     return omega, parts
 
 
-def check_stability(params: VentricleParams, config: RigidConfig, physics_dt: float, two_way: bool) -> None:
+STABLE_OMEGA_DT = 0.5
+"""Largest ω·dt of the stiffest mass–spring mode the explicit coupling accepts (1)."""
+
+
+def _bisect_log(passes, value: float) -> float | None:
+    """The boundary nearest ``value`` (which fails) of the values that pass, by bisection in log space.
+
+    The largest passing x below ``value`` if small values pass, else the smallest above it; None
+    if nothing within 60 e-folds either side passes.
+    """
+    for far in (math.log(value) - 60.0, math.log(value) + 60.0):
+        if passes(math.exp(far)):
+            good, bad = far, math.log(value)
+            for _ in range(60):
+                mid = 0.5 * (good + bad)
+                good, bad = (mid, bad) if passes(math.exp(mid)) else (good, mid)
+            return math.exp(good)
+    return None
+
+
+def check_stability(params: VentricleParams, config: RigidConfig, physics_dt: float, mass_scale: float = 1.0) -> None:
     """Refuse a step that cannot resolve the stiffest mass–spring mode (ω·dt ≤ 0.5).
 
-    The plate carries k_c, the parallel springs or muscles (active stiffness included), the
-    series spring and, two-way, the fluid node's stiffness A_c²/C; the SEA carriage carries k_s.
-    MuJoCo integrates the joint's damping implicitly, so the plate's effective mass for an
-    explicit spring is m + c·dt (the two-way dashpot c1 makes it heavily overdamped).
+    The plate carries k_c, the parallel springs or muscles (active stiffness included) and
+    the series spring; the SEA carriage carries k_s. MuJoCo integrates the joint's damping
+    implicitly, so the plate's effective mass for an explicit spring is m + c·dt. The message
+    names what to change: the plate's mass when the configured plate is lighter than the
+    default one and the default would pass (a plate so light that the explicit coupling is
+    unstable), else the largest stiffness, with the value that passes (bisection).
 
     Raises:
-        ValueError: naming the stiffness that is too large for the mass and step, with the
-            largest value that passes (found by bisection where it is a parameter, k_c or k_s).
+        ValueError: naming the mass or stiffness, its value and the range that passes.
     """
-    omega, parts = _fastest_mode(params, config, physics_dt, two_way)
-    if omega * physics_dt <= 0.5:
+    def ok(p: VentricleParams, cfg: RigidConfig) -> bool:
+        return _fastest_mode(p, cfg, physics_dt, mass_scale)[0] * physics_dt <= STABLE_OMEGA_DT
+
+    if ok(params, config):
         return
+    omega, parts = _fastest_mode(params, config, physics_dt, mass_scale)
+    default = RigidConfig()
+    for name in ("plate_mass", "motor_mass"):
+        value = getattr(config, name)
+        if value < getattr(default, name) and ok(params, replace(config, **{name: getattr(default, name)})):
+            least = _bisect_log(lambda x, name=name: ok(params, replace(config, **{name: x})), value)
+            raise ValueError(f"{name}={value:.4g} kg is out of range for physics_dt={physics_dt} s: the explicit "
+                             f"coupling is unstable (fastest mode ω = {omega:.4g} rad/s needs ω·dt ≤ "
+                             f"{STABLE_OMEGA_DT}); valid: {name} ≥ {least:.4g} kg with the rest as it is "
+                             "(or a smaller physics_dt)")
     name, value = max(parts.items(), key=lambda kv: kv[1])
     valid = f"no value of {name} alone"
     if name in ("k_c", "k_s"):
-
-        def passes(k: float) -> bool:
-            return _fastest_mode(with_overrides(params, {name: k}), config, physics_dt, two_way)[0] * physics_dt <= 0.5
-
-        lo, hi = math.log(value) - 60.0, math.log(value)  # lo passes (or nothing does), hi does not
-        if passes(math.exp(lo)):
-            for _ in range(60):
-                mid = 0.5 * (lo + hi)
-                lo, hi = (mid, hi) if passes(math.exp(mid)) else (lo, mid)
-            valid = f"{name} ≤ {math.exp(lo):.4g} N/m with the rest as it is"
+        largest = _bisect_log(lambda k: ok(with_overrides(params, {name: k}), config), value)
+        if largest is not None:
+            valid = f"{name} ≤ {largest:.4g} N/m with the rest as it is"
     raise ValueError(f"{name}={value:.4g} N/m is out of range for physics_dt={physics_dt} s: the plate's "
-                     f"fastest mode ω = {omega:.4g} rad/s needs ω·dt ≤ 0.5; valid: {valid} "
+                     f"fastest mode ω = {omega:.4g} rad/s needs ω·dt ≤ {STABLE_OMEGA_DT}; valid: {valid} "
                      "(or a smaller physics_dt)")
 
 
+def check_circuit_step(c: awk3.Coefficients, physics_dt: float) -> None:
+    """Refuse a physics step the explicit (Euler) update of the AWK3 circuit cannot resolve.
+
+    The circuit advances by dt times its rates every physics step; that is stable for
+    rate·dt < 2 and accurate to the circuit's own timescale for rate·dt ≤ 1, with the rate
+    bound of :func:`~softventricle.models.solvers.set_rates`.
+
+    Raises:
+        ValueError: naming physics_dt and the largest step that passes.
+    """
+    rate = fastest_rate(c)
+    if rate * physics_dt > 1.0:
+        raise ValueError(f"physics_dt={physics_dt:g} s is out of range for the circuit of these parameters (fastest "
+                         f"rate {rate:.4g} 1/s, from the valves R2, R4, the wall k_c/A_c² and C1, C2): valid: "
+                         f"physics_dt ≤ {1.0 / rate:.3g} s with the rest as it is")
+
+
+def plate_range(params: VentricleParams, config: RigidConfig) -> tuple[float, float]:
+    """The plate joint's limits (m of compression from the ED rest).
+
+    SEA: from 0 (the plate rests where x_c = 0 of Eq. 18, F_ext pressing it down) to the
+    bellows' collapse; TCPA: from the bellows fully stretched (−V_rest/A_c, never reached) to
+    the collapse, ``collapse_fraction`` of the rest height V_rest/A_c.
+    """
+    c = awk3.coefficients(params)
+    rest_height = float(c.V_rest / c.ml_per_m)
+    lo = 0.0 if isinstance(params.actuator, SEAActuator) else -rest_height
+    return lo, config.collapse_fraction * rest_height
+
+
 def build_spec(
-    params: VentricleParams, config: RigidConfig | None = None, physics_dt: float = 1e-3, two_way: bool = True
+    params: VentricleParams,
+    config: RigidConfig | None = None,
+    physics_dt: float = 1e-3,
+    mass_scale: float = 1.0,
+    ideal_contact: bool = False,
 ) -> mujoco.MjSpec:
     """The MJCF of ``params``'s set-up as an editable ``MjSpec`` (validated first).
 
-    ``two_way`` adds the paper's dashpot c1 = R1·A_c² to the plate (:func:`plate_damping`).
+    ``mass_scale`` multiplies every moving mass (plate, dead weight, SEA carriage) and divides
+    gravity, so F_ext is kept (the rigid model's inertia switched off, with a finer step).
+    ``ideal_contact`` builds the plate and the SEA carriage without joint limits: the simulator
+    then enforces them as ideal, inelastic stops itself.
 
     Raises:
         ValueError: naming the parameter, for invalid parameters, configuration, step or a
@@ -263,9 +319,12 @@ def build_spec(
     config = config or RigidConfig()
     config.validate()
     check_physics_dt(physics_dt)
-    check_stability(params, config, physics_dt, two_way)
-
+    if not (math.isfinite(mass_scale) and 0 < mass_scale <= 1):
+        raise ValueError(f"mass_scale={mass_scale} is out of range: must be in (0, 1]")
+    check_stability(params, config, physics_dt, mass_scale)
     c = awk3.coefficients(params)
+    check_circuit_step(c, physics_dt)
+
     a = params.actuator
     r = chamber_radius(params)
     ring = 1.6 * r
@@ -273,7 +332,7 @@ def build_spec(
     spec.modelname = f"softventricle_{params.kind}"
     opt = spec.option
     opt.timestep = physics_dt
-    opt.gravity = [0.0, 0.0, -GRAVITY]
+    opt.gravity = [0.0, 0.0, -GRAVITY / mass_scale]  # only the dead weight feels it (gravcomp elsewhere)
     opt.integrator = (
         mujoco.mjtIntegrator.mjINT_IMPLICITFAST if params.kind == "sea" else mujoco.mjtIntegrator.mjINT_EULER
     )
@@ -291,7 +350,8 @@ def build_spec(
     solimp = [0.99, 0.9999, 0.001, 0.5, 2.0]
     rest_height = c.V_rest / c.ml_per_m  # chamber height at ED rest (m)
     x_collapse = config.collapse_fraction * rest_height
-    m_weight = a.F_ext / GRAVITY
+    m_weight = a.F_ext / GRAVITY * mass_scale
+    limited = mujoco.mjtLimited.mjLIMITED_FALSE if ideal_contact else mujoco.mjtLimited.mjLIMITED_TRUE
 
     world = spec.worldbody
     world.add_light(name="key", pos=[0.3, -0.4, 0.6], dir=[-0.45, 0.6, -0.65], castshadow=False)
@@ -316,9 +376,9 @@ def build_spec(
         PLATE_JOINT,
         stiffness=params.chamber.k_c,
         springref=d_ed,
-        damping=plate_damping(params, config, two_way),
-        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
-        range=[0.0 if isinstance(a, SEAActuator) else -rest_height, x_collapse],
+        damping=plate_damping(params, config, mass_scale),
+        limited=limited,
+        range=list(plate_range(params, config)),
         solref_limit=[config.plate_stop_timeconst_steps * physics_dt, 1.0],
         solimp_limit=solimp,
     )
@@ -328,7 +388,7 @@ def build_spec(
         mujoco.mjtGeom.mjGEOM_CYLINDER,
         [ring + 0.006, 0.002],
         rgba=(0.8, 0.8, 0.82, 1),
-        mass=config.plate_mass,
+        mass=config.plate_mass * mass_scale,
     )
     weight_pos = [0, 0, -0.02] if isinstance(a, TCPAActuator) else [ring + 0.02, 0, -0.012]
     weight = plate.add_body(name=DEAD_WEIGHT, pos=weight_pos)
@@ -360,7 +420,7 @@ def build_spec(
         plate.add_site(name=PLATE_SITE.format(i), pos=[x, y, 0.002], size=[0.002, 0, 0])
 
     if isinstance(a, SEAActuator):
-        _build_sea(spec, world, params, config, solref, solimp, top)
+        _build_sea(spec, world, params, config, solref, solimp, top, mass_scale, limited)
     else:
         _build_tcpa(spec, params)
 
@@ -382,14 +442,14 @@ def build_spec(
     return spec
 
 
-def _build_sea(spec, world, params, config, solref, solimp, top) -> None:
+def _build_sea(spec, world, params, config, solref, solimp, top, mass_scale, limited) -> None:
     a: SEAActuator = params.actuator
     z0 = -0.045  # carriage rest height below the plate (geometry only)
     motor = world.add_body(name=MOTOR_BODY, pos=[0, 0, z0], gravcomp=1.0)
     _slide(
         motor,
         MOTOR_JOINT,
-        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        limited=limited,
         range=[0.0, a.x_stop],  # Eq. 15: the travel left after the pre-displacement x_ED
         solref_limit=solref,
         solimp_limit=solimp,
@@ -400,7 +460,7 @@ def _build_sea(spec, world, params, config, solref, solimp, top) -> None:
         mujoco.mjtGeom.mjGEOM_BOX,
         [0.012, 0.012, 0.006],
         rgba=(0.2, 0.35, 0.7, 1),
-        mass=config.motor_mass,
+        mass=config.motor_mass * mass_scale,
     )
     # end stop: the carriage's top face meets it after x_stop of travel
     _geom(
@@ -485,14 +545,18 @@ def _build_tcpa(spec, params) -> None:
 
 
 def build_model(
-    params: VentricleParams, config: RigidConfig | None = None, physics_dt: float = 1e-3, two_way: bool = True
+    params: VentricleParams,
+    config: RigidConfig | None = None,
+    physics_dt: float = 1e-3,
+    mass_scale: float = 1.0,
+    ideal_contact: bool = False,
 ) -> mujoco.MjModel:
-    """Compile the set-up of ``params`` (validated before anything is compiled).
+    """Compile the set-up of ``params`` (validated before anything is compiled; see :func:`build_spec`).
 
     Raises:
         ValueError: for invalid parameters, configuration or physics step.
     """
-    return build_spec(params, config, physics_dt, two_way).compile()
+    return build_spec(params, config, physics_dt, mass_scale, ideal_contact).compile()
 
 
 def to_xml(params: VentricleParams, config: RigidConfig | None = None, physics_dt: float = 1e-3) -> str:

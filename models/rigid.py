@@ -1,32 +1,43 @@
-"""The rigid-body model: MuJoCo mechanics coupled each physics step to the hydraulics.
+"""The rigid-body model: MuJoCo mechanics coupled each physics step to the AWK3 circuit.
 
 :class:`RigidVentricle` implements the physics interface of :mod:`softventricle.models.physics`
 (``reset``, ``step(action)``, ``get_state``/``set_state``, ``readouts``) on a MuJoCo model
-built from the same parameters (:mod:`softventricle.models.mjcf`). Two couplings:
+built from the same parameters (:mod:`softventricle.models.mjcf`).
 
-``"one-way"`` — no fluid load on the plate. The plate's compression q is the reduced model's
-actuator compression x_drive, and the hydraulics are the AWK3 equations
-(:func:`~softventricle.models.awk3.hydraulic_rates_systole` / ``_diastole``) with q in its
-place. In the quasi-static limit this *is* the reduced-order model (tested).
+**One pump, two fidelities.** The fluid *is* the reduced model's AWK3 circuit: Eq. 7 in
+systole, Eq. 13 in diastole, the same passive valves (Eqs. 6, 12), the same Eq. E7 release and
+the same switch that follows the actuator (:func:`~softventricle.models.awk3.scalar_circuit`),
+driven by the plate's compression q in place of the reduced model's x_drive. The rigid model
+adds mechanics, each a named effect that can be switched off (:data:`EFFECTS`):
 
-``"two-way"`` — the physical circuit. The plate is the chamber's moving wall: it carries the
-chamber's stiffness k_c once (the joint spring), the paper's dashpot c1 = R1·A_c² (Eq. 1),
-and the fluid load −P·A_c. The fluid is one node of compliance C (``RigidConfig.
-chamber_compliance``) fed by the plate and drained by the two passive valves::
+``"push_back"`` — the fluid's load on the plate. The chamber spring k_c sits between the plate
+and the fluid's face x_p = (V_rest − V)/A_c (the joint spring k_c·q plus an applied k_c·x_p),
+so the plate feels k_c·(q − x_p) = A_c·P_wall: k_c is counted once, and as fluid leaves, the
+wall relaxes and the actuator's own compliance (k_s, k_t) lets the plate follow. The E7
+release's offset stays in the circuit, out of the load. Off, the plate feels k_c·q alone and
+q is the actuator's free compression (the reduced model's x_drive): the stiff-actuator limit.
 
-    C·dP/dt = A_c·dq/dt + Q_in − Q_out,     dV/dt = Q_in − Q_out
-    Q_out = max(0, (P − P_th)/R2),          Q_in = max(0, (P_ref − P)/R4)
+``"inertia"`` — the plate's, the dead weight's and the SEA carriage's masses (and the plate's
+structural damping, a fixed ratio of critical). Off, every mass is divided by
+:data:`QUASI_STATIC_REFINE`² and the physics step by :data:`QUASI_STATIC_REFINE` (the weight's
+gravity scaled to keep F_ext), so every mechanical ω·dt and contact penetration is unchanged
+and the inertial forces are 1/16 of the full model's.
 
-so with both valves shut the plate sweeps exactly the volume the compliance stores, and per
-cycle the actuator's work on the plate equals the stroke work −∮P dV plus what the plate's
-dashpot dissipates (:meth:`RigidVentricle.energy`, tested to 1 %).
+``"contact"`` — the soft contacts of the SEA: the carriage meeting its end stop (a joint
+limit the servo pushes into), the lead-screw lock (a joint equality) and the plate's rest
+(x_c ≥ 0 of Eq. 18). Off, each is ideal: the carriage and the plate are projected back onto
+the limit after every step they would pass it, and the lock holds the carriage exactly.
 
-One physics step (explicit coupling, first order): read q, v; set the controls (SEA motor or
-brake, TCPA muscle activation from the thermal state); two-way: apply −P·A_c; ``mj_step``;
-advance the hydraulics with the plate's displacement over the step. The hot loop runs on
-plain floats read through memoryviews (no numpy per step, no ``mjcb_control``, which is a
-process-global). Each instance owns its MjModel: the SEA brake target (``eq_data``) is
-per instance and part of the saved state.
+``mode`` is shorthand: ``"two-way"`` is every effect, ``"one-way"`` every effect but the
+push-back (the reduced model's quasi-static limit, tested).
+
+One physics step (explicit coupling, first order): read q, v; the circuit's rates at (P, V)
+with x_drive = q (systole) or q minus the E7 offset (diastole); the push-back load; the
+controls (SEA motor or brake, TCPA muscle activation from the thermal state); ``mj_step``;
+P, V advanced by dt times the rates. The hot loop runs on plain floats read through
+memoryviews (no numpy per step, no ``mjcb_control``, which is a process-global). Each
+instance owns its MjModel: the SEA brake target (``eq_data``) is per instance and part of the
+saved state.
 
 Actions as in :mod:`softventricle.models.physics`. The SEA motor: u > 0 is the velocity servo
 of Appendix E's law (kv = F_stall/v_free, so v = v_free·(u − F/F_stall)) up to the end stop
@@ -34,14 +45,22 @@ of Appendix E's law (kv = F_stall/v_free, so v = v_free·(u − F/F_stall)) up t
 lock home at |u|·v_free (the screw is position-controlled, as in the reduced model).
 
 TCPA activation (``tcpa_force``): each muscle's force is ``a·(F_M0 − k_t·s)`` (s its
-shortening from free length). ``"stroke"`` (default) chooses a each step so that the one-way
-static equilibrium is the reduced model's compression Δx·T (the paper's assumption that the
-stroke follows the thermal response); ``"force"`` takes a = T (the force follows it).
+shortening from free length). ``"stroke"`` (default) chooses a each step so that the
+stiff-actuator static equilibrium is the reduced model's compression Δx·T (the paper's
+assumption that the stroke follows the thermal response); ``"force"`` takes a = T (the force
+follows it).
+
+Energy (:meth:`RigidVentricle.energy`, with ``energy_books=True``) is kept in two books,
+because Eq. 7 is not a passive port (its source drives Q + C1·dP/dt through R1 while the wall
+moves with Q): the *mechanical* books (actuator work = work on the fluid's port + plate
+damping + stop work + kinetic energy) and the *circuit's* own (source + switch terms = stroke
+work + R1 and R3 dissipation + stored energy), each closing as an identity.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import mujoco
@@ -55,13 +74,34 @@ from softventricle.models.simulate import CycleResult
 from softventricle.models.solvers import CycleTrace, fill_deficit, trace_from_samples
 
 MODES: tuple[str, ...] = ("two-way", "one-way")
-"""Couplings: the physical circuit with the fluid load on the plate, or none (reduced limit)."""
+"""Couplings: every mechanical effect (the fluid loads the plate), or all but the push-back."""
+
+EFFECTS: tuple[str, ...] = ("inertia", "contact", "push_back")
+"""The mechanical effects the rigid model adds to the reduced one, each switchable (module docstring)."""
+
+MODE_EFFECTS: dict[str, tuple[str, ...]] = {"two-way": EFFECTS, "one-way": ("inertia", "contact")}
+"""The effects each ``mode`` stands for."""
+
+QUASI_STATIC_REFINE = 4
+"""With inertia off: the physics step is divided by this and every mass by its square."""
 
 TCPA_FORCE_MODELS: tuple[str, ...] = ("stroke", "force")
 """How the TCPA activation follows the thermal state (see the module docstring)."""
 
-ENERGY_TERMS: tuple[str, ...] = ("actuator", "damper", "stroke")
-"""The two-way work books (J): actuator on the plate, plate dashpot, stroke work on the fluid."""
+MECHANICAL_TERMS: tuple[str, ...] = ("actuator", "port", "damper", "stop", "kinetic")
+"""The mechanical books (J): the actuator's work on the plate, the plate's work on the fluid's port
+(through the chamber spring, k_c·(q − x_p)), the plate's structural damping, the work of the plate's
+contact limits, and the change of the plate's (and dead weight's) kinetic energy."""
+
+CIRCUIT_TERMS: tuple[str, ...] = ("source", "switch", "stroke", "R1", "R3", "stored")
+"""The circuit's books (J): its source (Eq. 7: P_wall·(Q + C1·dP/dt); Eq. 13: P_wall·Q), the energy
+the systole/diastole switches put into the storage, the stroke work −∫P dV, the dissipation in R1
+(systole) and R3 (diastole), and the change of the stored energy (C1·P²/2 in systole,
+C2·(P − P_wall)²/2 in diastole)."""
+
+ENERGY_TERMS: tuple[str, ...] = MECHANICAL_TERMS + CIRCUIT_TERMS
+"""Every term of :meth:`RigidVentricle.energy`."""
+
 PHYSICS_WARNINGS: dict = {
     mujoco.mjtWarning.mjWARN_INERTIA: "bad inertia",
     mujoco.mjtWarning.mjWARN_CONTACTFULL: "contact buffer full",
@@ -76,6 +116,35 @@ PHYSICS_WARNINGS: dict = {
 
 SAMPLE_DT = 0.01
 """Control step of the whole-cycle runs (s): 3001 samples per 30 s cycle, as the reference solver."""
+
+
+def check_effects(effects: Iterable[str] | None, mode: str | None) -> tuple[str, tuple[str, ...]]:
+    """``(mode, effects)`` from either: ``effects`` (a subset of :data:`EFFECTS`) or ``mode``.
+
+    With neither, two-way. With ``effects``, the mode is ``"two-way"`` when the push-back is
+    among them, else ``"one-way"``.
+
+    Raises:
+        ValueError: naming an unknown mode or effect, or a mode that contradicts the effects.
+    """
+    if mode is not None and mode not in MODES:
+        raise ValueError(f"mode={mode!r} is not valid; valid: {', '.join(MODES)}")
+    if effects is None:
+        mode = mode or "two-way"
+        return mode, MODE_EFFECTS[mode]
+    if isinstance(effects, str):
+        raise ValueError(f"effects={effects!r} must be a collection of names (e.g. ('push_back',)); valid names: "
+                         f"{', '.join(EFFECTS)}")
+    chosen = tuple(effects)
+    for name in chosen:
+        if name not in EFFECTS:
+            raise ValueError(f"effects: {name!r} is not a mechanical effect; valid: {', '.join(EFFECTS)}")
+    chosen = tuple(e for e in EFFECTS if e in chosen)
+    implied = "two-way" if "push_back" in chosen else "one-way"
+    if mode is not None and mode != implied:
+        raise ValueError(f"mode={mode!r} contradicts effects={chosen!r}: the push-back is what makes the coupling "
+                         "two-way; give one of mode and effects")
+    return implied, chosen
 
 
 @dataclass
@@ -102,15 +171,19 @@ class RigidVentricle:
 
     Args:
         params: the ventricle (the MJCF is built from it).
-        mode: ``"two-way"`` (physical circuit, fluid load) or ``"one-way"``.
+        mode: ``"two-way"`` (every mechanical effect) or ``"one-way"`` (all but the push-back);
+            shorthand for ``effects`` (default two-way).
         control_dt: control step (s), a whole number of physics steps.
-        physics_dt: physics step (s).
-        config: rigid-body numbers the paper does not give (masses, damping, compliance).
+        physics_dt: physics step (s); with inertia off the model steps :data:`QUASI_STATIC_REFINE`
+            times finer.
+        config: rigid-body numbers the paper does not give (masses, damping, contact).
         tcpa_force: ``"stroke"`` or ``"force"`` (TCPA only; see the module docstring).
         tcpa_action: ``"duty"`` or ``"current"`` (as :class:`~softventricle.models.physics.ReducedPhysics`).
         I_max: largest current (A) with ``tcpa_action="current"``.
-        energy_books: keep the two-way work books of :meth:`energy` (off by default: they cost
-            about 0.2 µs per physics step).
+        energy_books: keep the work books of :meth:`energy` (off by default: they cost about
+            1 µs per physics step).
+        effects: the mechanical effects to include, a subset of :data:`EFFECTS` (instead of
+            ``mode``); ``()`` is the quasi-static limit, which equals the reduced model.
 
     Raises:
         ValueError: naming the argument or parameter, before the model compiles.
@@ -121,7 +194,7 @@ class RigidVentricle:
     def __init__(
         self,
         params: VentricleParams,
-        mode: str = "two-way",
+        mode: str | None = None,
         control_dt: float = SAMPLE_DT,
         physics_dt: float = 1e-3,
         config: mjcf.RigidConfig | None = None,
@@ -129,9 +202,12 @@ class RigidVentricle:
         tcpa_action: str = "duty",
         I_max: float = 0.6,
         energy_books: bool = False,
+        effects: Iterable[str] | None = None,
     ) -> None:
-        if mode not in MODES:
-            raise ValueError(f"mode={mode!r} is not valid; valid: {', '.join(MODES)}")
+        self._init_args = dict(params=params, mode=mode, control_dt=control_dt, physics_dt=physics_dt, config=config,
+                               tcpa_force=tcpa_force, tcpa_action=tcpa_action, I_max=I_max,
+                               energy_books=energy_books, effects=None if effects is None else tuple(effects))
+        self.mode, self.effects = check_effects(effects, mode)
         if tcpa_force not in TCPA_FORCE_MODELS:
             raise ValueError(f"tcpa_force={tcpa_force!r} is not valid; valid: {', '.join(TCPA_FORCE_MODELS)}")
         if tcpa_action not in TCPA_ACTIONS:
@@ -139,15 +215,19 @@ class RigidVentricle:
         if not (math.isfinite(I_max) and I_max > 0):
             raise ValueError(f"I_max={I_max} is out of range: must be > 0 A")
         mjcf.check_physics_dt(physics_dt)
-        self.n_sub = check_control_step(control_dt, physics_dt)
-        self.params, self.mode, self.tcpa_force, self.tcpa_action = params, mode, tcpa_force, tcpa_action
-        self.control_dt, self.dt = float(control_dt), float(physics_dt)
+        check_control_step(control_dt, physics_dt)
+        self.push_back = "push_back" in self.effects
+        self.ideal_contact = "contact" not in self.effects
+        refine = 1 if "inertia" in self.effects else QUASI_STATIC_REFINE
+        self.mass_scale = 1.0 / refine**2
+        self.n_sub = check_control_step(control_dt, physics_dt / refine)
+        self.params, self.tcpa_force, self.tcpa_action = params, tcpa_force, tcpa_action
+        self.control_dt, self.dt = float(control_dt), float(physics_dt) / refine
         self.config = config or mjcf.RigidConfig()
         c = awk3.coefficients(params)
         self.c = c
         self.kind = params.kind
-        self.two_way = mode == "two-way"
-        self.energy_books = bool(energy_books) and self.two_way
+        self.energy_books = bool(energy_books)
         if isinstance(params.actuator, TCPAActuator):
             a = params.actuator
             self.I_supply, self.I_ref, self.I_max = a.I, a.I_ref, float(I_max)
@@ -156,16 +236,24 @@ class RigidVentricle:
             self._check_tcpa()
         else:
             self.action_range = (-1.0, 1.0)
-        self.model = mjcf.build_model(params, self.config, physics_dt, two_way=self.two_way)
+        self.model = mjcf.build_model(params, self.config, self.dt, mass_scale=self.mass_scale,
+                                      ideal_contact=self.ideal_contact)
         self.data = mujoco.MjData(self.model)
-        self._warning_numbers = memoryview(self.data.warning.number)  # MuJoCo's counters, one live buffer
-        m = self.model
+        self._rates = awk3.scalar_circuit(c)
+        self._bind()
+        self.reset()
+
+    def _bind(self) -> None:
+        """Addresses and live views into this instance's MjModel and MjData."""
+        m, d = self.model, self.data
+        self._warning_numbers = memoryview(d.warning.number)  # MuJoCo's counters, one live buffer
         self.plate_qadr = int(m.jnt_qposadr[m.joint(mjcf.PLATE_JOINT).id])
         self.plate_dadr = int(m.jnt_dofadr[m.joint(mjcf.PLATE_JOINT).id])
-        self.k_c = params.chamber.k_c
+        self.plate_range = tuple(float(x) for x in mjcf.plate_range(self.params, self.config))
+        self.k_c = self.params.chamber.k_c
         self.k_ref = float(m.qpos_spring[self.plate_qadr])
         self.c_plate = float(m.dof_damping[self.plate_dadr])
-        self.compliance = self.config.chamber_compliance
+        self.plate_moving_mass = float(m.body_subtreemass[m.body(mjcf.PLATE_BODY).id])
         if self.kind == "sea":
             self.motor_qadr = int(m.jnt_qposadr[m.joint(mjcf.MOTOR_JOINT).id])
             self.motor_dadr = int(m.jnt_dofadr[m.joint(mjcf.MOTOR_JOINT).id])
@@ -175,14 +263,24 @@ class RigidVentricle:
             self.muscle_acts: list[int] = []
         else:
             self.motor_qadr = -1
-            self.muscle_acts = [int(m.actuator(mjcf.TCPA_ACTUATOR.format(i)).id) for i in range(params.actuator.phi_M)]
-        self.fluid_area = params.chamber.A_c * units.PA_PER_MMHG  # N per mmHg on the plate
-        d = self.data
+            self.muscle_acts = [int(m.actuator(mjcf.TCPA_ACTUATOR.format(i)).id)
+                                for i in range(self.params.actuator.phi_M)]
         self._qpos, self._qvel = memoryview(d.qpos), memoryview(d.qvel)
         self._qfrc, self._ctrl = memoryview(d.qfrc_applied), memoryview(d.ctrl)
         self._f_act, self._f_spring = memoryview(d.qfrc_actuator), memoryview(d.qfrc_spring)
         self._f_bias, self._f_grav = memoryview(d.qfrc_bias), memoryview(d.qfrc_gravcomp)
-        self.reset()
+        self._f_cons = memoryview(d.qfrc_constraint)
+
+    # ------------------------------------------------------------------ pickling
+
+    def __getstate__(self) -> dict:
+        """Plain data (the arguments and a full :class:`RigidState`): MuJoCo's buffers are rebuilt."""
+        return {"args": self._init_args, "state": self.get_state()}
+
+    def __setstate__(self, state: dict) -> None:
+        """Rebuild from :meth:`__getstate__`'s data; the restored instance steps as the original would."""
+        self.__init__(**state["args"])
+        self.set_state(state["state"])
 
     # ------------------------------------------------------------------ set-up
 
@@ -192,14 +290,13 @@ class RigidVentricle:
         self.k1 = self.params.k_par
         self.d_ed = float(actuation.tcpa_delta_ED(a.F_ext, self.params.chamber.k_c, a.phi_M, m.k_p))
         c = self.c
-        # the activation law a(θ) of the module docstring as a = max(0, (k1·s + F_ext)/(n0 − n1·s)),
-        # s = (θ − θ_on)·ds − d_ed for θ > θ_on, else −d_ed; the "force" model is a = (θ − θ_on)/span
         theta_on, span = float(c.theta_on), float(c.theta_full - c.theta_on)
         if self.tcpa_force == "force":
-            self._muscle_law = (theta_on, 1.0 / span, 0.0, 1.0, 0.0, 1.0, 0.0)
+            law = (theta_on, 1.0 / span, 0.0, 1.0, 0.0, 1.0, 0.0)
         else:
-            self._muscle_law = (theta_on, float(c.dx1) / span, self.d_ed, float(self.k1), float(a.F_ext),
-                                float(a.phi_M) * float(m.F_M0_N), float(a.phi_M) * float(m.k_t))
+            law = (theta_on, float(c.dx1) / span, self.d_ed, float(self.k1), float(a.F_ext),
+                   float(a.phi_M) * float(m.F_M0_N), float(a.phi_M) * float(m.k_t))
+        self._activation = _muscle_activation_law(*law)
         i_max = self.I_supply if self.tcpa_action == "duty" else self.I_max
         s_max = float(self.c.dx1) * max(1.0, (i_max / a.I_ref) ** 2) - self.d_ed
         if not m.F_M0_N - m.k_t * s_max > 0:
@@ -224,12 +321,21 @@ class RigidVentricle:
         self.systole, self.action = False, 0.0
         self.x_offset, self.t_release, self.t_switch, self.cycle_start = 0.0, 1.0, 0.0, 0.0
         self.n = 0
-        self._energy = dict.fromkeys(ENERGY_TERMS, 0.0) if self.energy_books else None
         if self.kind == "sea":
             self._lock(0.0)
         else:
             self._set_muscles()
         mujoco.mj_forward(m, d)
+        self.reset_energy()
+
+    def reset_energy(self) -> None:
+        """Start the work books of :meth:`energy` afresh from the present state (with ``energy_books``)."""
+        if not self.energy_books:
+            self._energy = None
+            return
+        self._energy = dict.fromkeys(ENERGY_TERMS, 0.0)
+        self._energy["stored"] = -self._stored()  # mmHg·mL, the storage when the books start
+        self._energy["kinetic"] = -self._kinetic()
 
     def get_state(self) -> RigidState:
         """A snapshot that :meth:`set_state` restores exactly."""
@@ -250,11 +356,14 @@ class RigidVentricle:
         self.systole, self.action = state.systole, state.action
         self.x_offset, self.t_release, self.t_switch = state.x_offset, state.t_release, state.t_switch
         self.cycle_start, self.n = state.cycle_start, state.n
-        if self.energy_books:
-            self._energy = dict(state.energy) if state.energy is not None else dict.fromkeys(ENERGY_TERMS, 0.0)
         if self.kind == "sea":
             self.model.eq_data[self.brake_id, 0] = state.brake_q
         mujoco.mj_forward(self.model, self.data)
+        if self.energy_books:
+            if state.energy is None:
+                self.reset_energy()
+            else:
+                self._energy = dict(state.energy)
 
     @property
     def time(self) -> float:
@@ -286,40 +395,68 @@ class RigidVentricle:
         """TCPA muscle activation a (1) now; 0 for the SEA."""
         return float(self.data.ctrl[self.muscle_acts[0]]) if self.muscle_acts else 0.0
 
-    def energy(self) -> dict[str, float]:
-        """Work accumulated since the last reset (J), two-way, with ``energy_books=True``.
+    # ------------------------------------------------------------------ energy
 
-        ``actuator``: done on the plate by the actuator; ``damper``: dissipated by the plate's
-        dashpot; ``stroke``: delivered to the fluid, −∫P dV.
+    def _drive_offset(self) -> tuple[float, float]:
+        """The E7 release's drive offset (m) and its rate (m/s) now (0 in systole)."""
+        if self.systole or not self.x_offset:
+            return 0.0, 0.0
+        return awk3.release_offset(self.x_offset, self.t_release, self.time - self.t_switch)
+
+    def _wall_pressure(self) -> float:
+        """The circuit's P_wall (mmHg) now: Eq. 19/24's wall stress at the plate's compression."""
+        off = self._drive_offset()[0]
+        return self._rates(self.P, self.V, self.plate_position - off, 0.0, self.systole)[2]
+
+    def _stored(self) -> float:
+        """The circuit's stored energy now (mmHg·mL): C1·P²/2 in systole, C2·(P − P_wall)²/2 in diastole."""
+        if self.systole:
+            return 0.5 * float(self.c.C1) * self.P**2
+        return 0.5 * float(self.c.C2) * (self.P - self._wall_pressure()) ** 2
+
+    def _kinetic(self) -> float:
+        """Kinetic energy of the plate and what it carries (J)."""
+        return 0.5 * self.plate_moving_mass * self.plate_velocity**2
+
+    def energy(self) -> dict[str, float]:
+        """Work accumulated since the books started (J), with ``energy_books=True``.
+
+        The mechanical books (:data:`MECHANICAL_TERMS`) close as
+        ``actuator + stop = port + damper + kinetic`` and the circuit's (:data:`CIRCUIT_TERMS`)
+        as ``source + switch = stroke + R1 + R3 + stored``, each to the explicit coupling's
+        first-order error; over a periodic cycle ``kinetic`` and ``stored`` vanish.
 
         Raises:
             ValueError: when the books are off (the default; like MuJoCo's energy flag, they cost
-                time on every step) or the coupling is one-way.
+                time on every step).
         """
         if self._energy is None:
-            raise ValueError(f"energy_books={self.energy_books} with mode={self.mode!r}: the energy books are kept "
-                             "only two-way with energy_books=True")
-        return dict(self._energy)
+            raise ValueError(f"energy_books={self.energy_books}: the energy books are kept only with energy_books=True")
+        out = dict(self._energy)
+        out["stored"] += self._stored()
+        out["kinetic"] += self._kinetic()
+        for k in CIRCUIT_TERMS:
+            out[k] *= units.J_PER_MMHG_ML
+        return out
 
     # ------------------------------------------------------------------ actuator
 
     def _lock(self, q: float) -> None:
         """Lock the SEA motor at q (m): PWM off, lead screw self-locking."""
         self.model.eq_data[self.brake_id, 0] = q
-        self.data.eq_active[self.brake_id] = 1
+        self.data.eq_active[self.brake_id] = 0 if self.ideal_contact else 1
         self.data.ctrl[self.motor_act] = 0.0
+        if self.ideal_contact:
+            self._qpos[self.motor_qadr], self._qvel[self.motor_dadr] = q, 0.0
+
+    def _locked(self) -> bool:
+        """Whether the SEA's lead screw holds the carriage (the servo is off)."""
+        return self.kind == "sea" and self.action <= 0.0
 
     def _heating_input(self) -> float:
         if self.tcpa_action == "duty":
             return self.action * (self.I_supply / self.I_ref) ** 2
         return (self.action / self.I_ref) ** 2
-
-    def _activation(self, theta: float) -> float:
-        """TCPA muscle activation a (1) at the thermal state θ (the hot loops inline this)."""
-        theta_on, ds, d_ed, k1, F_ext, n0, n1 = self._muscle_law
-        s = (theta - theta_on) * ds - d_ed if theta > theta_on else -d_ed  # shortening from free length (m)
-        a = (k1 * s + F_ext) / (n0 - n1 * s)
-        return a if a > 0.0 else 0.0
 
     def _set_muscles(self) -> None:
         a = self._activation(self.theta)
@@ -335,11 +472,13 @@ class RigidVentricle:
             if action > 0.0:
                 d.eq_active[self.brake_id] = 0
                 d.ctrl[self.motor_act] = action * float(self.c.v_free)
-            elif action != self.action or d.eq_active[self.brake_id] == 0:
+            elif action != self.action or self.action > 0.0:
                 self._lock(min(max(self.motor_position, 0.0), float(self.c.x_stop)))
         else:
             systole = action > 0.0
         if systole != self.systole:
+            books = self._energy is not None
+            before = self._stored() if books else 0.0
             t = self.time
             if systole:
                 self.cycle_start = t
@@ -347,6 +486,8 @@ class RigidVentricle:
                 _, self.x_offset, self.t_release = awk3.sea_release(self.P, self.V, self.motor_position, self.c)
                 self.t_switch = t
             self.systole = systole
+            if books:
+                self._energy["switch"] += self._stored() - before
         self.action = action
 
     # ------------------------------------------------------------------ stepping
@@ -363,10 +504,10 @@ class RigidVentricle:
         action = check_action(action, lo, hi)
         self._switch(action)
         counters = self._warning_numbers.tobytes()  # a cheap snapshot; counted only if it changes
-        if self.two_way:
-            self._run_two_way(self.n_sub)
+        if self._energy is not None or self.ideal_contact:
+            self._run_exact(self.n_sub)
         else:
-            self._run_one_way(self.n_sub)
+            self._run(self.n_sub)
         self.n += self.n_sub
         now = self._warning_numbers.tobytes()
         raised = now != counters and self._warning_count(now) > self._warning_count(counters)
@@ -394,31 +535,40 @@ class RigidVentricle:
             return self._heating_input(), math.exp(-self.dt / float(c.tau_h))
         return 0.0, math.exp(-self.dt / float(c.tau_c))
 
-    def _run_one_way(self, n: int) -> None:
-        """N physics steps without fluid load: the AWK3 hydraulics with x_drive = q."""
-        c, m, d, dt = self.c, self.model, self.data, self.dt
-        qpos, qvel, iq, iv = self._qpos, self._qvel, self.plate_qadr, self.plate_dadr
-        sea, tcpa = self.kind == "sea", self.kind == "tcpa"
-        retract = sea and self.action < 0.0
-        speed = -self.action * float(c.v_free) * dt
+    def _step_setup(self):
+        """What every physics step of this control step shares (plain floats and bound functions)."""
+        c = self.c
+        tcpa = self.kind == "tcpa"
         u, f = self._thermal_factors() if tcpa else (0.0, 1.0)
-        th_on, ds, d_ed, k1, F_ext, n0, n1 = self._muscle_law if tcpa else (0.0,) * 7
+        retract = self.kind == "sea" and self.action < 0.0
+        speed = -self.action * float(c.v_free) * self.dt if retract else 0.0
+        push = self.k_c * float(c.m_per_ml) if self.push_back else 0.0  # N per mL of fluid gone
+        return tcpa, u, f, retract, speed, push
+
+    def _run(self, n: int) -> None:
+        """N coupled physics steps: the AWK3 circuit at the plate's compression, the push-back load."""
+        m, d, dt = self.model, self.data, self.dt
+        qpos, qvel, qfrc, iq, iv = self._qpos, self._qvel, self._qfrc, self.plate_qadr, self.plate_dadr
+        tcpa, u, f, retract, speed, push = self._step_setup()
+        rates, activation, offset = self._rates, self._activation if tcpa else None, awk3.release_offset
+        V_rest = float(self.c.V_rest)
         ctrl, acts = self._ctrl, self.muscle_acts
         a_held = ctrl[acts[0]] if tcpa else 0.0
-        rates_sys, rates_dia, offset = awk3.hydraulic_rates_systole, awk3.hydraulic_rates_diastole, awk3.release_offset
+        systole, x_off, t_rel, t_sw = self.systole, self.x_offset, self.t_release, self.t_switch
         P, V, theta, t = self.P, self.V, self.theta, self.time
         for _ in range(n):
-            q, v = qpos[iq], qvel[iv]
-            if self.systole:
-                dP, dV = rates_sys(P, V, q, c, maximum=max)[:2]
+            q = qpos[iq]
+            if systole:
+                dP, dV, _ = rates(P, V, q, 0.0, True)
+            elif x_off and t - t_sw < t_rel:  # inside the E7 release
+                off, doff = offset(x_off, t_rel, t - t_sw)
+                dP, dV, _ = rates(P, V, q - off, qvel[iv] + doff, False)
             else:
-                off, doff = offset(self.x_offset, self.t_release, t - self.t_switch)
-                dP, dV = rates_dia(P, V, q - off, v + doff, c, maximum=max)[:2]
-            if tcpa:  # self._activation(theta), inlined
-                sh = (theta - th_on) * ds - d_ed if theta > th_on else -d_ed
-                a = (k1 * sh + F_ext) / (n0 - n1 * sh)
-                if a < 0.0:
-                    a = 0.0
+                dP, dV, _ = rates(P, V, q, qvel[iv], False)
+            if push:
+                qfrc[iv] = push * (V_rest - V)  # k_c·x_p: the wall relaxed by the fluid that has left
+            if tcpa:
+                a = activation(theta)
                 if a != a_held:
                     for j in acts:
                         ctrl[j] = a
@@ -432,38 +582,39 @@ class RigidVentricle:
             t += dt
         self.P, self.V, self.theta = P, V, theta
 
-    def _retract(self, speed: float) -> None:
-        """Move the SEA lead-screw lock towards home by ``speed`` (m per physics step)."""
-        lock = self._brake_q[0] - speed
-        self._brake_q[0] = lock if lock > 0.0 else 0.0
-
-    def _run_two_way(self, n: int) -> None:
-        """N physics steps of the physical circuit (fluid load on the plate)."""
+    def _run_exact(self, n: int) -> None:
+        """:meth:`_run` with the work books and the ideal contacts (the slower path)."""
         c, m, d, dt = self.c, self.model, self.data, self.dt
         qpos, qvel, qfrc, iq, iv = self._qpos, self._qvel, self._qfrc, self.plate_qadr, self.plate_dadr
-        f_act, f_spring, f_bias, f_grav = self._f_act, self._f_spring, self._f_bias, self._f_grav
-        sea, tcpa = self.kind == "sea", self.kind == "tcpa"
-        retract = sea and self.action < 0.0
-        speed = -self.action * float(c.v_free) * dt
-        u, f = self._thermal_factors() if tcpa else (0.0, 1.0)
-        P_th, inv_R2, P_ref, inv_R4 = float(c.P_th), 1.0 / float(c.R2), float(c.P_ref), 1.0 / float(c.R4)
-        mlpm, inv_C = float(c.ml_per_m), 1.0 / self.compliance
-        area, k_c, k_ref, c_plate = self.fluid_area, self.k_c, self.k_ref, self.c_plate
-        j_per, books = units.J_PER_MMHG_ML, self._energy is not None
-        w_act, w_damp, w_stroke = (self._energy[k] for k in ENERGY_TERMS) if books else (0.0, 0.0, 0.0)
-        th_on, ds, d_ed, k1, F_ext, n0, n1 = self._muscle_law if tcpa else (0.0,) * 7
+        f_act, f_spring, f_bias, f_grav, f_cons = self._f_act, self._f_spring, self._f_bias, self._f_grav, self._f_cons
+        tcpa, u, f, retract, speed, push = self._step_setup()
+        rates, activation, offset = self._rates, self._activation if tcpa else None, awk3.release_offset
+        V_rest = float(c.V_rest)
+        C1, R1, G3 = float(c.C1), float(c.R1), float(c.G3)
+        k_c, k_ref, c_plate = self.k_c, self.k_ref, self.c_plate
+        lo, hi = self.plate_range
+        ideal, sea = self.ideal_contact, self.kind == "sea"
+        iqm, ivm = self.motor_qadr, (self.motor_dadr if sea else -1)
+        x_stop, locked = float(c.x_stop), self._locked()
+        books = self._energy
         ctrl, acts = self._ctrl, self.muscle_acts
         a_held = ctrl[acts[0]] if tcpa else 0.0
-        P, V, theta = self.P, self.V, self.theta
+        systole, x_off, t_rel, t_sw = self.systole, self.x_offset, self.t_release, self.t_switch
+        P, V, theta, t = self.P, self.V, self.theta, self.time
         for _ in range(n):
-            q = qpos[iq]
-            Q = (P - P_th) * inv_R2 if P > P_th else (P - P_ref) * inv_R4 if P < P_ref else 0.0  # Q_out − Q_in
-            qfrc[iv] = -area * P
-            if tcpa:  # self._activation(theta), inlined
-                sh = (theta - th_on) * ds - d_ed if theta > th_on else -d_ed
-                a = (k1 * sh + F_ext) / (n0 - n1 * sh)
-                if a < 0.0:
-                    a = 0.0
+            q, v = qpos[iq], qvel[iv]
+            if systole:
+                dP, dV, P_wall = rates(P, V, q, 0.0, True)
+            elif x_off and t - t_sw < t_rel:
+                off, doff = offset(x_off, t_rel, t - t_sw)
+                dP, dV, P_wall = rates(P, V, q - off, v + doff, False)
+            else:
+                dP, dV, P_wall = rates(P, V, q, v, False)
+            load = push * (V_rest - V)
+            if push:
+                qfrc[iv] = load
+            if tcpa:
+                a = activation(theta)
                 if a != a_held:
                     for j in acts:
                         ctrl[j] = a
@@ -472,19 +623,43 @@ class RigidVentricle:
             elif retract:
                 self._retract(speed)
             mujoco.mj_step(m, d)
-            dq = qpos[iq] - q
-            if books:
-                # the actuator's force on the plate at the start of the step: everything but the
-                # joint's own spring (the chamber), its dashpot and the fluid
-                F = f_act[iv] + f_spring[iv] + k_c * (q - k_ref) - f_bias[iv] + f_grav[iv]
-                w_act += F * dq
-                w_damp += c_plate * qvel[iv] * dq
-                w_stroke += P * Q * dt * j_per
-            P += (mlpm * dq - dt * Q) * inv_C
-            V -= dt * Q
+            if ideal:  # project onto the limits: no penetration, an inelastic stop
+                if qpos[iq] < lo or qpos[iq] > hi:
+                    qpos[iq] = lo if qpos[iq] < lo else hi
+                    qvel[iv] = 0.0
+                if sea:
+                    if locked:
+                        qpos[iqm], qvel[ivm] = self._brake_q[0], (-speed / dt if retract and self._brake_q[0] else 0.0)
+                    elif qpos[iqm] > x_stop:
+                        qpos[iqm] = x_stop
+                        if qvel[ivm] > 0.0:
+                            qvel[ivm] = 0.0
+            if books is not None:
+                dq = qpos[iq] - q
+                # forces over the step, computed by mj_step at its start: the actuator's is everything
+                # on the plate but the chamber spring (the joint's), its damping, the load and the limits
+                books["actuator"] += (f_act[iv] + f_spring[iv] + k_c * (q - k_ref) - f_bias[iv] + f_grav[iv]) * dq
+                books["port"] += (k_c * (q - k_ref) - load) * dq
+                books["damper"] += c_plate * qvel[iv] * dq
+                books["stop"] += f_cons[iv] * dq
+                Q = -dV
+                books["stroke"] += P * Q * dt
+                if systole:
+                    i = Q + C1 * dP  # the current through R1
+                    books["source"] += P_wall * i * dt
+                    books["R1"] += R1 * i * i * dt
+                else:
+                    books["source"] += P_wall * Q * dt
+                    books["R3"] += (P - P_wall) ** 2 * G3 * dt
+            P += dt * dP
+            V += dt * dV
+            t += dt
         self.P, self.V, self.theta = P, V, theta
-        if books:
-            self._energy = dict(zip(ENERGY_TERMS, (w_act, w_damp, w_stroke), strict=True))
+
+    def _retract(self, speed: float) -> None:
+        """Move the SEA lead-screw lock towards home by ``speed`` (m per physics step)."""
+        lock = self._brake_q[0] - speed
+        self._brake_q[0] = lock if lock > 0.0 else 0.0
 
     # ------------------------------------------------------------------ read-outs
 
@@ -493,15 +668,7 @@ class RigidVentricle:
         c = self.c
         q, v = self.plate_position, self.plate_velocity
         Q_in, Q_out = awk3.valve_flows(self.P, c, maximum=max)
-        if self.two_way:
-            iv = self.plate_dadr
-            F = self._f_act[iv] + self._f_spring[iv] + self.k_c * (q - self.k_ref) - self._f_bias[iv] \
-                + self._f_grav[iv]
-            P_wall = units.force_to_mmhg(F - self.k_c * q, self.params.chamber.A_c)
-        else:
-            off = 0.0 if self.systole else awk3.release_offset(self.x_offset, self.t_release,
-                                                               self.time - self.t_switch)[0]
-            P_wall = float(awk3.wall_pressure(q - off, self.V, c))
+        P_wall = self._wall_pressure()
         if self.kind == "sea":
             z, dz = self.motor_position, float(self.data.qvel[self.motor_dadr])
             power = max(0.0, float(self.data.actuator_force[self.motor_act]) * dz)
@@ -527,6 +694,24 @@ class RigidVentricle:
             "action": self.action,
             "power": power,
         }
+
+
+def _muscle_activation_law(theta_on: float, ds: float, d_ed: float, k1: float, F_ext: float, n0: float,
+                           n1: float):
+    """The TCPA muscles' activation a(θ) (1) as a function of the thermal state θ (1).
+
+    ``a = max(0, (k1·s + F_ext)/(n0 − n1·s))`` with the shortening from free length
+    s = (θ − θ_on)·ds − δ_ED above the activation onset θ_on, else −δ_ED (m): the activation
+    whose stiff-actuator static equilibrium is the reduced model's compression (module
+    docstring); the ``"force"`` model passes ds = 1/span, k1 = n0 = 1, n1 = d_ed = F_ext = 0.
+    """
+
+    def activation(theta: float) -> float:
+        s = (theta - theta_on) * ds - d_ed if theta > theta_on else -d_ed
+        a = (k1 * s + F_ext) / (n0 - n1 * s)
+        return a if a > 0.0 else 0.0
+
+    return activation
 
 
 # --------------------------------------------------------------------------- whole cycles
@@ -571,6 +756,11 @@ def plate_trace(rows: list[dict[str, float]]) -> dict[str, np.ndarray]:
             "v": np.array([r["plate_velocity"] for r in rows]), "z": np.array([r[z] for r in rows])}
 
 
+def _effects_tag(effects: tuple[str, ...]) -> str:
+    """The solver name's suffix for effects other than a mode's: ``""`` or ``"[inertia,contact]"``."""
+    return "" if effects in MODE_EFFECTS.values() else f"[{','.join(effects)}]"
+
+
 MAX_STEPS_PER_CYCLE = 300_000
 """Work budget of :func:`simulate_rigid`: physics steps per cycle (a 300 s cycle at 1 ms, about
 1.5 s of wall time per cycle; the paper's 30 s cycle takes 30,000)."""
@@ -603,25 +793,18 @@ class _FillSteps:
 class _Filler:
     """Tops a cycle that ejected nothing up to its periodic volume (:func:`.solvers.fill_deficit`).
 
-    The deficit of the lowest pressure below P_ref becomes a volume through the chamber's
-    elastance: one-way the wall's, k_c/A_c² (the pressure moves with it); two-way the fluid
-    node's compliance C in series with the plate on its stiffest springs, C + A_c²/k (the
-    volume enters the node, raising P by ΔV/C, and the plate then yields). Unlike the reduced
-    solvers, which solve the shut-valve cycle for the limit in one step, the steps here are
-    damped (:class:`_FillSteps`).
+    The deficit of the lowest pressure below P_ref becomes a volume through the wall's
+    elastance k_c/A_c² (the pressure moves with it; with the push-back the plate yields a little,
+    so the step undershoots and the next one completes it). Unlike the reduced solvers, which
+    solve the shut-valve cycle for the limit in one step, the steps here are damped
+    (:class:`_FillSteps`).
     """
 
     def __init__(self, sim: RigidVentricle, tol: float) -> None:
         self.sim, self.tol = sim, tol
         self.topped = False
         self.steps = _FillSteps()
-        c = sim.c
-        self.E_wall = float(c.K / c.ml_per_m)
-        if sim.two_way:
-            k = sum(mjcf.plate_stiffnesses(sim.params).values())
-            self.E = 1.0 / (sim.compliance + float(c.ml_per_m) * sim.params.chamber.A_c * units.PA_PER_MMHG / k)
-        else:
-            self.E = self.E_wall
+        self.E = float(sim.c.E_wall)
 
     def __call__(self, rows: list[dict[str, float]], P0: float) -> bool:
         """Take a step from one recorded cycle that began at pressure P0; returns whether it did."""
@@ -633,14 +816,14 @@ class _Filler:
         if dV == 0.0:
             return False
         sim.V += dV
-        sim.P += dV / sim.compliance if sim.two_way else self.E_wall * dV
+        sim.P += self.E * dV
         self.topped = True
         return True
 
 
 def simulate_rigid(
     params: VentricleParams,
-    mode: str = "two-way",
+    mode: str | None = None,
     cycles: int | None = None,
     physics_dt: float = 1e-3,
     tol: float = 1e-6,
@@ -649,6 +832,7 @@ def simulate_rigid(
     tcpa_force: str = "stroke",
     return_sim: bool = False,
     energy_books: bool = False,
+    effects: Iterable[str] | None = None,
 ):
     """Periodic cycle of the rigid-body model under the paper's protocol, like ``simulate``.
 
@@ -657,7 +841,7 @@ def simulate_rigid(
 
     Args:
         params: the ventricle.
-        mode: ``"two-way"`` or ``"one-way"``.
+        mode: ``"two-way"`` (default) or ``"one-way"``; shorthand for ``effects``.
         cycles: cycles to run (the last is reported); None iterates until P (mmHg) and V (mL)
             repeat over a cycle within ``tol`` (at most ``max_cycles``), then reports one more.
         physics_dt: physics step (s).
@@ -666,7 +850,8 @@ def simulate_rigid(
         config: rigid-body numbers (masses, damping, contact, compliance); illustrative defaults.
         tcpa_force: ``"stroke"`` or ``"force"`` (TCPA).
         return_sim: also return the simulator (at the end of the reported cycle) and the rows.
-        energy_books: keep the simulator's two-way work books for the reported cycle.
+        energy_books: keep the simulator's work books for the reported cycle.
+        effects: the mechanical effects (a subset of :data:`EFFECTS`) instead of ``mode``.
 
     Returns:
         A :class:`~softventricle.models.simulate.CycleResult` with ``solver="rigid-<mode>"`` (and
@@ -692,7 +877,7 @@ def simulate_rigid(
                          f"budget of {MAX_STEPS_PER_CYCLE:.0e}; valid: t_cycle ≤ "
                          f"{MAX_STEPS_PER_CYCLE * physics_dt:g} s")
     sim = RigidVentricle(params, mode=mode, control_dt=SAMPLE_DT, physics_dt=physics_dt, config=config,
-                         tcpa_force=tcpa_force, energy_books=energy_books)
+                         tcpa_force=tcpa_force, energy_books=energy_books, effects=effects)
     protocol = PaperProtocol(params, SAMPLE_DT)
     n = 0
     if cycles is None:
@@ -716,11 +901,10 @@ def simulate_rigid(
             run_cycle(sim, protocol)
             n += 1
     P0, V0 = sim.P, sim.V
-    if sim.energy_books:  # the books of the reported cycle alone
-        sim._energy = dict.fromkeys(ENERGY_TERMS, 0.0)
+    sim.reset_energy()  # the books of the reported cycle alone
     rows = run_cycle(sim, protocol, record=True)
     n += 1
     err = max(abs(sim.P - P0), abs(sim.V - V0))
     trace = trace_from_readouts(rows, sim.c, n, err)
-    result = CycleResult(params, trace, compute_metrics(trace), f"rigid-{mode}")
+    result = CycleResult(params, trace, compute_metrics(trace), f"rigid-{sim.mode}" + _effects_tag(sim.effects))
     return (result, sim, rows) if return_sim else result

@@ -153,12 +153,18 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         for b in backends:
             results[b] = ev.evaluate(setup, controllers, b, policies, offline, progress=lambda: bar.update(1))
     rows, episodes = results[args.backend]
-    doc: dict[str, Any] = {"rows": rows, "mean_loop_error": ev.mean_loop_error(rows), "backend": args.backend,
-                           "setup": _setup_doc(setup, policies)}
+
+    def block(b: str) -> dict[str, Any]:
+        b_rows, b_episodes = results[b]
+        out: dict[str, Any] = {"backend": b, "rows": b_rows, "mean_loop_error": ev.mean_loop_error(b_rows)}
+        if b != "reduced":  # the sim-to-sim gap: the same cycles scored against the reduced model's loops
+            out["mean_loop_error_vs_reduced_loops"] = ev.mean_loop_error(
+                ev.reduced_loop_errors(setup, b_rows, b_episodes))
+        return out
+
+    doc: dict[str, Any] = {**block(args.backend), "setup": _setup_doc(setup, policies)}
     if len(backends) > 1:
-        other = backends[1]
-        doc["other_backend"] = {"backend": other, "rows": results[other][0],
-                                "mean_loop_error": ev.mean_loop_error(results[other][0])}
+        doc["other_backend"] = block(backends[1])
     if plot is not None:
         make_parent(plot, args)
         plot_loops(setup, controllers, episodes, plot, args.backend)
@@ -206,13 +212,20 @@ def format_table(doc: dict[str, Any]) -> str:
             o = extra[(r["controller"], r["target"])]
             line += f"  | {'':>6} " + "".join(f"{o[k]:>12.4g}" for k in keys)
         lines.append(line)
-    lines += ["", f"{'mean loop error':<16}{main:>10}" + (f"{other['backend']:>10}{'gap':>10}" if other else "")]
+    rigid = doc if main != "reduced" else other
+    vs_reduced = rigid.get("mean_loop_error_vs_reduced_loops") if rigid else None
+    lines += ["", "mean loop error, each backend against its own loops of the targets"
+              + ("; 'rigid on reduced loops': the rigid runs scored against the reduced model's loops "
+                 "(the sim-to-sim gap)" if vs_reduced else ""),
+              f"{'controller':<16}{main:>10}" + (f"{other['backend']:>10}" if other else "")
+              + (f"{'rigid on reduced loops':>24}" if vs_reduced else "")]
     means = doc["mean_loop_error"]
     for c, v in means.items():
         line = f"{c:<16}{v:>10.4g}"
         if other:
-            o = other["mean_loop_error"][c]
-            line += f"{o:>10.4g}{o - v:>+10.4g}"
+            line += f"{other['mean_loop_error'][c]:>10.4g}"
+        if vs_reduced:
+            line += f"{vs_reduced[c]:>24.4g}"
         lines.append(line)
     for rl_name in ("ppo", "sac"):
         if rl_name in means and {"oracle", "optimised", "open_loop"} <= set(means):
@@ -235,6 +248,7 @@ def plot_loops(setup: ev.EvalSetup, controllers: list[str], episodes: dict[str, 
     colours = plt.cm.tab10(np.arange(len(controllers)))
     for k, t in enumerate(setup.targets):
         ax = axes[k // cols][k % cols]
+        t = t.for_backend(backend)  # the target's loop on the backend plotted
         ax.plot(np.append(t.V, t.V[0]), np.append(t.P, t.P[0]), "k--", lw=1.6, label="target")
         for c, col in zip(controllers, colours, strict=True):
             ep = episodes[f"{c}/{t.name}"]

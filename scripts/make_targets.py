@@ -5,8 +5,10 @@
 Each target is the periodic P–V loop of the reduced-order model (through the physics
 interface at a 0.1 s control step) at parameters drawn around the preset's (afterload R2 and
 the preload) under an open-loop :class:`~softventricle.controllers.open_loop.Schedule` drawn
-at random — feasible by construction, for the plant in its ``meta``. Train and held-out
-targets are separate draws of one seeded generator.
+at random — feasible by construction, for the plant in its ``meta``. Each also holds the
+rigid-body model's loop under the same schedule on the same plant (``backends["rigid"]``,
+two-way, 1 ms physics), so that each backend is scored against what it can trace. Train and
+held-out targets are separate draws of one seeded generator.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from softventricle.controllers.open_loop import BatchSchedule
+from softventricle.controllers.open_loop import BatchSchedule, Schedule
 from softventricle.envs.targets import TargetLoop
 from softventricle.models.parameters import get_preset, with_overrides
 from softventricle.models.physics import BatchReducedPhysics
@@ -69,14 +71,43 @@ def periodic_loops(preset: str, knobs: list[dict[str, float]], plants: list[dict
              "t_cycle": params[i].protocol.t_cycle, "closure": float(closure[i])} for i in range(len(params))]
 
 
+def rigid_loops(preset: str, knobs: list[dict[str, float]], plants: list[dict[str, float]],
+                cycles: int = 12) -> list[dict]:
+    """The rigid-body model's loops under the same schedules on the same plants (:func:`periodic_loops`'s form).
+
+    The two-way model (every mechanical effect) at 1 ms physics and the targets' control step,
+    the last of ``cycles`` cycles from rest, each with the closure error of that cycle.
+    """
+    from softventricle.models.rigid import RigidVentricle
+
+    out = []
+    for knob, plant in zip(knobs, plants, strict=True):
+        params = with_overrides(get_preset(preset), dict(plant or {}))
+        sim = RigidVentricle(params, control_dt=CONTROL_DT)
+        schedule = Schedule(params, CONTROL_DT, **knob)
+        n = schedule.steps_per_cycle
+        P, V = np.empty(n), np.empty(n)
+        for _ in range(cycles):
+            for k in range(n):
+                r = sim.readouts()
+                P[k], V[k] = r["P"], r["V"]
+                sim.step(schedule(r))
+        r = sim.readouts()
+        out.append({"P": P.round(6).tolist(), "V": V.round(6).tolist(),
+                    "closure": max(abs(r["P"] - P[0]), abs(r["V"] - V[0]))})
+    return out
+
+
 def periodic_loop(preset: str, knobs: dict[str, float], plant: dict[str, float] | None = None,
                   cycles: int = 12) -> dict:
     """One target: the last of ``cycles`` cycles of the preset with ``plant``'s overrides under the schedule."""
     return periodic_loops(preset, [knobs], [plant or {}], cycles)[0]
 
 
-def draw_set(preset: str, which: str, count: int, rng: np.random.Generator) -> list[dict]:
+def draw_set(preset: str, which: str, count: int, rng: np.random.Generator, rigid: bool = True) -> list[dict]:
     """``count`` targets of one preset drawn from ``rng`` (schedule knobs, then plant, per target).
+
+    With ``rigid`` each also holds the rigid-body model's loop (:func:`rigid_loops`).
 
     Raises:
         RuntimeError: if a loop is not periodic after 12 cycles.
@@ -87,12 +118,17 @@ def draw_set(preset: str, which: str, count: int, rng: np.random.Generator) -> l
                       for k, (lo, hi) in SCHEDULE_RANGES[preset].items()})
         plants.append({k: float(f"{rng.uniform(lo, hi):.4g}") for k, (lo, hi) in PARAM_RANGES[preset].items()})
     loops = []
-    for i, loop in enumerate(periodic_loops(preset, knobs, plants)):
-        closure = loop.pop("closure")
-        if closure > 1e-3:
-            raise RuntimeError(f"{preset} {which} {i}: not periodic after 12 cycles ({closure:.2g})")
-        loops.append({"name": f"{preset}-{which.replace('_', '')}-{i:02d}", **loop,
-                      "meta": {"preset": preset, "schedule": knobs[i], "params": plants[i]}})
+    rigid_of = rigid_loops(preset, knobs, plants) if rigid else [None] * count
+    for i, (loop, rig) in enumerate(zip(periodic_loops(preset, knobs, plants), rigid_of, strict=True)):
+        for backend, each in (("reduced", loop), ("rigid", rig)):
+            closure = each.pop("closure") if each is not None else 0.0
+            if closure > 1e-3:
+                raise RuntimeError(f"{preset} {which} {i} ({backend}): not periodic after 12 cycles ({closure:.2g})")
+        entry = {"name": f"{preset}-{which.replace('_', '')}-{i:02d}", **loop,
+                 "meta": {"preset": preset, "schedule": knobs[i], "params": plants[i]}}
+        if rig is not None:
+            entry["backends"] = {"rigid": rig}
+        loops.append(entry)
     return loops
 
 
@@ -112,9 +148,10 @@ def training_targets(preset: str, count: int, seed: int) -> list[TargetLoop]:
 
     The library's 16 training loops are few for a policy to generalise from; these are more
     draws of the same generator (same knob and plant ranges) from another seed, disjoint from
-    the held-out set with probability one.
+    the held-out set with probability one. They hold the reduced model's loop only (training
+    runs on the reduced backend; on the rigid one they are scored against that loop).
     """
-    loops = draw_set(preset, "train", count, np.random.default_rng(seed))
+    loops = draw_set(preset, "train", count, np.random.default_rng(seed), rigid=False)
     return [TargetLoop(f"{preset}-extra{seed}-{i:04d}", np.array(d["phase"]), np.array(d["P"]), np.array(d["V"]),
                        float(d["t_cycle"]), d["meta"]) for i, d in enumerate(loops)]
 

@@ -24,7 +24,7 @@ from softventricle.models import mjcf
 from softventricle.models.metrics import METRIC_UNITS
 from softventricle.models.mjcf import RigidConfig
 from softventricle.models.parameters import get_preset, parse_values, with_overrides
-from softventricle.models.rigid import RigidVentricle, run_cycle, simulate_rigid
+from softventricle.models.rigid import MODE_EFFECTS, RigidVentricle, run_cycle, simulate_rigid
 from softventricle.models.simulate import simulate
 from softventricle.scripts.common import (
     TABLE_KEYS,
@@ -115,26 +115,36 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
 DAMPING_RATIOS: tuple[float, ...] = (0.2, 0.5, 1.0)
 """The plate's structural damping ratios the paper cannot pin down; compare reports the spread."""
 
-COMPLIANCES: tuple[float, ...] = (0.01, 0.03, 0.1)
-"""Two-way node compliances (mL/mmHg) the paper cannot pin down; compare reports the spread."""
-
 SPREAD_KEYS: tuple[str, ...] = ("SV", "EDV", "ESV", "P_max", "t_IVC", "t_ejection", "t_IVR", "t_filling")
+"""The metrics whose spread over the damping ratios compare reports."""
+
+
+def relative_difference(metrics: dict[str, float], reference: dict[str, float]) -> dict[str, float | None]:
+    """(metric − reference)/|reference| per metric; None where the reference is 0 (to 1e-12)."""
+    return {k: (metrics[k] - reference[k]) / abs(reference[k]) if abs(reference[k]) > 1e-12 else None
+            for k in reference}
 
 
 def compare_scenarios(
     params, param: str | None = None, values: list | None = None, mode: str = "two-way", physics_dt: float = 1e-3
 ) -> tuple[dict[str, Any], list]:
-    """The ``compare --json`` document (reduced vs rigid metrics per scenario) and the loops.
+    """The ``compare --json`` document (reduced vs rigid, effect by effect, per scenario) and the loops.
 
-    Each scenario also runs the rigid model at every damping ratio of :data:`DAMPING_RATIOS`
-    and (two-way) every node compliance of :data:`COMPLIANCES`, one at a time, and reports
-    per metric of :data:`SPREAD_KEYS` ``{"min", "max", "spread"}``: what the comparison
-    rests on that the paper does not give.
+    Per scenario: the reduced model (the reference solver; TCPAs through the thermal state, as
+    every physics interface drives them), the rigid model's quasi-static limit (no mechanical
+    effect, ``effects=()``), the full model of ``mode`` (every effect it stands for), and for
+    each of those effects the model with that effect *alone* and the full model *without* it,
+    each as metrics and as relative differences from the reduced model: a difference between
+    the backends is attributed to an effect when it vanishes without it. The rigid model also
+    runs at each damping ratio of :data:`DAMPING_RATIOS` (``damping_spread``: min, max, spread
+    per metric of :data:`SPREAD_KEYS`), a number the paper does not give.
 
     Returns:
-        ``(doc, loops)`` with ``doc = {"preset", "mode", "physics_dt", "damping_ratios",
-        "scenarios": [{"param", "value", "reduced", "rigid", "difference", "damping_spread"}],
-        "metric_units"}`` and ``loops`` a list of ``(param, value, reduced_trace, rigid_trace)``.
+        ``(doc, loops)`` with ``doc = {"preset", "mode", "effects", "physics_dt", "damping_ratios",
+        "scenarios": [{"param", "value", "reduced", "quasi_static", "rigid", "difference",
+        "relative": {"quasi_static", "full", "alone": {effect: ...}, "without": {effect: ...}},
+        "alone": {effect: metrics}, "without": {effect: metrics}, "damping_spread"}], "metric_units"}``
+        and ``loops`` a list of ``(param, value, reduced_trace, rigid_trace)``.
 
     Raises:
         ValueError: for --param without --values (or the reverse) or invalid values.
@@ -144,40 +154,49 @@ def compare_scenarios(
     settings = [(None, None)] if param is None else [(param, v) for v in values]
     points = [(name, raw, params if name is None else with_overrides(params, {name: raw})) for name, raw in settings]
     default = RigidConfig()
+    full = MODE_EFFECTS[mode]
     scenarios, loops = [], []
     for name, raw, p in points:
-        red = simulate(p)
-        rig = simulate_rigid(p, mode=mode, physics_dt=physics_dt, config=default)
+        red = simulate(with_overrides(p, {"drive": "thermal"}) if p.kind == "tcpa" else p)
 
-        def spread(configs, p=p, rig=rig):
-            runs = [rig] + [simulate_rigid(p, mode=mode, physics_dt=physics_dt, config=cfg) for cfg in configs]
-            out = {}
-            for k in SPREAD_KEYS:
-                vals = [r.metrics[k] for r in runs]
-                out[k] = {"min": min(vals), "max": max(vals), "spread": max(vals) - min(vals)}
-            return out
+        def rigid(effects, config=default, p=p):
+            return simulate_rigid(p, effects=effects, physics_dt=physics_dt, config=config)
 
+        rig, quasi = rigid(full), rigid(())
+        alone = {e: rigid((e,)).metrics for e in full}
+        without = {e: rigid(tuple(x for x in full if x != e)).metrics for e in full}
+        runs = [rig] + [rigid(full, replace(default, damping_ratio=z)) for z in DAMPING_RATIOS
+                        if z != default.damping_ratio]
+        spread = {}
+        for k in SPREAD_KEYS:
+            vals = [r.metrics[k] for r in runs]
+            spread[k] = {"min": min(vals), "max": max(vals), "spread": max(vals) - min(vals)}
         value = None if name is None else (p.get(name) if name not in ("R2_scale", "PWM", "EDV") else float(raw))
-        scenario = {
+        ref = red.metrics
+        scenarios.append({
             "param": name,
             "value": value,
-            "reduced": red.metrics,
+            "reduced": ref,
+            "quasi_static": quasi.metrics,
             "rigid": rig.metrics,
-            "difference": {k: rig.metrics[k] - red.metrics[k] for k in red.metrics},
-            "damping_spread": spread([replace(default, damping_ratio=z) for z in DAMPING_RATIOS
-                                      if z != default.damping_ratio]),
-        }
-        if mode == "two-way":
-            scenario["compliance_spread"] = spread([replace(default, chamber_compliance=cc) for cc in COMPLIANCES
-                                                    if cc != default.chamber_compliance])
-        scenarios.append(scenario)
+            "difference": {k: rig.metrics[k] - ref[k] for k in ref},
+            "alone": alone,
+            "without": without,
+            "relative": {
+                "quasi_static": relative_difference(quasi.metrics, ref),
+                "full": relative_difference(rig.metrics, ref),
+                "alone": {e: relative_difference(m, ref) for e, m in alone.items()},
+                "without": {e: relative_difference(m, ref) for e, m in without.items()},
+            },
+            "damping_spread": spread,
+        })
         loops.append((name, value, red.trace, rig.trace))
     doc = {
         "preset": params.preset,
         "mode": mode,
+        "effects": list(full),
         "physics_dt": physics_dt,
         "damping_ratios": list(DAMPING_RATIOS),
-        "chamber_compliances": list(COMPLIANCES),
         "scenarios": scenarios,
         "metric_units": METRIC_UNITS,
     }
@@ -217,23 +236,30 @@ def cmd_compare(args: argparse.Namespace) -> int:
         json.dump(doc, sys.stdout)
         sys.stdout.write("\n")
         return 0
+    effects = doc["effects"]
     for sc in doc["scenarios"]:
         head = "preset" if sc["param"] is None else f"{sc['param']} = {sc['value']}"
-        print(f"{params.preset.upper()} {head}: reduced-order vs rigid-body ({args.coupling})")
-        print(f"  {'metric':12s} {'unit':8s} {'reduced':>11s} {'rigid':>11s} {'rigid-red':>11s} {'rel':>8s}")
+        print(f"{params.preset.upper()} {head}: reduced-order vs rigid-body ({args.coupling}: {', '.join(effects)})")
+        cols = "".join(f" {'no ' + e:>14s}" for e in effects)
+        print(f"  {'metric':12s} {'unit':8s} {'reduced':>10s} {'rigid':>10s} {'rigid/red':>10s} "
+              f"{'quasi-st.':>10s}{cols}   [ζ spread]")
+        rel = sc["relative"]
+
+        def pct(x):
+            return "       n/a" if x is None else f"{x * 100:+9.2f}%"
+
         for k in TABLE_KEYS:
             a, b = sc["reduced"][k], sc["rigid"][k]
-            rel = f"{(b - a) / abs(a) * 100:+7.2f}%" if abs(a) > 1e-12 else "     n/a"
-            cols = ""
-            for key in ("damping_spread", "compliance_spread"):
-                sp = sc.get(key, {}).get(k)
-                cols += f"  [{sp['min']:.4g}, {sp['max']:.4g}]" if sp else ""
-            print(f"  {k:12s} {METRIC_UNITS[k]:8s} {a:11.4g} {b:11.4g} {b - a:+11.4g} {rel}{cols}")
+            without = "".join(f" {pct(rel['without'][e][k]):>14s}" for e in effects)
+            sp = sc["damping_spread"].get(k)
+            zs = f"  [{sp['min']:.4g}, {sp['max']:.4g}]" if sp else ""
+            print(f"  {k:12s} {METRIC_UNITS[k]:8s} {a:10.4g} {b:10.4g} {pct(rel['full'][k])} "
+                  f"{pct(rel['quasi_static'][k])}{without}{zs}")
         zs = ", ".join(f"{z:g}" for z in doc["damping_ratios"])
-        cs = ", ".join(f"{z:g}" for z in doc["chamber_compliances"])
-        print(f"  [min, max] of the rigid model over the plate's damping ratio ζ ∈ {{{zs}}}"
-              + (f" and the node compliance C ∈ {{{cs}}} mL/mmHg" if "compliance_spread" in sc else "")
-              + " (neither is in the paper)")
+        print("  rigid/red: the full rigid model's difference from the reduced model; quasi-st.: the rigid model "
+              "with no mechanical effect; 'no X': the full model without effect X (a difference that vanishes there "
+              f"comes from X); [ζ spread]: the rigid model over the plate's damping ratio ζ ∈ {{{zs}}} (not in the "
+              "paper)")
     if plot:
         print(f"wrote {plot}")
     return 0

@@ -459,3 +459,15 @@ def test_the_shipped_policy_meets_the_issue_bar_on_the_held_out_targets():
                        policies={"ppo": policy})
     m = mean_loop_error(rows)
     assert m["ppo"] <= 1.25 * m["oracle"] and m["ppo"] < m["optimised"] and m["ppo"] <= 0.5 * m["open_loop"]
+
+
+def test_optimiser_grids_stay_within_the_knob_ranges():
+    """The coarse grid's last point was 0.3 + 7·0.1 = 1.0000000000000002 for the SEA level, which
+    Schedule (rightly) refuses: `ventricle evaluate --preset sea` failed on it."""
+    from softventricle.controllers import optimise
+
+    for kind, knobs in optimise.KNOBS.items():
+        grid = optimise._grid(kind, 0, None)
+        for k in knobs:
+            assert grid[k.name].min() >= k.lo and grid[k.name].max() <= k.hi, (kind, k.name)
+            assert grid[k.name].max() == k.hi

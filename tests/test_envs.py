@@ -334,3 +334,76 @@ def test_vector_reset_with_one_target_per_sub_env():
     assert [p.get("F_ext") for p in vec.params] == [t.meta["params"]["F_ext"] for t in held]
     with pytest.raises(ValueError, match="2 targets for 3 sub-envs"):
         vec.reset(seed=0, options={"target": held[:2]})
+
+
+# --------------------------------------------------------------------------- one pump, two fidelities
+
+
+def test_make_and_make_vec_default_to_the_same_backend():
+    from softventricle.envs.ventricle_env import DEFAULT_BACKEND
+
+    for env_id in IDS:
+        single = gym.make(env_id, disable_env_checker=True).unwrapped
+        vec = gym.make_vec(env_id, num_envs=2).unwrapped
+        assert single.backend == vec.backend == DEFAULT_BACKEND == "reduced"
+        assert type(single.physics).__name__ == "ReducedPhysics"
+        assert type(vec.physics).__name__ == "BatchReducedPhysics"
+
+
+def test_library_holds_each_targets_loop_on_both_backends():
+    """The same schedule on the same plant, traced by each backend: closed loops at the same phases,
+    and different (the rigid model's mechanics move the loop: the point of scoring each backend
+    against its own)."""
+    lib = T.load_library()
+    for sets in lib.values():
+        for loops in sets.values():
+            for t in loops:
+                rig = t.for_backend("rigid")
+                assert rig is not t and rig.name == t.name and rig.meta["backend"] == "rigid"
+                assert rig.phase is t.phase and rig.P.shape == t.P.shape == rig.V.shape
+                assert rig.meta["schedule"] == t.meta["schedule"] and rig.meta["params"] == t.meta["params"]
+                assert t.for_backend("reduced") is t
+                T.validate_loop(t.name, rig.phase, rig.P, rig.V, rig.t_cycle)  # finite, in range, closed
+                assert not np.allclose(rig.V, t.V, atol=1e-3)
+
+
+@pytest.mark.parametrize("backend", ["reduced", "rigid"])
+def test_env_scores_against_the_loop_of_its_backend(backend, tmp_path):
+    name = "tcpa-heldout-02"
+    target = T.find_target("tcpa", name)
+    env = VentricleEnv(backend=backend, target=name, target_plant=True)
+    env.reset(seed=0)
+    assert env.target.name == name
+    np.testing.assert_array_equal(env.target.V, target.for_backend(backend).V)
+    np.testing.assert_array_equal(env.task.targets[0].P, target.for_backend(backend).P)
+    # a user's loop (CSV) is the same on every backend
+    csv = tmp_path / "mine.csv"
+    phase = np.arange(40) / 40
+    P, V = 20 + 15 * np.sin(2 * np.pi * phase), 60 + 3 * np.cos(2 * np.pi * phase)
+    rows = zip(phase.tolist(), P.tolist(), V.tolist(), strict=True)
+    csv.write_text("phase,P,V\n" + "".join(f"{f!r},{p!r},{v!r}\n" for f, p, v in rows))
+    mine = VentricleEnv(backend=backend, target=str(csv))
+    mine.reset(seed=0)
+    np.testing.assert_array_equal(mine.target.V, V)
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("backend", ["reduced", "rigid"])
+def test_pickle_and_deepcopy_step_identically(env_id, backend):
+    import copy
+    import pickle
+
+    env = gym.make(env_id, backend=backend, randomize={"R2": 0.3})
+    env.reset(seed=5)
+    rng = np.random.default_rng(3)
+    for _ in range(9):
+        env.step(rng.uniform(-1, 1, size=(1,)).astype(np.float32))
+    clones = [pickle.loads(pickle.dumps(env)), copy.deepcopy(env)]
+    actions = rng.uniform(-1, 1, size=(25, 1)).astype(np.float32)
+    ref = [env.step(a) for a in actions]
+    for clone in clones:
+        got = [clone.step(a) for a in actions]
+        for (o1, r1, t1, u1, i1), (o2, r2, t2, u2, i2) in zip(ref, got, strict=True):
+            assert np.array_equal(o1, o2) and r1 == r2 and t1 == t2 and u1 == u2 and i1.keys() == i2.keys()
+    ref_reset, clone_reset = env.reset(seed=11)[0], clones[0].reset(seed=11)[0]
+    assert np.array_equal(ref_reset, clone_reset)

@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+import weakref
 
 import imageio.v2 as imageio
 import mujoco
@@ -141,9 +142,13 @@ def test_renderer_refuses_a_different_mechanism():
     VentricleRenderer(sim, 64, 64, config=mjcf.RigidConfig(collapse_fraction=0.5)).close()
 
 
+_PROTOCOLS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def _drive(sim, steps):
-    """Step ``sim`` by ``steps`` control steps under the paper's protocol."""
-    protocol = PaperProtocol(sim.params, sim.control_dt)
+    """Step ``sim`` by ``steps`` control steps under the paper's protocol (one protocol per simulator:
+    the SEA's E7 release command is read once, at the end of systole)."""
+    protocol = _PROTOCOLS.setdefault(sim, PaperProtocol(sim.params, sim.control_dt))
     for _ in range(steps):
         sim.step(protocol(sim.readouts()))
 

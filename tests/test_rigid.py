@@ -15,7 +15,16 @@ from softventricle.controllers.open_loop import PaperProtocol
 from softventricle.models import actuation, awk3, mjcf, units
 from softventricle.models.metrics import METRIC_UNITS
 from softventricle.models.parameters import get_preset, with_overrides
-from softventricle.models.rigid import MODES, RigidVentricle, plate_trace, run_cycle, simulate_rigid
+from softventricle.models.rigid import (
+    EFFECTS,
+    ENERGY_TERMS,
+    MODES,
+    RigidVentricle,
+    check_effects,
+    plate_trace,
+    run_cycle,
+    simulate_rigid,
+)
 from softventricle.models.simulate import simulate
 from softventricle.models.solvers import solve_reference
 
@@ -180,13 +189,42 @@ def test_one_way_hydraulic_step_is_awk3(params):
             assert sim.V == pytest.approx(V + sim.dt * dV, rel=1e-12, abs=1e-12)
 
 
-def test_two_way_applies_fluid_load():
-    sim = RigidVentricle(TCPA, mode="two-way")
-    _run(sim, PaperProtocol(TCPA), 10)
-    assert sim.data.qfrc_applied[sim.plate_dadr] == pytest.approx(-units.mmhg_to_pa(sim.P) * TCPA.chamber.A_c, rel=1e-2)
-    one = RigidVentricle(TCPA, mode="one-way")
-    _run(one, PaperProtocol(TCPA), 10)
+def test_push_back_load_is_k_c_times_the_fluids_face():
+    """Two-way, the plate carries the applied k_c·x_p, x_p = (V_rest − V)/A_c: with the joint's
+    k_c·q the chamber's force on the plate is k_c·(q − x_p) = A_c·P_wall (k_c counted once)."""
+    sim = RigidVentricle(TCPA, mode="two-way", control_dt=1e-3)  # one physics step per control step
+    protocol = PaperProtocol(TCPA, 1e-3)
+    _run(sim, protocol, 11000)  # 11 s, into ejection: fluid has left
+    V_prev = sim.V
+    _run(sim, protocol, 1)
+    x_p_prev = units.ml_to_m3(sim.c.V_rest - V_prev) / TCPA.chamber.A_c  # the load of the last physics step
+    applied = sim.data.qfrc_applied[sim.plate_dadr]
+    assert applied > 0.0
+    assert applied == pytest.approx(TCPA.chamber.k_c * x_p_prev, rel=1e-12)
+    q = sim.plate_position
+    x_p = units.ml_to_m3(sim.c.V_rest - sim.V) / TCPA.chamber.A_c
+    P_wall = sim.readouts()["P_act"] + sim.readouts()["P_recoil"]
+    assert units.mmhg_to_pa(P_wall) * TCPA.chamber.A_c == pytest.approx(TCPA.chamber.k_c * (q - x_p), rel=1e-9)
+    one = RigidVentricle(TCPA, mode="one-way", control_dt=1e-3)
+    _run(one, PaperProtocol(TCPA, 1e-3), 11001)
     assert one.data.qfrc_applied[one.plate_dadr] == 0.0
+
+
+@pytest.mark.parametrize("params", [SEA, TCPA])
+def test_scalar_circuit_equals_the_array_rates(params):
+    """The rigid model's per-step circuit is awk3's rates, bit for bit, in both circuits and every valve state."""
+    c = awk3.coefficients(params)
+    rates = awk3.scalar_circuit(c)
+    h = params.hydraulics
+    for P in (h.P_ref - 3.0, 0.5 * (h.P_ref + h.P_th), h.P_th + 7.0):
+        for V in (float(c.V_rest) - 2.0, float(c.V_rest) + 0.3):
+            x, dx = 0.004, -0.002
+            sys_ = awk3.hydraulic_rates_systole(P, V, x, c, maximum=max)
+            dia = awk3.hydraulic_rates_diastole(P, V, x, dx, c, maximum=max)
+            assert rates(P, V, x, dx, True) == (sys_[0], sys_[1], sys_[2])
+            assert rates(P, V, x, dx, False) == (dia[0], dia[1], dia[2])
+    with pytest.raises(ValueError, match="batch"):
+        awk3.scalar_circuit(awk3.stack_coefficients([params, params]))
 
 
 # slow row: the TCPA (the SEA's, with its motor brake in the state, runs fast)
@@ -327,36 +365,50 @@ def test_one_way_matches_reduced_order(params):
         assert rig[k] == pytest.approx(red[k], abs=tol), k
 
 
-# slow row: the TCPA (the SEA's books run fast)
-@pytest.mark.parametrize("params", [SEA, pytest.param(TCPA, marks=pytest.mark.slow)])
-def test_two_way_energy_balance(params):
-    """Per cycle the actuator's work on the plate is the stroke work −∮P dV plus what the
-    plate's dashpot dissipates, within 1 %."""
+@pytest.mark.parametrize("params", [SEA, TCPA])
+def test_energy_books_close(params):
+    """Two books, each an identity over the periodic cycle (Eq. 7 is not a passive port, so no
+    single balance of actuator work against stroke work and R1/R3 can close):
+
+    * mechanical: actuator work on the plate = work on the fluid's port + plate damping (+ the
+      plate's stops and kinetic energy, which vanish over a cycle), within 0.5 %;
+    * circuit: source + switch terms = stroke work + R1 + R3 dissipation (+ stored), within 0.1 %.
+    """
     res, sim, rows = simulate_rigid(params, mode="two-way", return_sim=True, energy_books=True)
     e = sim.energy()
-    assert e["stroke"] == pytest.approx(res.metrics["stroke_work_J"], rel=0.01)
-    assert e["actuator"] == pytest.approx(e["stroke"] + e["damper"], rel=0.01)
-    assert e["stroke"] > 0.0 and e["damper"] > 0.0
+    assert set(e) == set(ENERGY_TERMS)
+    assert e["stroke"] == pytest.approx(res.metrics["stroke_work_J"], rel=1e-3)
+    assert abs(e["kinetic"]) < 1e-6 * e["actuator"] and abs(e["stored"]) < 1e-6 * e["source"]  # periodic
+    assert e["actuator"] == pytest.approx(e["port"] + e["damper"], rel=0.005)
+    assert e["actuator"] + e["stop"] == pytest.approx(e["port"] + e["damper"] + e["kinetic"], rel=0.005)
+    assert e["source"] + e["switch"] == pytest.approx(e["stroke"] + e["R1"] + e["R3"] + e["stored"], rel=0.001)
+    assert e["stroke"] > 0.0 and e["damper"] > 0.0 and e["R1"] > 0.0 and e["R3"] > 0.0
+    # the circuit's source drives far more than the stroke work: R1 and R3 dissipate the rest
+    assert e["source"] > 2.0 * e["stroke"]
+
+
+def test_energy_books_are_refused_when_off():
+    with pytest.raises(ValueError, match="energy_books"):
+        RigidVentricle(TCPA).energy()
 
 
 def test_two_way_closed_outlet_end_systole_counts_k_c_once():
-    """Outlet shut: the plate sweeps only what the node's compliance stores, and the SEA's
-    end-systolic compression is the static balance with k_c once:
-    k_s·(x_stop − q) = (k_c + φ_M·k_p)·q + A_c·(P − P_ED), P − P_ED = (A_c·q + ΔV_in)/C."""
-    p = with_overrides(SEA, {"P_th": 1e4, "t_cycle": 30.0, "systole_fraction": 0.3})
-    res, sim, rows, i = _end_systole(p, mode="two-way")
-    a, ch = p.actuator, p.chamber
-    C = sim.config.chamber_compliance
-    q = plate_trace(rows)["q"]
-    dV_in = res.trace.V[i] - res.trace.V[0]  # the inlet's inflow while P < P_ref early in IVC
-    assert res.trace.V[i] == pytest.approx(res.trace.V[np.flatnonzero(res.trace.t > 1.0)[0]], abs=1e-9)
-    k_fluid = units.mmhg_to_pa(1.0) * ch.A_c**2 / units.ml_to_m3(C)  # N/m
-    P_ed_force = units.mmhg_to_pa(res.trace.P[0]) * ch.A_c - k_fluid * q[0]
-    q_closed = (a.k_s * (a.L_max - a.x_ED) - P_ed_force - units.mmhg_to_pa(dV_in / C) * ch.A_c) / (
-        a.k_s + ch.k_c + a.phi_M * a.k_p + k_fluid)
-    assert q[i] == pytest.approx(q_closed, rel=2e-3)
-    swept = units.displacement_to_ml(q[i] - q[0], ch.A_c)
-    assert swept == pytest.approx(C * (res.trace.P[i] - res.trace.P[0]) - dV_in, rel=1e-3)
+    """Outlet shut: at end-systole the carriage sits on its stop (Eq. 15) and the plate at the static
+    balance with k_c counted once, between the plate and the fluid's face x_p = (V_rest − V)/A_c:
+    k_s·(x_stop − q) = (k_c + φ_M·k_p)·q − k_c·x_p + F_ext."""
+    for overrides in ({}, {"phi_M": 2, "F_ext": 3.0}):
+        p = with_overrides(SEA, {"P_th": 1e4, **overrides})
+        res, sim, rows, i = _end_systole(p, mode="two-way")
+        a, ch = p.actuator, p.chamber
+        q = plate_trace(rows)["q"][i]
+        x_p = units.ml_to_m3(sim.c.V_rest - res.trace.V[i]) / ch.A_c
+        assert res.metrics["SV"] == pytest.approx(0.0, abs=1e-9)
+        q_closed = (a.k_s * a.x_stop - a.F_ext + ch.k_c * x_p) / (a.k_s + ch.k_c + a.phi_M * a.k_p)
+        assert q == pytest.approx(q_closed, rel=2e-3)
+        q_twice = (a.k_s * a.x_stop - a.F_ext + ch.k_c * x_p) / (a.k_s + 2 * ch.k_c + a.phi_M * a.k_p)
+        assert abs(q - q_twice) > 50 * abs(q - q_closed)  # the balance tells k_c once from twice
+        # the circuit's wall stress is that compression against the fluid's face (Eq. 19)
+        assert res.trace.P_act[i] == pytest.approx(units.force_to_mmhg(ch.k_c * (q - x_p), ch.A_c), rel=2e-3)
 
 
 @pytest.mark.slow  # two-way cycles of both presets (the fast suite checks a shut outlet on the rigid body)
@@ -424,3 +476,159 @@ def test_compare_rejects_param_without_values():
 
     with pytest.raises(ValueError, match="--values"):
         compare_scenarios(TCPA, "I", None)
+
+
+# --------------------------------------------------------------------------- one pump, two fidelities
+
+QS_REL = {"SV": 0.005, "EDV": 0.005, "ESV": 0.005, "P_max": 0.005}
+"""The quasi-static limit (no mechanical effect) against the reduced model (issue 15)."""
+PHASES = ("t_IVC", "t_ejection", "t_IVR", "t_filling")
+
+# the Fig. 4 (SEA) and Fig. 6 / S6b (TCPA) sweeps, each point a change from the preset
+SWEEPS = {
+    "sea": {"x_ED": [0.015, 0.0175, 0.02], "R2_scale": [0.5, 1.0, 2.0, 4.0], "phi_M": [0, 2, 4],
+            "F_ext": [0.0, 3.0, 6.0], "PWM": [255, 232]},
+    "tcpa": {"R2_scale": [0.5, 1.0, 2.0, 4.0], "I": [0.45, 0.425, 0.40], "phi_M": [4, 8]},
+}
+
+
+def _reduced(params):
+    """The reduced model as the physics interface drives it (TCPAs through the thermal state)."""
+    return simulate(with_overrides(params, {"drive": "thermal"}) if params.kind == "tcpa" else params).metrics
+
+
+def _assert_quasi_static(red, qs, where=""):
+    for k, tol in QS_REL.items():
+        assert qs[k] == pytest.approx(red[k], rel=tol), f"{where} {k}"
+    for k in PHASES:  # within 2 %, or one 10 ms sample of a short phase
+        assert abs(qs[k] - red[k]) <= max(0.02 * red[k], 0.0101), f"{where} {k}"
+
+
+def test_effects_are_checked():
+    assert check_effects(None, None) == ("two-way", EFFECTS)
+    assert check_effects(None, "one-way") == ("one-way", ("inertia", "contact"))
+    assert check_effects(("push_back", "inertia"), None) == ("two-way", ("inertia", "push_back"))
+    assert check_effects((), None) == ("one-way", ())
+    for effects, mode, match in (("inertia", None, "collection"), (("mass",), None, "mass"),
+                                 (("push_back",), "one-way", "contradicts"), (None, "three-way", "mode")):
+        with pytest.raises(ValueError, match=match):
+            check_effects(effects, mode)
+    with pytest.raises(ValueError, match="effects"):
+        RigidVentricle(SEA, effects=("friction",))
+
+
+@pytest.mark.parametrize("params", [SEA, TCPA])
+def test_quasi_static_limit_equals_the_reduced_model(params):
+    """With push-back, inertia and contact switched off the two-way model is the reduced model:
+    SV, EDV, ESV, P_max within 0.5 %, phase durations within 2 %."""
+    _assert_quasi_static(_reduced(params), simulate_rigid(params, effects=()).metrics, params.preset)
+
+
+def test_inertia_off_keeps_F_ext_and_every_mode_resolved():
+    """Inertia off: masses /16 with a 4x finer step; the weight's force and ω·dt are unchanged."""
+    full, qs = RigidVentricle(TCPA), RigidVentricle(TCPA, effects=("contact", "push_back"))
+    assert qs.dt == pytest.approx(full.dt / 4) and qs.n_sub == 4 * full.n_sub
+    w_full, w_qs = full.model.body("dead_weight").id, qs.model.body("dead_weight").id
+    assert qs.model.body_mass[w_qs] == pytest.approx(full.model.body_mass[w_full] / 16)
+    weight = -qs.model.opt.gravity[2] * qs.model.body_mass[w_qs]
+    assert weight == pytest.approx(TCPA.actuator.F_ext, rel=1e-12)
+
+
+@pytest.mark.parametrize("params", [SEA, TCPA])
+def test_full_model_differs_only_by_the_push_back(params):
+    """The full model at the defaults differs from the reduced one within the bounds the push-back
+    allows (TCPA: SV, ESV 5 %, P_max 2 %, EDV 8 %, t_IVC and t_ejection 15 %; SEA: P_max 5 %,
+    EDV 1 %, SV 25 %), and without the push-back every volume and the peak pressure agree
+    within 0.5 %: the difference is that named effect."""
+    red = _reduced(params)
+    full = simulate_rigid(params).metrics
+    # TCPA ESV: not a bound of its own. ESV = EDV − SV, and the push-back lowers EDV by up to 8 %
+    # (the wall's recoil pulls the soft muscles instead of the fluid, docs/rigid.md §3) while SV
+    # moves by a few per cent, so ESV moves with EDV: EDV's bound holds it
+    bounds = ({"SV": 0.05, "ESV": 0.08, "P_max": 0.02, "EDV": 0.08, "t_IVC": 0.15, "t_ejection": 0.15}
+              if params.kind == "tcpa" else {"P_max": 0.05, "EDV": 0.01, "SV": 0.25})
+    for k, tol in bounds.items():
+        assert full[k] == pytest.approx(red[k], rel=tol), k
+    assert full["ESV"] == pytest.approx(full["EDV"] - full["SV"], rel=1e-9)
+    no_push = simulate_rigid(params, effects=("inertia", "contact")).metrics
+    for k in ("SV", "EDV", "ESV", "P_max"):
+        assert no_push[k] == pytest.approx(red[k], rel=0.005), k
+    assert abs(full["SV"] - red["SV"]) > 0.01 * red["SV"]  # the push-back is not nothing
+
+
+def _sea_wall_bound_sv(p, metrics, push_back: bool) -> float:
+    """The SEA's largest SV (mL) at its end stop: ejection until P_wall falls to P_th (quasi-static).
+
+    The arrested compression x_c (Eq. 18) less the wall's share at P_th, A_c·P_th/k_c; with the
+    push-back the plate follows the relaxing wall and the fluid's face must move 1/κ as far,
+    κ = (k_s + φ_M·k_p)/(k_s + k_c + φ_M·k_p) (docs/rigid.md §3).
+    """
+    a, ch = p.actuator, p.chamber
+    k_act = a.k_s + a.phi_M * a.k_p
+    x_c = (a.k_s * a.x_stop - a.F_ext) / (k_act + ch.k_c)
+    kappa = k_act / (k_act + ch.k_c) if push_back else 1.0
+    headroom = (x_c - ch.A_c * units.mmhg_to_pa(p.hydraulics.P_th) / ch.k_c) / kappa
+    return units.displacement_to_ml(headroom, ch.A_c) + metrics["EDV"] - awk3.v_rest_ml(p)
+
+
+@pytest.mark.slow  # 18 sweep points, each reduced, quasi-static and full
+@pytest.mark.parametrize("preset", ["sea", "tcpa"])
+def test_sweeps_quasi_static_limit_and_trends_follow_the_reduced_model(preset):
+    """Over the Fig. 4 (SEA) and Fig. 6 / S6b (TCPA) sweeps: the quasi-static limit equals the
+    reduced model at every point; the full model's SV and P_max change with the same sign as
+    the reduced model's, and each SV change is 0.7-1.6 times the reduced model's.
+
+    One point cannot meet the band, and the test states the mechanism instead: the SEA at half
+    the afterload (docs/rigid.md §3). The push-back lowers the SEA's ejection elastance to
+    κ = 0.46 of the wall's, so its wall-bounded SV is 2.2 times the reduced model's (12.6
+    against 5.9 mL at the preset), and its 3 s systole leaves it far from that bound (5.4 mL)
+    where the reduced model nearly reaches its own (4.6 mL); halving R2, a time-limited
+    ejection gains more (2.36 times the reduced model's change, measured). There the change
+    keeps its sign, both SVs stay below their wall bounds, and the rigid model's gain within
+    its headroom.
+    """
+    base = get_preset(preset)
+    red0, rig0 = _reduced(base), simulate_rigid(base).metrics
+    for name, values in SWEEPS[preset].items():
+        for v in values:
+            p = with_overrides(base, {name: v})
+            if p == base:
+                continue
+            red, rig = _reduced(p), simulate_rigid(p).metrics
+            _assert_quasi_static(red, simulate_rigid(p, effects=()).metrics, f"{name}={v}")
+            for k in ("SV", "P_max"):
+                d_red, d_rig = red[k] - red0[k], rig[k] - rig0[k]
+                assert np.sign(d_red) == np.sign(d_rig), (name, v, k, d_red, d_rig)
+            ratio = (rig["SV"] - rig0["SV"]) / (red["SV"] - red0["SV"])
+            if preset == "sea" and name == "R2_scale" and v < 1:
+                assert red["SV"] < _sea_wall_bound_sv(p, red, False) and rig["SV"] < _sea_wall_bound_sv(p, rig, True)
+                assert rig["SV"] - rig0["SV"] < _sea_wall_bound_sv(base, rig0, True) - rig0["SV"]
+            else:
+                assert 0.7 <= ratio <= 1.6, (name, v, ratio)
+
+
+def test_a_plate_too_light_for_the_explicit_coupling_is_named():
+    with pytest.raises(ValueError, match=r"plate_mass=1e-05 kg .*valid: plate_mass ≥"):
+        RigidVentricle(SEA, config=mjcf.RigidConfig(plate_mass=1e-5))
+    with pytest.raises(ValueError, match=r"k_c=.* N/m .*valid: k_c ≤"):
+        RigidVentricle(with_overrides(SEA, {"k_c": 1e6}))
+
+
+def test_a_circuit_too_fast_for_the_physics_step_is_named():
+    with pytest.raises(ValueError, match="physics_dt=0.001 s is out of range for the circuit"):
+        RigidVentricle(with_overrides(SEA, {"R4": 1e-2}))
+
+
+@pytest.mark.parametrize("params", [SEA, TCPA])
+def test_pickle_and_deepcopy_step_identically(params):
+    import copy
+    import pickle
+
+    protocol = PaperProtocol(params)
+    sim = RigidVentricle(params)
+    _run(sim, protocol, 157)
+    clones = [pickle.loads(pickle.dumps(sim)), copy.deepcopy(sim)]
+    _run(sim, protocol, 200)
+    for clone in clones:
+        _run(clone, protocol, 200)
+        assert clone.readouts() == sim.readouts()
