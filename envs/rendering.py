@@ -1152,6 +1152,40 @@ STILLS: tuple[tuple[str, str, str, str], ...] = (
 STILLS_SEA_PHI_M = 2
 """Parallel springs in the SEA stills (the preset has none; Fig. 4d uses up to four)."""
 
+STILLS_MANIFEST = "stills.json"
+"""The record :func:`render_stills` writes beside the stills: the loops they were drawn from and
+each PNG's SHA-256, so that a test finds stills that no longer show what the code computes."""
+
+LOOP_RECORD_SAMPLES = 100
+"""Samples of each recorded loop (every 30th of the 3001 of a 10 ms cycle)."""
+
+
+def _stills_cycle(preset: str, mode: str):
+    """(params, rigid result, simulator at the end of the cycle, reduced trace) of one still's preset."""
+    from softventricle.models.parameters import get_preset, with_overrides
+    from softventricle.models.simulate import simulate
+
+    params = get_preset(preset)
+    if preset == "sea":
+        params = with_overrides(params, {"phi_M": STILLS_SEA_PHI_M})
+    result, sim, _ = simulate_rigid(params, mode=mode, return_sim=True)
+    return params, result, sim, simulate(params).trace
+
+
+def _loop_record(trace) -> dict[str, list[float]]:
+    """A cycle's P (mmHg) and V (mL) at :data:`LOOP_RECORD_SAMPLES` evenly spaced samples, rounded."""
+    idx = np.linspace(0, trace.t.size - 1, LOOP_RECORD_SAMPLES).round().astype(int)
+    return {"P": np.round(trace.P[idx], 4).tolist(), "V": np.round(trace.V[idx], 4).tolist()}
+
+
+def stills_loops(mode: str = "two-way") -> dict[str, dict[str, dict[str, list[float]]]]:
+    """The loops the stills show, as :func:`render_stills` records them: ``{preset: {"rigid", "reduced"}}``."""
+    out = {}
+    for preset in ("tcpa", "sea"):
+        _, result, _, reduced = _stills_cycle(preset, mode)
+        out[preset] = {"rigid": _loop_record(result.trace), "reduced": _loop_record(reduced)}
+    return out
+
 
 def render_stills(
     out_dir: str | Path, width: int = 480, height: int = 480, mode: str = "two-way", mkdir: bool = False
@@ -1161,26 +1195,28 @@ def render_stills(
     End-diastole is the end of the periodic cycle (the loop closed), end-systole t = t_sys.
     The SEA stills use :data:`STILLS_SEA_PHI_M` parallel springs so that they show them.
     Each PNG is quantised to 256 colours (small files for the docs). All five are rendered
-    before the first is written, each atomically: an interrupted run leaves none.
+    before the first is written, each atomically: an interrupted run leaves none. Beside them
+    :data:`STILLS_MANIFEST` records the loops drawn (:func:`stills_loops`) and each file's
+    SHA-256 (the manifest is not among the returned paths).
 
     Raises:
         ValueError: for invalid sizes or a missing or read-only directory (missing is allowed
             with ``mkdir``).
     """
+    import hashlib
+    import json
+
     import imageio.v2 as imageio
     from PIL import Image
-
-    from softventricle.models.parameters import get_preset, with_overrides
 
     check_option("width", width)
     check_option("height", height)
     out_dir = check_stills_dir(out_dir, mkdir)
     images = []
+    loops = {}
     for preset in ("tcpa", "sea"):
-        params = get_preset(preset)
-        if preset == "sea":
-            params = with_overrides(params, {"phi_M": STILLS_SEA_PHI_M})
-        result, sim, _ = simulate_rigid(params, mode=mode, return_sim=True)
+        params, result, sim, reduced = _stills_cycle(preset, mode)
+        loops[preset] = {"rigid": _loop_record(result.trace), "reduced": _loop_record(reduced)}
         panel = _panel_for(params, result, mode, height, traces=False, reference=True)
         start = sim.get_state()
         for name, kind, instant, camera in STILLS:
@@ -1199,9 +1235,16 @@ def render_stills(
             images.append((out_dir / name, np.asarray(pal.convert("RGB"))))
     if mkdir:
         out_dir.mkdir(parents=True, exist_ok=True)
+    digests = {}
     for path, img in images:
         with atomic_write(path) as tmp:
             imageio.imwrite(tmp, img, optimize=True)
+        digests[path.name] = hashlib.sha256(path.read_bytes()).hexdigest()
+    manifest = {"generator": f"ventricle render --stills {out_dir}" + (f" --coupling {mode}" if mode != "two-way"
+                                                                         else ""),
+                "mode": mode, "size": [height, width], "loops": loops, "files": digests}
+    with atomic_write(out_dir / STILLS_MANIFEST) as tmp, open(tmp, "w") as fh:
+        json.dump(manifest, fh, indent=1)
     return [path for path, _ in images]
 
 

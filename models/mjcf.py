@@ -35,7 +35,7 @@ no shadows) only matter to :mod:`softventricle.envs.rendering`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import mujoco
 
@@ -109,6 +109,30 @@ class RigidConfig:
                 raise ValueError(f"{name}={value} is out of range: must be ≥ 2")
         if not (0 < self.collapse_fraction <= 1):
             raise ValueError(f"collapse_fraction={self.collapse_fraction} is out of range: must be in (0, 1]")
+
+
+def config_with_overrides(config: RigidConfig, overrides: dict[str, float]) -> RigidConfig:
+    """``config`` with some fields replaced by numbers (e.g. ``{"plate_mass": 0.5}``), validated.
+
+    Raises:
+        ValueError: naming an unknown field (with the valid ones), a value that is not a
+            finite number, or a value out of the field's range (:meth:`RigidConfig.validate`).
+    """
+    valid = [f.name for f in fields(RigidConfig)]
+    values = {}
+    for name, value in overrides.items():
+        if name not in valid:
+            raise ValueError(f"{name!r} is not a rigid-body setting; valid: {', '.join(valid)}")
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name}={value!r} is not a number") from None
+        if not math.isfinite(x):
+            raise ValueError(f"{name}={x} is out of range: must be finite")
+        values[name] = x
+    out = replace(config, **values)
+    out.validate()
+    return out
 
 
 _SITE_GAP = 0.005  # anchor sites sit 3 mm below the frame, plate sites 2 mm above the plate (m)

@@ -15,7 +15,8 @@ import json
 import statistics
 import sys
 import time
-from dataclasses import replace
+from dataclasses import asdict, replace
+from dataclasses import fields as dataclass_fields
 from typing import Any
 
 import numpy as np
@@ -52,6 +53,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     add_sweep_options(p, required=False)
     add_coupling_option(p)
     p.add_argument("--physics-dt", type=float, default=1e-3, help="rigid-body physics step (s)")
+    fields_ = ", ".join(f.name for f in dataclass_fields(RigidConfig))
+    p.add_argument("--rigid", action="append", default=[], metavar="NAME=VALUE",
+                   help=f"a rigid-body number the paper does not give, each name once (mjcf.RigidConfig: {fields_})")
     add_output_options(p)
     p.set_defaults(func=cmd_compare, handler=cmd_compare)
 
@@ -125,8 +129,26 @@ def relative_difference(metrics: dict[str, float], reference: dict[str, float]) 
             for k in reference}
 
 
+def rigid_config_from_args(args: argparse.Namespace) -> RigidConfig:
+    """The default :class:`RigidConfig` with ``--rigid NAME=VALUE`` applied (each name once, checked)."""
+    overrides: dict[str, str] = {}
+    for item in getattr(args, "rigid", None) or []:
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise ValueError(f"--rigid {item!r} is not NAME=VALUE")
+        if name in overrides:
+            raise ValueError(f"--rigid {name} is given twice: give each name once")
+        overrides[name] = value.strip()
+    try:
+        return mjcf.config_with_overrides(RigidConfig(), overrides)
+    except ValueError as exc:
+        raise ValueError(f"--rigid: {exc}") from None
+
+
 def compare_scenarios(
-    params, param: str | None = None, values: list | None = None, mode: str = "two-way", physics_dt: float = 1e-3
+    params, param: str | None = None, values: list | None = None, mode: str = "two-way", physics_dt: float = 1e-3,
+    config: RigidConfig | None = None,
 ) -> tuple[dict[str, Any], list]:
     """The ``compare --json`` document (reduced vs rigid, effect by effect, per scenario) and the loops.
 
@@ -140,7 +162,7 @@ def compare_scenarios(
     per metric of :data:`SPREAD_KEYS`), a number the paper does not give.
 
     Returns:
-        ``(doc, loops)`` with ``doc = {"preset", "mode", "effects", "physics_dt", "damping_ratios",
+        ``(doc, loops)`` with ``doc = {"preset", "mode", "effects", "physics_dt", "rigid_config", "damping_ratios",
         "scenarios": [{"param", "value", "reduced", "quasi_static", "rigid", "difference",
         "relative": {"quasi_static", "full", "alone": {effect: ...}, "without": {effect: ...}},
         "alone": {effect: metrics}, "without": {effect: metrics}, "damping_spread"}], "metric_units"}``
@@ -153,7 +175,7 @@ def compare_scenarios(
         raise ValueError("--param and --values go together: give both or neither")
     settings = [(None, None)] if param is None else [(param, v) for v in values]
     points = [(name, raw, params if name is None else with_overrides(params, {name: raw})) for name, raw in settings]
-    default = RigidConfig()
+    default = config or RigidConfig()
     full = MODE_EFFECTS[mode]
     scenarios, loops = [], []
     for name, raw, p in points:
@@ -196,6 +218,7 @@ def compare_scenarios(
         "mode": mode,
         "effects": list(full),
         "physics_dt": physics_dt,
+        "rigid_config": asdict(default),
         "damping_ratios": list(DAMPING_RATIOS),
         "scenarios": scenarios,
         "metric_units": METRIC_UNITS,
@@ -227,8 +250,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
     params = params_from_args(args)
     mjcf.check_physics_dt(args.physics_dt)
     values = None if args.values is None else parse_values(args.values)
+    config = rigid_config_from_args(args)
     plot = check_plot(args)
-    doc, loops = compare_scenarios(params, args.param, values, args.coupling, args.physics_dt)
+    doc, loops = compare_scenarios(params, args.param, values, args.coupling, args.physics_dt, config)
     if plot:
         make_parent(plot, args)
         _plot(loops, plot, f"{params.preset.upper()}: reduced-order (solid) vs rigid-body {args.coupling} (dashed)")

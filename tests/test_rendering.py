@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 import weakref
+from pathlib import Path
 
 import imageio.v2 as imageio
 import mujoco
@@ -443,6 +444,25 @@ def test_stills_are_small_pngs(tmp_path):
     for p in paths:
         img = imageio.imread(p)
         assert img.shape == (480, 960, 3) and p.stat().st_size < 300_000
+
+
+def test_committed_stills_show_what_the_code_draws():
+    """docs/img's stills were drawn from the loops the code computes today: their manifest records
+    those loops (rigid and reduced, both presets) and each PNG's digest; regenerate with
+    `ventricle render --stills docs/img` when the physics changes."""
+    import hashlib
+
+    img = Path(__file__).resolve().parents[1] / "docs" / "img"
+    manifest = json.loads((img / rendering.STILLS_MANIFEST).read_text())
+    assert sorted(manifest["files"]) == sorted(s[0] for s in rendering.STILLS)
+    for name, digest in manifest["files"].items():
+        assert hashlib.sha256((img / name).read_bytes()).hexdigest() == digest, f"{name} is not the recorded still"
+    now = rendering.stills_loops(manifest["mode"])
+    for preset, loops in manifest["loops"].items():
+        for backend, rec in loops.items():
+            for q, tol in (("P", 2e-3), ("V", 2e-3)):
+                np.testing.assert_allclose(now[preset][backend][q], rec[q], rtol=0, atol=tol,
+                                           err_msg=f"{preset} {backend} {q}: the stills show another loop")
 
 
 def test_render_rate_times_the_whole_video_frame_and_the_bare_render_beside_it(monkeypatch):
