@@ -471,3 +471,24 @@ def test_optimiser_grids_stay_within_the_knob_ranges():
         for k in knobs:
             assert grid[k.name].min() >= k.lo and grid[k.name].max() <= k.hi, (kind, k.name)
             assert grid[k.name].max() == k.hi
+
+
+@pytest.mark.slow  # both backends, 8 held-out targets, two controllers, 10 cycles each
+@pytest.mark.parametrize("preset", ["tcpa", "sea"])
+def test_model_based_controllers_reach_the_rigid_loops_as_they_reach_the_reduced_ones(preset):
+    """Scored against each target's loop on the backend driven (the same schedule on the same
+    plant traced there), `oracle` and `feedback` on the rigid backend are each within 5x of their
+    reduced-backend loop errors; the same rigid cycles against the reduced loops (the sim-to-sim
+    gap) are further off than against the rigid ones."""
+    from softventricle.controllers.evaluate import Offline, reduced_loop_errors
+
+    setup = EvalSetup(preset, T.library_targets(preset, "held_out"))
+    offline = Offline(setup)
+    names = ["oracle", "feedback"]
+    red_rows, _ = evaluate(setup, names, "reduced", offline=offline)
+    rig_rows, rig_eps = evaluate(setup, names, "rigid", offline=offline)
+    red, rig = mean_loop_error(red_rows), mean_loop_error(rig_rows)
+    gap = mean_loop_error(reduced_loop_errors(setup, rig_rows, rig_eps))
+    for name in names:
+        assert rig[name] <= 5.0 * red[name], (name, rig[name], red[name])
+        assert gap[name] > rig[name], (name, gap[name], rig[name])
