@@ -319,6 +319,30 @@ def plate_range(params: VentricleParams, config: RigidConfig) -> tuple[float, fl
     return lo, config.collapse_fraction * rest_height
 
 
+def check_rigid(params: VentricleParams, config: RigidConfig | None = None, physics_dt: float = 1e-3,
+                mass_scale: float = 1.0) -> RigidConfig:
+    """Every check :func:`build_spec` makes before it builds anything; returns the configuration used.
+
+    The parameters (``validate``), the configuration, the physics step, the mechanical
+    stability (:func:`check_stability`) and the circuit's explicit step (:func:`check_circuit_step`).
+    Cheap: callers run it for every scenario before they simulate any.
+
+    Raises:
+        ValueError: naming the parameter, setting or step, with its valid range.
+    """
+    if not isinstance(params, VentricleParams):
+        raise ValueError(f"params={params!r} is not a VentricleParams")
+    validate(params)
+    config = config or RigidConfig()
+    config.validate()
+    check_physics_dt(physics_dt)
+    if not (math.isfinite(mass_scale) and 0 < mass_scale <= 1):
+        raise ValueError(f"mass_scale={mass_scale} is out of range: must be in (0, 1]")
+    check_stability(params, config, physics_dt, mass_scale)
+    check_circuit_step(awk3.coefficients(params), physics_dt)
+    return config
+
+
 def build_spec(
     params: VentricleParams,
     config: RigidConfig | None = None,
@@ -337,17 +361,8 @@ def build_spec(
         ValueError: naming the parameter, for invalid parameters, configuration, step or a
             stiffness the step cannot resolve; nothing is built then.
     """
-    if not isinstance(params, VentricleParams):
-        raise ValueError(f"params={params!r} is not a VentricleParams")
-    validate(params)
-    config = config or RigidConfig()
-    config.validate()
-    check_physics_dt(physics_dt)
-    if not (math.isfinite(mass_scale) and 0 < mass_scale <= 1):
-        raise ValueError(f"mass_scale={mass_scale} is out of range: must be in (0, 1]")
-    check_stability(params, config, physics_dt, mass_scale)
+    config = check_rigid(params, config, physics_dt, mass_scale)
     c = awk3.coefficients(params)
-    check_circuit_step(c, physics_dt)
 
     a = params.actuator
     r = chamber_radius(params)

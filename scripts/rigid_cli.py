@@ -177,6 +177,8 @@ def compare_scenarios(
     points = [(name, raw, params if name is None else with_overrides(params, {name: raw})) for name, raw in settings]
     default = config or RigidConfig()
     full = MODE_EFFECTS[mode]
+    for _, _, p in points:  # every scenario's rigid model checked before anything is simulated
+        mjcf.check_rigid(p, default, physics_dt)
     scenarios, loops = [], []
     for name, raw, p in points:
         red = simulate(with_overrides(p, {"drive": "thermal"}) if p.kind == "tcpa" else p)

@@ -632,3 +632,21 @@ def test_pickle_and_deepcopy_step_identically(params):
     for clone in clones:
         _run(clone, protocol, 200)
         assert clone.readouts() == sim.readouts()
+
+
+def test_compare_refuses_an_ill_posed_rigid_model_before_simulating(monkeypatch, capsys):
+    """One line naming the setting, exit code 2, and nothing simulated first (not even the reduced model)."""
+    from softventricle.scripts import rigid_cli
+    from softventricle.scripts.cli import main
+
+    def boom(*a, **k):
+        raise AssertionError("simulated before the rigid model was checked")
+
+    monkeypatch.setattr(rigid_cli, "simulate", boom)
+    for argv, name in ((["compare", "--preset", "sea", "--rigid", "plate_mass=1e-5"], "plate_mass=1e-05"),
+                       (["compare", "--preset", "sea", "--param", "R4", "--values", "0.8,0.01"], "physics_dt=0.001"),
+                       (["compare", "--preset", "sea", "--rigid", "plate_mass=1", "--rigid", "plate_mass=2"], "twice"),
+                       (["compare", "--preset", "sea", "--rigid", "chamber_compliance=0.03"], "chamber_compliance")):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and name in err[0], err
