@@ -534,28 +534,47 @@ enormous resistance that opens without passing anything does not make an ejectio
 
 
 def label_phases(t, Q_in, Q_out, t_sys: float):
-    """Phase label of every sample of one cycle, the paper's four phases.
+    """Phase label of every sample of one cycle, the paper's four phases, from the valves.
 
-    IVC until the outlet valve first opens; ejection from then until the end of systole or,
-    if the outlet is still open when the actuator releases, until it closes; IVR — both
-    valves shut while the pressure falls — until the inlet valve first opens in diastole;
-    filling from then on. A valve is open where its flow exceeds :data:`NO_FLOW_ML_S`.
+    A valve is open where its flow exceeds :data:`NO_FLOW_ML_S`. Ejection while the outlet
+    conducts, filling while the inlet conducts; a sample with both valves shut is IVC if the
+    inlet was the last valve open and the outlet the next (the cycle read round, since it is
+    periodic), IVR if the outlet was the last open and the inlet the next. A pause between two
+    openings of the same valve belongs to that valve's phase: it moves nothing, and an
+    ejection or a filling that stops and starts again is still one phase. So a trace that
+    starts (at the protocol's t = 0) while the chamber is still filling begins in filling,
+    and IVC starts where the inlet closes.
+
+    A cycle in which only one valve opens is labelled in time order: IVC before the outlet
+    first opens, ejection until it last closes, IVR after (outlet only); or IVC in systole and
+    IVR in diastole around the filling (inlet only, or neither: nothing ejected).
     """
     t = np.asarray(t)
-    Q_in, Q_out = np.asarray(Q_in), np.asarray(Q_out)
+    outlet = np.asarray(Q_out) > NO_FLOW_ML_S
+    inlet = np.asarray(Q_in) > NO_FLOW_ML_S
     n = t.size
-    dia = t >= t_sys
-    fill = np.flatnonzero(dia & (Q_in > NO_FLOW_ML_S))
-    i_fill = int(fill[0]) if fill.size else n
-    opened = np.flatnonzero(Q_out[:i_fill] > NO_FLOW_ML_S)
-    labels = np.full(n, "IVR", dtype=object)
-    if opened.size:
-        i_open = int(opened[0])
-        sys_end = int(np.searchsorted(t, t_sys, side="left"))
-        i_end = max(sys_end, int(opened[-1]) + 1)
-        labels[:i_open] = "IVC"
-        labels[i_open:i_end] = "ejection"
-    else:
-        labels[: int(np.searchsorted(t, t_sys, side="left"))] = "IVC"
-    labels[i_fill:] = "filling"
-    return labels
+    labels = np.where(outlet, "ejection", np.where(inlet, "filling", "IVR")).astype(object)
+    shut = ~(outlet | inlet)
+    if not shut.any():
+        return labels
+    if not (outlet.any() and inlet.any()):
+        if outlet.any():
+            opened = np.flatnonzero(outlet)
+            before, after = np.arange(n) < opened[0], np.arange(n) > opened[-1]
+            labels[shut] = np.where(before, "IVC", np.where(after, "IVR", "ejection"))[shut]
+        else:
+            labels[shut & (t < t_sys)] = "IVC"
+        return labels
+    # the valve open last before each sample and first after it, round the periodic cycle
+    kind = np.where(outlet, 1, np.where(inlet, 2, 0))
+    idx = np.arange(n)
+    open_at = np.flatnonzero(kind)
+    last = np.maximum.accumulate(np.where(kind > 0, idx, -1))
+    last = np.where(last < 0, open_at[-1], last)
+    following = np.minimum.accumulate(np.where(kind > 0, idx, n)[::-1])[::-1]
+    following = np.where(following >= n, open_at[0], following)
+    before, after = kind[last], kind[following]
+    labels[shut & (before == 2) & (after == 1)] = "IVC"
+    labels[shut & (before == 1) & (after == 1)] = "ejection"
+    labels[shut & (before == 2) & (after == 2)] = "filling"
+    return labels  # the rest of the shut samples, after ejection and before filling, stay IVR

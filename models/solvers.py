@@ -45,6 +45,8 @@ class CycleTrace:
         t_sys: systole duration (s).
         cycles: cycles integrated to reach the periodic state.
         periodic_error: largest change of (P mmHg, V mL) over the last cycle.
+        P_th, P_ref: the outlet's and the inlet's threshold pressures (mmHg), where the
+            metrics find the valves' closures between samples (NaN: at the samples).
     """
 
     t: np.ndarray
@@ -60,6 +62,8 @@ class CycleTrace:
     t_sys: float
     cycles: int
     periodic_error: float
+    P_th: float = float("nan")
+    P_ref: float = float("nan")
 
     @property
     def Q(self) -> np.ndarray:
@@ -467,7 +471,7 @@ def trace_from_samples(c: Coefficients, t, P, V, z, dPdt, P_wall, Q_in, Q_out, c
     return CycleTrace(t=t, P=P, V=V, Q_in=np.asarray(Q_in, dtype=float), Q_out=np.asarray(Q_out, dtype=float),
                       P_act=np.maximum(P_wall, 0.0), P_recoil=np.minimum(P_wall, 0.0), z=z, dPdt=dPdt,
                       phase=awk3.label_phases(t, Q_in, Q_out, c.t_sys), t_sys=c.t_sys, cycles=cycles,
-                      periodic_error=err)
+                      periodic_error=err, P_th=float(c.P_th), P_ref=float(c.P_ref))
 
 
 # --------------------------------------------------------------------------- batched
@@ -579,20 +583,31 @@ def _template_drive(c: Coefficients, z, systole: bool):
 
 
 def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bool = False):
-    """One cycle of RK4 for a batch; returns the end state, EDV, P_max, V_min, P_min and samples.
+    """One cycle of RK4 for a batch; returns the end state, EDV, P_max, ESV, P_min and samples.
 
-    P_min is, with ``stages``, the lowest pressure at every RK4 stage and step point (where the
-    inlet valve may open within a step); without, None (nothing is tracked: the hot path).
+    EDV and ESV are the largest and the smallest volume at the step points, the volumes at the
+    inlet's and the outlet's closure (the metrics of :func:`~softventricle.models.metrics.
+    compute_metrics`): the volume grows only while the inlet is open and falls only while the
+    outlet is open, so it peaks where filling ends and is lowest where ejection ends. Filling
+    ends in systole or runs on to the end of the cycle (whose volume is the start's), and
+    ejection ends by the end of systole or in diastole: the largest volume is taken over
+    systole and the smallest over diastole, one array operation per step as one extreme over
+    the cycle would be. P_min is, with ``stages``, the lowest pressure at every RK4 stage and
+    step point (where the inlet valve may open within a step); without, None (nothing is
+    tracked: the hot path).
     """
-    V0 = V.copy()
     P_max = P.copy()
-    V_min = V.copy()
+    V_max = V.copy()
+    V_min = None
     P_min = P.copy() if stages else None
     rows = [(0.0, P.copy(), V.copy(), z.copy())] if record else None
     z_static = c.kind == "tcpa" and not c.thermal  # the Eq. F8 template: z plays no part
 
     for t0, t1, systole, advancing in segments(c):
         release = awk3.NO_RELEASE if systole else awk3.sea_release(P, V, z, c)
+        if not systole and V_min is None:
+            V_min = V.copy()
+        extreme, keep = (V_max, np.maximum) if systole else (V_min, np.minimum)
 
         if z_static:
             drive = _template_drive(c, z, systole)
@@ -629,9 +644,9 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bo
 
         last = [P, None, None]  # P one and two steps back, within one run of equal steps
 
-        def on_step(t, y, z=z, last=last):
+        def on_step(t, y, z=z, last=last, extreme=extreme, keep=keep):
             _refine_peak(P_max, last, y[0])
-            np.minimum(V_min, y[1], out=V_min)
+            keep(extreme, y[1], out=extreme)
             if stages:
                 np.minimum(P_min, y[0], out=P_min)
             if record:
@@ -651,7 +666,7 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bo
         P, V = state[0], state[1]
         if not z_static:
             z = state[2]
-    return P, V, z, V0, P_max, V_min, P_min, rows
+    return P, V, z, V_max, P_max, V_min, P_min, rows
 
 
 def set_rates(c: Coefficients) -> np.ndarray:

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from softventricle.models.awk3 import coefficients, initial_state, stack_coefficients
+from softventricle.models.metrics import compute_metrics
 from softventricle.models.parameters import VentricleParams, get_preset, with_overrides
 from softventricle.models.solvers import _cycle_batched, solve_batched, solve_reference
 
@@ -66,7 +67,7 @@ def run_reduced_bench(n_sets: int = 10_000, n_check: int = 20, repeats: int = 3,
         dt = time.perf_counter() - t0
         ref_times.append(dt)
         ref_cycle_times.append(dt / (tr.cycles + 1))
-        sv, pm = tr.V[0] - tr.V.min(), tr.P.max()
+        sv, pm = compute_metrics(tr)["SV"], tr.P.max()  # SV where the valves close, as the batch
         err_sv.append(abs(result.SV[i] - sv) / sv)
         err_p.append(abs(result.P_max[i] - pm) / pm)
     ref_set = statistics.median(ref_times)

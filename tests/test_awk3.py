@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from softventricle.models import actuation
-from softventricle.models.awk3 import coefficients, stack_coefficients
+from softventricle.models import actuation, awk3
+from softventricle.models.awk3 import PHASES, coefficients, stack_coefficients
+from softventricle.models.metrics import compute_metrics
 from softventricle.models.parameters import get_preset, with_overrides
 from softventricle.models.simulate import simulate
 from softventricle.models.solvers import solve_batched, solve_reference
@@ -34,9 +35,54 @@ def test_default_presets_have_all_four_phases_and_close(preset, sea, tcpa):
     assert m["closure_error"] < 1e-6
     assert r.trace.periodic_error < 1e-6
     assert m["SV"] > 1.0 and m["P_max"] > r.params.hydraulics.P_th
-    # phases in cycle order, each once
-    order = [p for i, p in enumerate(r.trace.phase) if i == 0 or p != r.trace.phase[i - 1]]
-    assert order == ["IVC", "ejection", "IVR", "filling"]
+    # phases in cycle order, each once, read round the periodic cycle (the protocol's t = 0 may
+    # fall in filling: the inlet closes, and IVC begins, once the pressure has risen to P_ref)
+    assert cyclic_order(r.trace.phase) == list(PHASES)
+
+
+def cyclic_order(phase):
+    """The phases of a periodic trace in the order they come, each run once, starting at IVC."""
+    runs = [p for i, p in enumerate(phase) if i == 0 or p != phase[i - 1]]
+    if len(runs) > 1 and runs[0] == runs[-1]:
+        runs = runs[:-1]
+    k = runs.index("IVC") if "IVC" in runs else 0
+    return runs[k:] + runs[:k]
+
+
+def ejected_volume(tr):
+    """∫Q_out dt over the cycle (mL), the trapezoid over the distinct sample times."""
+    t, i = np.unique(tr.t, return_index=True)
+    return float(np.trapezoid(tr.Q_out[i], t))
+
+
+# slow rows: the SEA's batched cycles (3,000 RK4 steps a cycle)
+@pytest.mark.parametrize(("preset", "overrides", "solver"), [
+    ("tcpa", {}, "reference"), ("tcpa", {}, "batched"), ("tcpa", {"F_ext": 25.0}, "reference"),
+    ("sea", {}, "reference"), pytest.param("sea", {}, "batched", marks=pytest.mark.slow),
+    ("sea", {"systole_fraction": 0.3}, "reference"), ("sea", {"F_ext": 10.0}, "reference")])
+def test_phases_and_metrics_follow_the_valves(preset, overrides, solver):
+    """IVC and IVR only with both valves shut, ejection only while the outlet conducts, filling
+    only while the inlet does; EDV at the inlet's closure and ESV, ESP at the outlet's, so SV is
+    the volume ejected and ESP is the threshold the outlet closes at."""
+    r = simulate(with_overrides(get_preset(preset), overrides), solver=solver)
+    assert_phases_follow_the_valves(r)
+
+
+def assert_phases_follow_the_valves(r, sv_rel=5e-3):
+    """The valve statements of issue 16 on any backend's result (the rigid tests reuse it)."""
+    NO_FLOW_ML_S = awk3.NO_FLOW_ML_S
+    tr, h = r.trace, r.params.hydraulics
+    ph = np.asarray(tr.phase)
+    assert np.all(tr.Q_in[np.isin(ph, ["IVC", "ejection", "IVR"])] <= NO_FLOW_ML_S)
+    assert np.all(tr.Q_out[np.isin(ph, ["IVC", "IVR", "filling"])] <= NO_FLOW_ML_S)
+    assert np.all(np.isin(ph[tr.Q_in > NO_FLOW_ML_S], ["filling"]))
+    assert np.all(np.isin(ph[tr.Q_out > NO_FLOW_ML_S], ["ejection"]))
+    assert cyclic_order(ph) == list(PHASES)
+    m = r.metrics
+    assert m["SV"] == pytest.approx(ejected_volume(tr), rel=sv_rel)
+    assert m["ESP"] >= h.P_th - 0.1
+    assert m["EDV"] == pytest.approx(tr.V.max(), abs=1e-3 * m["SV"])  # nothing enters after the inlet shuts
+    assert m["ESV"] == pytest.approx(tr.V.min(), abs=1e-3 * m["SV"])  # nothing leaves after the outlet shuts
 
 
 # slow rows: the SEA's extreme preloads, afterloads and loads (its default loop closes in the fast suite too)
@@ -239,7 +285,7 @@ def test_batched_solver_agrees_with_the_reference(preset):
     res = solve_batched(stack_coefficients(batch))
     for k, p in enumerate(batch):
         tr = solve_reference(coefficients(p))
-        sv = tr.V[0] - tr.V.min()
+        sv = compute_metrics(tr)["SV"]
         assert res.SV[k] == pytest.approx(sv, rel=1e-3)  # the bench's goal, both presets
         assert res.P_max[k] == pytest.approx(tr.P.max(), rel=1e-3)
         assert res.periodic_error[k] < 1e-4

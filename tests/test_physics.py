@@ -32,9 +32,9 @@ def test_paper_protocol_through_the_reduced_physics_reproduces_the_periodic_cycl
     V = np.array([r["V"] for r in rows])
     P = np.array([r["P"] for r in rows])
     ref = simulate(with_overrides(params, {"drive": "thermal"}) if preset == "tcpa" else params).metrics
-    assert V[0] - V.min() == pytest.approx(ref["SV"], rel=1e-4)
+    assert V.max() - V.min() == pytest.approx(ref["SV"], rel=1e-4)  # the inlet's closure to the outlet's
     assert P.max() == pytest.approx(ref["P_max"], rel=1e-4)
-    assert V[0] == pytest.approx(ref["EDV"], rel=1e-5)
+    assert V.max() == pytest.approx(ref["EDV"], rel=1e-5)
     # the circuit switched exactly where the paper's clock does: the read-out at t shows the
     # circuit of the control step that ended at t
     sys = np.array([r["systole"] for r in rows]).astype(bool)
