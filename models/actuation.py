@@ -64,18 +64,28 @@ def sea_motor_speed(F_motor: ArrayLike, duty: ArrayLike, v_free: ArrayLike, F_st
     return v_free * np.maximum(0.0, duty - F_motor / F_stall)
 
 
-def sea_release_speed(x_act_es: ArrayLike, P_sys_es: ArrayLike, S_release: ArrayLike, v_max: ArrayLike) -> ArrayLike:
-    """Motor retraction speed (m/s) of the diastolic release, Eq. E7.
+def sea_release_speed(travel: ArrayLike, P_drive_es: ArrayLike, S_release: ArrayLike,
+                      v_max: ArrayLike) -> tuple[ArrayLike, ArrayLike]:
+    """(motor retraction speed (m/s), time (s) to the plate's rest) of the release, Eq. E7.
 
-    The release lasts t_release = P_sys,ES/S (App. E: it scales with the end-systolic
-    pressure and extrapolates through the origin): the motor returns from x_act,ES to its
-    end-diastolic position at the constant speed x_act,ES·S/P_sys,ES, capped at the motor's
-    no-load speed ``v_max`` (with P_sys,ES ≤ 0 the motor retracts at ``v_max``).
+    E7 lets the actuation pressure fall at the constant rate S (App. E: the release time
+    scales with the end-systolic pressure and extrapolates through the origin). With the
+    valves shut the actuation pressure is the drive pressure less the plate's term, so the
+    drive pressure P_drive,ES (mmHg) must fall to zero at S: the plate comes to rest after
+    t_rest = P_drive,ES/S (at least 1 ms). Over it the motor covers ``travel`` (m), the part of
+    its travel over which the series spring moves the plate (x_act,ES − F_ext/k_s), at the
+    constant speed travel/t_rest, capped at the motor's no-load speed ``v_max`` (and then the
+    plate comes to rest later, at travel/v_max). With nothing to travel the motor returns at
+    ``v_max``.
     """
+    t_fall = np.maximum(P_drive_es / S_release, 1e-3)
+    moves = travel > 0.0
     with np.errstate(divide="ignore", invalid="ignore"):
-        v = np.where(P_sys_es > 0.0, x_act_es * S_release / P_sys_es, v_max)
-    v = np.minimum(v, v_max)
-    return v if np.ndim(v) else float(v)
+        v = np.where(moves, np.minimum(travel / t_fall, v_max), v_max)
+        t_rest = np.where(moves, travel / v, t_fall)
+    if np.ndim(v):
+        return v, t_rest
+    return float(v), float(t_rest)
 
 
 # --------------------------------------------------------------------------- TCPA

@@ -351,8 +351,8 @@ def drive_diastole(tau: float, z, c: Coefficients, release=(0.0, 0.0, 1.0)):
 def release_offset(x_offset, t_release, t_since):
     """The E7 release's drive offset (m) and its rate (m/s), ``t_since`` s into diastole.
 
-    The offset falls linearly from ``x_offset`` to 0 over ``t_release`` (see :func:`sea_release`).
-    Works on floats and arrays.
+    The offset falls linearly from ``x_offset`` to 0 over ``t_release``, the time the plate
+    takes to come to rest (see :func:`sea_release`). Works on floats and arrays.
     """
     left = np.maximum(0.0, 1.0 - t_since / t_release)
     if np.ndim(left) == 0:
@@ -364,31 +364,40 @@ NO_RELEASE = (0.0, 0.0, 1.0)
 """The ``release`` argument for TCPAs (and for an SEA whose diastole has not started)."""
 
 
-def sea_release(P_sys_es, V_es, z_es, c: Coefficients, v_motor=None):
-    """The SEA's Eq. E7 release for the end-systolic state: ``(v_motor, x_offset, t_release)``.
+def sea_release(P_sys_es, V_es, z_es, c: Coefficients):
+    """The SEA's Eq. E7 release for the end-systolic state: ``(v_motor, x_offset, t_rest)``.
 
-    The release lasts t_release = P_sys,ES/S (App. E; at least 1 ms). Over it:
+    E7: the actuation pressure falls from the chamber pressure P_sys,ES at the constant rate S,
+    P_act,dia = max(0, P_sys,ES − S·t), and reaches zero at t_release = P_sys,ES/S (App. E).
+    With the plate held by the shut valves, P_act = P_drive − (k_c/A_c)·x_p, so the drive
+    pressure P_drive = (k_c/A_c)·x_drive must start at P_D0 = P_sys,ES + (k_c/A_c)·x_p,ES and
+    fall at S; it reaches zero, the plate at rest, at t_rest = P_D0/S. So:
 
-    * the actuation pressure starts from the chamber pressure P_sys,ES, as E7 does: the
-      systolic drop across R1 (Eq. 7's actuator-side damping, P_wall − P at end-systole)
-      vanishes with the flow that caused it, linearly over t_release. ``x_offset`` is that
-      drop as a drive compression (m);
-    * the motor returns home at ``v_motor`` = x_act,ES/t_release (m/s), capped at its no-load
-      speed (:func:`~softventricle.models.actuation.sea_release_speed`), unless a controller
-      commands another speed (``v_motor``).
+    * the motor retracts at the constant ``v_motor`` that takes the plate to rest in t_rest:
+      the plate moves while the series spring's force exceeds F_ext, over the motor travel
+      x_act,ES − F_ext/k_s (:func:`~softventricle.models.actuation.sea_release_speed`; capped
+      at the no-load speed, when the plate then comes to rest later, at the rate the motor
+      allows). It goes on home (x_act = 0) after.
+    * the systolic drop across R1 (Eq. 7's actuator-side damping, P_wall − P at end-systole),
+      as a drive compression ``x_offset`` (m), is taken off the spring's compression in
+      proportion to it, vanishing as the plate comes to rest (:func:`release_offset`, a
+      linear ramp over t_rest, the spring's compression being linear in time too). The drive
+      is then (P_D0/(k_c/A_c))·(1 − t/t_rest) for t < t_rest and 0 after: it never rises, so
+      with both valves shut the pressure never rises either.
 
-    Works elementwise on arrays. For TCPAs it returns :data:`NO_RELEASE`.
+    ``t_rest`` (s, at least 1 ms) is what the physics interfaces keep as ``t_release``. Works
+    elementwise on arrays. For TCPAs it returns :data:`NO_RELEASE`.
     """
     if c.kind != "sea":
         return NO_RELEASE
-    t_release = np.maximum(np.asarray(P_sys_es, dtype=float) / c.S_release, 1e-3)
-    if v_motor is None:
-        v_motor = actuation.sea_release_speed(z_es, P_sys_es, c.S_release, c.v_free)
     x_c = actuation.sea_compression_from_position(z_es, c.F_ext, c.k_s, c.k_par)
-    x_offset = (x_c - (c.V_rest - V_es) / c.ml_per_m) - P_sys_es / c.K
-    if np.ndim(t_release) == 0:
-        return float(v_motor), float(x_offset), float(t_release)
-    return v_motor, x_offset, t_release
+    x_p = (c.V_rest - V_es) / c.ml_per_m
+    x_offset = x_c - x_p - P_sys_es / c.K
+    travel = np.maximum(z_es - c.F_ext / c.k_s, 0.0)
+    v_motor, t_rest = actuation.sea_release_speed(travel, P_sys_es + c.K * x_p, c.S_release, c.v_free)
+    if np.ndim(t_rest) == 0:
+        return float(v_motor), float(x_offset), float(t_rest)
+    return v_motor, x_offset, t_rest
 
 
 def wall_pressure(x_drive, V, c: Coefficients):

@@ -126,20 +126,33 @@ def test_valves_are_passive(preset, sea, tcpa):
     assert np.max(np.abs(tr.V[i] - tr.V[0] + ejected)) < 0.01 * (tr.V.max() - tr.V.min())
 
 
-def test_sea_release_lasts_P_sys_ES_over_S(sea):
-    """Eq. E7: the release takes t_release = P_sys,ES/S; the actuation pressure never goes below 0."""
-    tr, a = sea.trace, sea.params.actuator
-    P_es = np.interp(tr.t_sys, tr.t, tr.P)
-    home = tr.t[(tr.t > tr.t_sys) & (tr.z <= 0.0)][0]
-    assert home - tr.t_sys == pytest.approx(P_es / a.S_release, rel=0.02)
-    assert np.all(tr.P_act >= 0.0) and np.all(tr.P_recoil <= 0.0)
-    # the actuation pressure falls linearly while both valves are shut
+@pytest.mark.parametrize("F_ext", [0.0, 5.0, 10.0])
+def test_sea_release_falls_at_S_and_never_raises_the_pressure(F_ext, sea):
+    """Eq. E7: from P_sys,ES the actuation pressure falls at S while both valves are shut,
+    reaching zero at P_sys,ES/S unless the plate comes to rest first; with both valves shut in
+    diastole the pressure never rises (the release's drive only ever falls)."""
+    r = sea if F_ext == 0.0 else run("sea", F_ext=F_ext)
+    tr, a = r.trace, r.params.actuator
     t, i = np.unique(tr.t, return_index=True)
-    ivr = tr.phase[i] == "IVR"
-    slope = np.diff(tr.P_act[i][ivr]) / np.diff(t[ivr])
-    assert np.ptp(slope[tr.P_act[i][ivr][1:] > 0]) < 1e-6 * np.abs(slope).max()
-    first = i[t >= tr.t_sys][0]  # E7 starts from P_sys,ES
-    assert tr.P_act[first] == pytest.approx(P_es, rel=1e-6)
+    P, P_act, phase = tr.P[i], tr.P_act[i], tr.phase[i]
+    _, _, t_rest = awk3.sea_release(*(np.interp(tr.t_sys, t, y[i]) for y in (tr.P, tr.V, tr.z)),
+                                    coefficients(r.params))
+    first = np.flatnonzero(t >= tr.t_sys)[0]
+    assert P_act[first] == pytest.approx(np.interp(tr.t_sys, t, P), rel=1e-6)  # E7 starts from P_sys,ES
+    falling = (phase == "IVR") & (P_act > 0.0) & (t < tr.t_sys + t_rest)
+    steps = falling[:-1] & falling[1:]
+    assert steps.sum() > 10
+    slope = np.diff(P_act)[steps] / np.diff(t)[steps]
+    assert np.all(np.abs(slope + a.S_release) <= 0.05 * a.S_release)
+    assert np.all(tr.P_act >= 0.0) and np.all(tr.P_recoil <= 0.0)
+    # both valves shut in diastole: P never climbs above where it was in the same stretch
+    shut = (t >= tr.t_sys) & (tr.Q_in[i] <= awk3.NO_FLOW_ML_S) & (tr.Q_out[i] <= awk3.NO_FLOW_ML_S)
+    rise, lowest = 0.0, None
+    for k in range(t.size):
+        lowest = None if not shut[k] else P[k] if lowest is None else min(lowest, P[k])
+        if lowest is not None:
+            rise = max(rise, P[k] - lowest)
+    assert rise <= 0.1
 
 
 def test_isovolumic_rc_relaxation_matches_the_exponential():
