@@ -170,6 +170,9 @@ def thermal_periodic_bounds(t_sys: float, t_cycle: float, tau_h: float, tau_c: f
     return float(theta_es * b), float(theta_es)
 
 
-def thermal_activation(theta: ArrayLike, theta_on: ArrayLike, theta_full: ArrayLike) -> ArrayLike:
-    """Activation a(θ) = max(0, θ − θ_on)/(θ_full − θ_on) (dimensionless)."""
-    return np.maximum(0.0, theta - theta_on) / (theta_full - theta_on)
+def thermal_activation(theta: ArrayLike, theta_on: ArrayLike, theta_full: ArrayLike, maximum=np.maximum) -> ArrayLike:
+    """Activation a(θ) = max(0, θ − θ_on)/(θ_full − θ_on) (dimensionless).
+
+    ``maximum`` is numpy's, or the builtin ``max`` for a fast scalar path.
+    """
+    return maximum(0.0, theta - theta_on) / (theta_full - theta_on)

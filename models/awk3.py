@@ -86,13 +86,13 @@ class Coefficients:
     S_release: np.ndarray | float = 1.0  # Eq. E7 slope (mmHg/s)
     # TCPA
     thermal: bool = False
-    dx: np.ndarray | float = 0.0  # template amplitude Δx(γ_I) (m)
-    dx1: np.ndarray | float = 0.0  # thermal amplitude Δx(γ = 1) (m)
+    dx: np.ndarray | float = 0.0  # Eq. 23's stroke Δx(γ_I) at the supply current, Eq. F9 (m)
+    dx1: np.ndarray | float = 0.0  # Δx(γ = 1), at the reference current (m)
     tau_h: float = 1.0
     tau_c: float = 1.0
-    u_on: np.ndarray | float = 0.0  # (I/I_ref)², the heating input
-    theta_on: float = 0.0
-    theta_full: float = 1.0
+    u_on: np.ndarray | float = 0.0  # (I/I_ref)², the heating input of the supply current
+    theta_on: float = 0.0  # periodic end-diastolic thermal state of the protocol at I_ref
+    theta_full: float = 1.0  # and its end-systolic state
 
     # reciprocals the right-hand side multiplies by (a product is cheaper than a quotient on
     # the batched solver's arrays); computed once per instance, which is never mutated
@@ -150,6 +150,20 @@ class Coefficients:
     def inv_R3C2(self):
         """1/(R3·C2) (1/s): the rate at which the wall's pressure relaxes through R3 into C2."""
         return self.G3 * self.inv_C2
+
+    @cached_property
+    def theta_ed(self):
+        """u_on·θ_on: the thermal state at end-diastole of the protocol at the supply current (1).
+
+        The thermal state is linear in its heating input, so the protocol's periodic state at
+        the supply current runs between u_on·θ_on and u_on·θ_full (:attr:`theta_es`).
+        """
+        return self.u_on * self.theta_on
+
+    @cached_property
+    def theta_es(self):
+        """u_on·θ_full: the thermal state at end-systole of the protocol at the supply current (1)."""
+        return self.u_on * self.theta_full
 
     @cached_property
     def m_per_ml(self):
@@ -321,8 +335,25 @@ def drive_systole(tau: float, z, c: Coefficients, advancing: bool):
             dz = 0.0 * z
         return x_c, dz
     if c.thermal:
-        return c.dx1 * actuation.thermal_activation(z, c.theta_on, c.theta_full), (c.u_on - z) / c.tau_h
+        dz = (c.u_on - z) / c.tau_h
+        return thermal_drive(z, dz, c)[0], dz
     return c.dx * actuation.thermal_heating(tau, c.t_sys, c.tau_h), 0.0  # z plays no part (Eq. F8)
+
+
+def thermal_drive(theta, dtheta, c: Coefficients, maximum=np.maximum, where=np.where):
+    """x_drive (m) and its rate (m/s) of the TCPAs at the thermal state θ changing at dθ/dt.
+
+    Eqs. 24, F8 and F9 on a state: x_drive = Δx(γ_I)·a(θ), with the activation
+    a(θ) = max(0, θ − θ_ED)/(θ_ES − θ_ED) between the periodic end-diastolic and end-systolic
+    states of the protocol at the supply current (:attr:`Coefficients.theta_ed`,
+    :attr:`~Coefficients.theta_es`). F8 is normalised to run from 0 at end-diastole to 1 at
+    end-systole whatever the current, and F9 puts all of the current in Δx(γ_I); under the
+    protocol θ(t) = u_on·θ_1(t), so a(θ(t)) is F8 exactly and the drive is the template's
+    Δx(γ_I)·T(t) at every current. ``maximum`` and ``where`` are numpy's, or the scalar
+    stand-ins of the physics interface.
+    """
+    x = c.dx * actuation.thermal_activation(theta, c.theta_ed, c.theta_es, maximum)
+    return x, where(theta > c.theta_ed, c.dx * dtheta / (c.theta_es - c.theta_ed), 0.0)
 
 
 def drive_diastole(tau: float, z, c: Coefficients, release=(0.0, 0.0, 1.0)):
@@ -340,9 +371,7 @@ def drive_diastole(tau: float, z, c: Coefficients, release=(0.0, 0.0, 1.0)):
         return x_c - off, dx_c + doff, dz
     if c.thermal:
         dz = -z / c.tau_c
-        on = z > c.theta_on
-        scale = c.dx1 / (c.theta_full - c.theta_on)
-        return c.dx1 * actuation.thermal_activation(z, c.theta_on, c.theta_full), np.where(on, scale * dz, 0.0), dz
+        return (*thermal_drive(z, dz, c), dz)
     x = c.dx * actuation.thermal_cooling(tau, c.t_sys, c.t_cycle, c.tau_c)
     rate = c.dx * actuation.thermal_cooling_rate(tau, c.t_sys, c.t_cycle, c.tau_c)
     return x, rate, 0.0

@@ -129,9 +129,7 @@ def _drive(c: Coefficients, kind: str, xp, action, u, z):
         dx = where(c.k_s * z > c.F_ext, c.k_s / (c.k_s + c.k_par) * dz, 0.0)
         return x, dx, dz
     dz = where(action > 0.0, (u - z) / c.tau_h, -z / c.tau_c)
-    span = c.theta_full - c.theta_on
-    x = c.dx1 * maximum(0.0, z - c.theta_on) / span
-    dx = where(z > c.theta_on, c.dx1 * dz / span, 0.0)
+    x, dx = awk3.thermal_drive(z, dz, c, maximum, where)
     return x, dx, dz
 
 

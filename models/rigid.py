@@ -194,11 +194,11 @@ class RigidVentricle:
         c = self.c
         # the activation law a(θ) of the module docstring as a = max(0, (k1·s + F_ext)/(n0 − n1·s)),
         # s = (θ − θ_on)·ds − d_ed for θ > θ_on, else −d_ed; the "force" model is a = (θ − θ_on)/span
-        theta_on, span = float(c.theta_on), float(c.theta_full - c.theta_on)
+        theta_on, span = float(c.theta_ed), float(c.theta_es - c.theta_ed)
         if self.tcpa_force == "force":
-            self._muscle_law = (theta_on, 1.0 / span, 0.0, 1.0, 0.0, 1.0, 0.0)
+            self._muscle_law = (theta_on, float(c.u_on) / span, 0.0, 1.0, 0.0, 1.0, 0.0)
         else:
-            self._muscle_law = (theta_on, float(c.dx1) / span, self.d_ed, float(self.k1), float(a.F_ext),
+            self._muscle_law = (theta_on, float(c.dx) / span, self.d_ed, float(self.k1), float(a.F_ext),
                                 float(a.phi_M) * float(m.F_M0_N), float(a.phi_M) * float(m.k_t))
         i_max = self.I_supply if self.tcpa_action == "duty" else self.I_max
         s_max = float(self.c.dx1) * max(1.0, (i_max / a.I_ref) ** 2) - self.d_ed

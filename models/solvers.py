@@ -117,7 +117,7 @@ def _switches(c: Coefficients, systole: bool, advancing: bool, release=awk3.NO_R
             t_end = c.t_sys + release[2]
             ev.append((lambda t, y: t - t_end, None))
     elif c.thermal:
-        ev.append((lambda t, y: y[2] - c.theta_on, None))
+        ev.append((lambda t, y: y[2] - c.theta_ed, None))
     return ev
 
 

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import cyclic_order
 
 from softventricle.models import actuation, awk3
 from softventricle.models.awk3 import PHASES, coefficients, stack_coefficients
@@ -40,49 +41,16 @@ def test_default_presets_have_all_four_phases_and_close(preset, sea, tcpa):
     assert cyclic_order(r.trace.phase) == list(PHASES)
 
 
-def cyclic_order(phase):
-    """The phases of a periodic trace in the order they come, each run once, starting at IVC."""
-    runs = [p for i, p in enumerate(phase) if i == 0 or p != phase[i - 1]]
-    if len(runs) > 1 and runs[0] == runs[-1]:
-        runs = runs[:-1]
-    k = runs.index("IVC") if "IVC" in runs else 0
-    return runs[k:] + runs[:k]
-
-
-def ejected_volume(tr):
-    """∫Q_out dt over the cycle (mL), the trapezoid over the distinct sample times."""
-    t, i = np.unique(tr.t, return_index=True)
-    return float(np.trapezoid(tr.Q_out[i], t))
-
-
 # slow rows: the SEA's batched cycles (3,000 RK4 steps a cycle)
 @pytest.mark.parametrize(("preset", "overrides", "solver"), [
     ("tcpa", {}, "reference"), ("tcpa", {}, "batched"), ("tcpa", {"F_ext": 25.0}, "reference"),
     ("sea", {}, "reference"), pytest.param("sea", {}, "batched", marks=pytest.mark.slow),
     ("sea", {"systole_fraction": 0.3}, "reference"), ("sea", {"F_ext": 10.0}, "reference")])
-def test_phases_and_metrics_follow_the_valves(preset, overrides, solver):
+def test_phases_and_metrics_follow_the_valves(preset, overrides, solver, phases_follow_the_valves):
     """IVC and IVR only with both valves shut, ejection only while the outlet conducts, filling
     only while the inlet does; EDV at the inlet's closure and ESV, ESP at the outlet's, so SV is
     the volume ejected and ESP is the threshold the outlet closes at."""
-    r = simulate(with_overrides(get_preset(preset), overrides), solver=solver)
-    assert_phases_follow_the_valves(r)
-
-
-def assert_phases_follow_the_valves(r, sv_rel=5e-3):
-    """The valve statements of issue 16 on any backend's result (the rigid tests reuse it)."""
-    NO_FLOW_ML_S = awk3.NO_FLOW_ML_S
-    tr, h = r.trace, r.params.hydraulics
-    ph = np.asarray(tr.phase)
-    assert np.all(tr.Q_in[np.isin(ph, ["IVC", "ejection", "IVR"])] <= NO_FLOW_ML_S)
-    assert np.all(tr.Q_out[np.isin(ph, ["IVC", "IVR", "filling"])] <= NO_FLOW_ML_S)
-    assert np.all(np.isin(ph[tr.Q_in > NO_FLOW_ML_S], ["filling"]))
-    assert np.all(np.isin(ph[tr.Q_out > NO_FLOW_ML_S], ["ejection"]))
-    assert cyclic_order(ph) == list(PHASES)
-    m = r.metrics
-    assert m["SV"] == pytest.approx(ejected_volume(tr), rel=sv_rel)
-    assert m["ESP"] >= h.P_th - 0.1
-    assert m["EDV"] == pytest.approx(tr.V.max(), abs=1e-3 * m["SV"])  # nothing enters after the inlet shuts
-    assert m["ESV"] == pytest.approx(tr.V.min(), abs=1e-3 * m["SV"])  # nothing leaves after the outlet shuts
+    phases_follow_the_valves(simulate(with_overrides(get_preset(preset), overrides), solver=solver))
 
 
 # slow rows: the SEA's extreme preloads, afterloads and loads (its default loop closes in the fast suite too)
@@ -271,17 +239,17 @@ def test_tcpa_module_count_stroke_work_is_non_monotonic_under_a_large_load_fig6e
     assert work[1] > work[0] and work[1] > work[2]
 
 
-def test_thermal_drive_reproduces_the_template_at_the_reference_current(tcpa):
-    thermal = run("tcpa", drive="thermal")
+@pytest.mark.parametrize("I", [0.45, 0.425, 0.40])
+def test_thermal_drive_is_the_eq_f9_template_at_every_current(I):
+    """The thermal state, normalised between the protocol's periodic states at the supply
+    current, reproduces Eq. F8 × F9 exactly: the same SV and peak actuation pressure (the
+    issue's bar is 1 %; the drive is the template's to the integrator's tolerance)."""
+    template, thermal = (run("tcpa", I=I, drive=d) for d in ("template", "thermal"))
     for k in ("SV", "P_max", "EDV", "ESV", "stroke_work"):
-        assert thermal.metrics[k] == pytest.approx(tcpa.metrics[k], rel=1e-6), k
+        assert thermal.metrics[k] == pytest.approx(template.metrics[k], rel=1e-6), k
+    assert thermal.trace.P_act.max() == pytest.approx(template.trace.P_act.max(), rel=1e-6)
     # phase durations are resolved to the trace's sampling (10 ms)
-    assert thermal.metrics["t_ejection"] == pytest.approx(tcpa.metrics["t_ejection"], abs=0.02)
-
-
-def test_thermal_drive_is_more_sensitive_to_current_than_eq_f9():
-    low = {d: run("tcpa", drive=d, I=0.40).metrics["SV"] for d in ("template", "thermal")}
-    assert low["thermal"] < low["template"]
+    assert thermal.metrics["t_ejection"] == pytest.approx(template.metrics["t_ejection"], abs=0.02)
 
 
 # ------------------------------------------------------------------ solvers agree

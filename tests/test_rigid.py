@@ -292,24 +292,19 @@ def test_sea_motor_advance_follows_force_velocity_law():
 @pytest.mark.parametrize("overrides", [{}, *(pytest.param(o, marks=pytest.mark.slow)
                                              for o in ({"I": 0.40}, {"I": 0.425}, {"phi_M": 8}, {"F_ext": 0.0}))])
 def test_quasi_static_tcpa_end_systole_matches_eqs_20_24(overrides, force):
-    """Closed outlet: ED elongation Eq. 20, ES compression Δx = δ_ED + δ_ES (Eqs. 22-23),
-    P_act Eq. 24 at T = 1 (the thermal state at the reference current); both activation
-    models reach the same end-systolic state."""
+    """Closed outlet: ED elongation Eq. 20, ES compression Δx = δ_ED + δ_ES (Eqs. 22-23) with
+    Eq. F9's γ_I, P_act Eq. 24 at T = 1 (the thermal state at end-systole of the protocol at the
+    supply current); both activation models reach the same end-systolic state."""
     p = with_overrides(TCPA, {**overrides, "P_th": 1e4})
     a, ch, mus = p.actuator, p.chamber, p.actuator.muscle
     res, sim, rows, i = _end_systole(p, tcpa_force=force)
     d_ed = actuation.tcpa_delta_ED(a.F_ext, ch.k_c, a.phi_M, mus.k_p)
-    c = awk3.coefficients(p)
-    T_es = float(actuation.thermal_activation(a.gamma_I * c.theta_full, c.theta_on, c.theta_full))
-    dx = actuation.tcpa_stroke(a.F_ext, ch.k_c, a.phi_M, mus.k_p, mus.k_t, mus.F_M0_N, 1.0)
+    dx = actuation.tcpa_stroke(a.F_ext, ch.k_c, a.phi_M, mus.k_p, mus.k_t, mus.F_M0_N, a.gamma_I)
     j = i + 1  # the thermal state reaches its end-systolic value at t = t_sys
     q = plate_trace(rows)["q"]
-    if force == "stroke":
-        assert q[j] == pytest.approx(dx * T_es, rel=0.01)
     rise = res.trace.P_wall[j] - res.trace.P_wall[0]  # V constant: the compression term of Eq. 24
     assert rise == pytest.approx(units.force_to_mmhg(ch.k_c * q[j], ch.A_c), rel=0.01)
-    if a.gamma_I == 1.0:
-        assert q[j] == pytest.approx(dx, rel=0.01)  # both models: Eq. 23 at T = 1
+    assert q[j] == pytest.approx(dx, rel=0.01)  # both models, every current: Eq. 23 with F9 at T = 1
     assert abs(q[0]) < 0.01 * dx  # ED: plate at rest, the muscles stretched by δ_ED (Eq. 20)
     sim.reset()
     if a.F_ext > 0:
@@ -382,7 +377,7 @@ def test_hundred_cycles_finite_and_edv_drift(params):
         assert math.isfinite(sim.P) and np.all(np.isfinite(sim.data.qpos)) and np.all(np.isfinite(sim.data.qvel))
     edv = np.array(edv)
     assert (edv.max() - edv.min()) / edv.mean() < 1e-3
-    assert edv[0] == pytest.approx(res.metrics["EDV"], rel=1e-6)
+    assert edv[0] == pytest.approx(res.trace.V[0], rel=1e-6)  # the reported cycle's start (EDV: inlet closure)
 
 
 # --------------------------------------------------------------------------- result contract
