@@ -353,7 +353,8 @@ ILLUSTRATIVE: dict[str, tuple[str, str]] = {
     ),
     "TCPA isometric data": (
         "see models/tcpa_types.py",
-        "F_M0, muscle length and all slopes other than S-0.47-0.75's (Appendix C) are read from the trends of Fig. 5.",
+        "F_M0 and all slopes other than S-0.47-0.75's (Appendix C), set at 80 °C to meet the trends of Figs. 5, S1 "
+        "and App. D's strokes, carried to each type's Table 1 temperature by one rule (App. F); the muscle lengths.",
     ),
 }
 """Every value the paper does not give: (value, reason). Mirrored in docs/parameters.md."""

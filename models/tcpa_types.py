@@ -3,9 +3,17 @@
 Geometry and heating columns are the paper's Table 1. The isometric characteristics
 (passive slope, total slope, blocked force ``F_M0`` and muscle length) appear in the paper
 only as curves (Fig. 5d–f), except the passive and total slopes of S-0.47-0.75
-(Appendix C: 15.66 and 18.38 N per unit strain). Every other isometric number here is
-*illustrative*: chosen to follow the trends the paper states, with the reason recorded in
+(Appendix C: 15.66 and 18.38 N per unit strain, at 80 °C). Every other isometric number here
+is *illustrative*: chosen to follow the trends the paper states, with the reason recorded in
 ``ILLUSTRATIVE_NOTES`` and in ``docs/parameters.md``.
+
+One rule makes every row. Each type's characteristics are set at App. C's test temperature,
+80 °C, and carried to the type's Table 1 actuation temperature by App. F's rule for Eq. F9
+(:func:`thermal_factor`): the blocked force and the total slope scale with the temperature
+rise above ambient, the passive slope does not. Every muscle in the ventricle is
+:data:`MUSCLE_LENGTH_M` long, and App. D's antagonistic strokes are those of test muscles
+:data:`APPENDIX_D_LENGTH_M` long at 80 °C (:func:`appendix_d_stroke_m`), one rig for both
+types it reports.
 
 Slopes are given per unit strain (N, as the paper reports them: N/(mm/mm)); the
 stiffness in N/m is the slope divided by the muscle length.
@@ -75,6 +83,23 @@ class TCPAType:
         """
         return self.F_M0_N / (self.k_p + self.k_t)
 
+    @property
+    def free_contraction(self) -> float:
+        """Unloaded contraction F_M0/k_t as a fraction of the muscle's length (1)."""
+        return self.F_M0_N / self.k_t_per_strain_N
+
+    def passive_force_N(self, strain: float) -> float:
+        """Passive force of the isometric test at ``strain`` (N), at room temperature."""
+        return self.k_p_per_strain_N * strain
+
+    def total_force_N(self, strain: float) -> float:
+        """Total force of the isometric test at ``strain`` (N), at the actuation temperature."""
+        return self.F_M0_N + self.k_t_per_strain_N * strain
+
+    def active_force_N(self, strain: float) -> float:
+        """Active force, total less passive (N), at ``strain`` (Fig. 5e)."""
+        return self.total_force_N(strain) - self.passive_force_N(strain)
+
 
 MUSCLE_LENGTH_M = 0.15
 """Illustrative free length of every muscle in the ventricle (m): the paper gives none."""
@@ -92,6 +117,15 @@ APPENDIX_C = {"k_p_per_strain_N": 15.66, "k_t_per_strain_N": 18.38, "T_C": 80.0}
 APPENDIX_D_STROKE_M = {"M-1-1.15": 2.02e-3, "S-0.47-0.75": 5.64e-3}
 """Predicted strokes of the antagonistic structure (App. D), at the App. C temperature."""
 
+APPENDIX_D_LENGTH_M = 0.0436
+"""Length of App. D's test muscles (m), one rig for both types; illustrative: the paper gives
+none. With S-0.47-0.75's App. C slopes and its 80 °C blocked force it gives App. D's 5.64 mm."""
+
+FREE_CONTRACTION_MAX = 0.35
+"""Largest unloaded contraction F_M0/k_t of any type, as a fraction of its length: coiled
+nylon muscles contract freely by about a third (34 % tensile stroke, Haines et al., Science
+2014); beyond it the linear isometric model of Eqs. 20–24 is outside what a muscle does."""
+
 
 def thermal_factor(T_C: float, T_ref_C: float) -> float:
     """Ratio of the temperature rises above ambient, (T − RT)/(T_ref − RT) (dimensionless).
@@ -104,79 +138,107 @@ def thermal_factor(T_C: float, T_ref_C: float) -> float:
     return (T_C - AMBIENT_C) / (T_ref_C - AMBIENT_C)
 
 
-S047_F_M0_N = 10.0
-"""Blocked force of S-0.47-0.75 at its 150 °C actuation temperature (N); illustrative.
+def appendix_d_stroke_m(t: TCPAType, length_m: float = APPENDIX_D_LENGTH_M) -> float:
+    """App. D's antagonistic stroke (m) of two muscles of type ``t``, ``length_m`` long, at 80 °C.
 
-Scaled back to 80 °C by :func:`thermal_factor` (÷ 2.27) it is 4.40 N, for which Appendix D's
-antagonistic stroke, F_M0·L/(k_p + k_t) with the App. C slopes, is the paper's 5.64 mm for a
-test muscle 43.6 mm long (the paper does not give that length). It is the smallest round
-value with which the TCPA preset still ejects well against Table 2's circuit; its free
-contraction F_M0/k_t is 24 % of the muscle length (see ILLUSTRATIVE_NOTES)."""
+    The type's blocked force and total slope are carried back from its actuation temperature
+    to App. C's 80 °C (:func:`thermal_factor`), and the actuated muscle's total curve meets the
+    idle one's passive curve at F_M0·L/(k_p + k_t) (slopes per unit strain).
+    """
+    back = thermal_factor(APPENDIX_C["T_C"], t.T_act_C)
+    return t.F_M0_N * back * length_m / (t.k_p_per_strain_N + t.k_t_per_strain_N * back)
 
 
-def _row(
-    name: str,
-    fiber: float,
-    structure: str,
-    mandrel: float,
-    index: float,
-    heating: str,
-    wire: float | None,
-    temp: float,
-    kp: float,
-    kt: float,
-    fm0: float,
-    source: str,
-) -> TCPAType:
-    return TCPAType(name, fiber, structure, mandrel, index, heating, wire, temp, kp, kt, fm0, MUSCLE_LENGTH_M, source)
+def _monocoils() -> dict[str, tuple[float, float, float]]:
+    """The six monocoils' 80 °C characteristics (see ``ILLUSTRATIVE_NOTES["monocoils"]``)."""
+    # passive slopes as d/S³ (App. B: monocoil slopes go as the inverse cube of the spring index),
+    # the total slope 1.1 × the passive (passive-dominated, Fig. S1g), the blocked force as the
+    # fiber's torque over the coil radius, d²/S; M-1-1.15's numbers fix the scale
+    passive, force = 20.0, 1.95  # M-1-1.15 at 80 °C: N per unit strain, N
+    out = {}
+    for name, d, index in (("M-1-0.75", 1.0, 1.75), ("M-1-1.15", 1.0, 2.15), ("M-1-2.33", 1.0, 3.33),
+                           ("M-1.3-0.75", 1.3, 1.58), ("M-1.3-1.15", 1.3, 1.88), ("M-1.3-2.33", 1.3, 2.79)):
+        k_p = passive * (d / index**3) * 2.15**3
+        out[name] = (k_p, 1.1 * k_p, force * (d * d / index) * 2.15)
+    return out
+
+
+def _supercoils() -> dict[str, tuple[float, float, float]]:
+    """The supercoils' and the hypercoil's 80 °C characteristics (``ILLUSTRATIVE_NOTES``)."""
+    # S-0.47-0.75: App. C's slopes and a blocked force of 4.40 N (10 N at 150 °C). The others keep
+    # App. C's total-to-passive ratio; S-0.47-1.5 and S-0.15-0.25 also S-0.47-0.75's free
+    # contraction F_M0/k_t, S-0.47-1.5's passive slope as S³ from S-0.47-0.75's
+    k_p0, k_t0, f_m0 = APPENDIX_C["k_p_per_strain_N"], APPENDIX_C["k_t_per_strain_N"], 4.40
+    ratio, free = k_t0 / k_p0, f_m0 / k_t0
+    out = {"S-0.47-0.75": (k_p0, k_t0, f_m0)}
+    for name, k_p in (("S-0.47-1.5", k_p0 * (1.63 / 2.26) ** 3), ("S-0.15-0.25", 5.0)):
+        out[name] = (k_p, ratio * k_p, free * ratio * k_p)
+    out["H-0.47-0.32"] = (2.0, ratio * 2.0, 0.60)
+    return out
+
+
+ISOMETRIC_80C: dict[str, tuple[float, float, float]] = {**_monocoils(), **_supercoils()}
+"""Each type's (passive slope, total slope, blocked force) at 80 °C (N per unit strain, N per unit
+strain, N), from which its row of :data:`TCPA_TYPES` is made."""
+
+
+def _row(name: str, fiber: float, structure: str, mandrel: float, index: float, heating: str, wire: float | None,
+         temp: float) -> TCPAType:
+    """Table 1's row ``name`` with its 80 °C characteristics carried to its actuation temperature."""
+    k_p, k_t, f_m0 = ISOMETRIC_80C[name]
+    up = thermal_factor(temp, APPENDIX_C["T_C"])
+    return TCPAType(name, fiber, structure, mandrel, index, heating, wire, temp, k_p, k_t * up, f_m0 * up,
+                    MUSCLE_LENGTH_M, "paper" if name == "S-0.47-0.75" else "illustrative")
 
 
 TCPA_TYPES: dict[str, TCPAType] = {
     t.name: t
     for t in (
-        _row("M-1-0.75", 1.0, "Monocoil", 0.75, 1.75, "Heat gun", None, 100, 74.6, 82.1, 4.0, "illustrative"),
-        _row("M-1-1.15", 1.0, "Monocoil", 1.15, 2.15, "Heat gun", None, 100, 40.0, 44.0, 2.5, "illustrative"),
-        _row("M-1-2.33", 1.0, "Monocoil", 2.33, 3.33, "Heat gun", None, 100, 10.8, 11.9, 0.8, "illustrative"),
-        _row("M-1.3-0.75", 1.3, "Monocoil", 0.75, 1.58, "Heat gun", None, 100, 131.0, 144.1, 6.0, "illustrative"),
-        _row("M-1.3-1.15", 1.3, "Monocoil", 1.15, 1.88, "Heat gun", None, 100, 77.8, 85.6, 4.0, "illustrative"),
-        _row("M-1.3-2.33", 1.3, "Monocoil", 2.33, 2.79, "Heat gun", None, 100, 23.8, 26.2, 1.5, "illustrative"),
-        _row("S-0.47-0.75", 0.47, "Supercoil", 0.75, 1.63, "Joule heating", 0.1, 150, APPENDIX_C["k_p_per_strain_N"],
-             APPENDIX_C["k_t_per_strain_N"] * thermal_factor(150.0, APPENDIX_C["T_C"]), S047_F_M0_N, "paper"),
-        _row("S-0.47-1.5", 0.47, "Supercoil", 1.50, 2.26, "Joule heating", 0.1, 150, 5.9, 6.9, 8.0, "illustrative"),
-        _row("S-0.15-0.25", 0.15, "Supercoil", 0.25, 1.37, "Joule heating", 0.075, 100, 4.0, 4.3, 1.0, "illustrative"),
-        _row("H-0.47-0.32", 0.47, "Hypercoil", 0.32, 1.16, "Joule heating", 0.1, 160, 3.0, 3.6, 5.0, "illustrative"),
+        _row("M-1-0.75", 1.0, "Monocoil", 0.75, 1.75, "Heat gun", None, 100),
+        _row("M-1-1.15", 1.0, "Monocoil", 1.15, 2.15, "Heat gun", None, 100),
+        _row("M-1-2.33", 1.0, "Monocoil", 2.33, 3.33, "Heat gun", None, 100),
+        _row("M-1.3-0.75", 1.3, "Monocoil", 0.75, 1.58, "Heat gun", None, 100),
+        _row("M-1.3-1.15", 1.3, "Monocoil", 1.15, 1.88, "Heat gun", None, 100),
+        _row("M-1.3-2.33", 1.3, "Monocoil", 2.33, 2.79, "Heat gun", None, 100),
+        _row("S-0.47-0.75", 0.47, "Supercoil", 0.75, 1.63, "Joule heating", 0.1, 150),
+        _row("S-0.47-1.5", 0.47, "Supercoil", 1.50, 2.26, "Joule heating", 0.1, 150),
+        _row("S-0.15-0.25", 0.15, "Supercoil", 0.25, 1.37, "Joule heating", 0.075, 100),
+        _row("H-0.47-0.32", 0.47, "Hypercoil", 0.32, 1.16, "Joule heating", 0.1, 160),
     )
 }
 
 ILLUSTRATIVE_NOTES: dict[str, str] = {
+    "rule": "every type's slopes and blocked force are set at App. C's 80 °C and carried to its Table 1 "
+    "actuation temperature by App. F's rule (the blocked force and the total slope grow with the fraction of "
+    "polymer through the thermal transition, ∝ the temperature rise above 25 °C: × 1.36 at 100 °C, 2.27 at "
+    "150 °C, 2.45 at 160 °C); the passive slope is temperature-independent (App. F). All muscles in the "
+    "ventricle are 0.15 m long; App. D's test muscles are 43.6 mm long, one rig for both of its types.",
     "length_m": "0.15 m for every type: the paper gives no muscle length. With it the App. C "
-    "slopes of S-0.47-0.75 become k_p = 104.4 N/m and, at 150 °C, k_t = 278.5 N/m.",
-    "k_t_per_strain_N (S-0.47-0.75)": "App. C's 18.38 N per unit strain was measured at 80 °C; at "
-    "the 150 °C operating temperature it is scaled by App. F's rule (the post-activation "
-    "stiffness grows with the fraction of polymer through the transition, ∝ the temperature "
-    "rise above 25 °C): × 125/55 = 2.27, 41.77 N per unit strain. The passive slope 15.66 is "
-    "temperature-independent (App. F).",
-    "k_p_per_strain_N (monocoils)": "scaled as d/S³ from M-1-1.15 = 40 N: Appendix B states the "
-    "monocoil slopes go as the inverse cube of the spring index, and stiffness grows with fiber "
-    "diameter; passive force falls as the mandrel grows (Fig. 5d).",
-    "k_p_per_strain_N (S-0.47-1.5)": "S-0.47-0.75 scaled by (1.63/2.26)³: larger mandrel, lower "
-    "passive force (Fig. 5d).",
-    "k_p_per_strain_N (S-0.15-0.25, H-0.47-0.32)": "low, so that their active-to-passive ratio "
-    "orders as the paper says: S-0.15-0.25 passive-dominated, H-0.47-0.32 the highest ratio "
-    "(Fig. S1f).",
-    "k_t_per_strain_N": "1.1 × k_p for monocoils (passive-dominated, Appendix B); the supercoil and "
-    "hypercoil ratios follow S-0.47-0.75's 18.38/15.66 = 1.17.",
-    "F_M0_N": "S-0.47-0.75 = 10 N at 150 °C, the highest of all (Fig. 5e). With Table 2's "
-    "R1·C1 = 12.1 s the systolic pressure reaches only about 40 % of P_act in a 9 s systole, so "
-    "P_act must approach 80 mmHg to eject well against P_th = 30 mmHg: the preset's Eq. 23 stroke "
-    "is 20 mm (P_act = 88 mmHg). Bounds it respects: scaled to 80 °C by App. F's rule it gives "
-    "App. D's 5.64 mm antagonistic stroke for a 43.6 mm test muscle; its free contraction at "
-    "150 °C, F_M0/k_t, is 24 % of the muscle length, below the 34 % tensile stroke reported for "
-    "coiled nylon muscles (Haines et al., Science 2014). App. D's value taken at 80 °C for a "
-    "0.15 m muscle (1.3 N) would give a 7 mm stroke and no ejection at all. Other types scale "
-    "down with mandrel size and are below their passive force at 10 % strain for monocoils and "
-    "S-0.15-0.25 (Appendix B).",
+    "slopes of S-0.47-0.75 become k_p = 104.4 N/m and, at 150 °C, k_t = 278.5 N/m. A muscle as short as "
+    "App. D's (43.6 mm) could not eject against Table 2's circuit within the free-contraction bound: its Eq. 23 "
+    "stroke stays below 8 mm whatever F_M0.",
+    "APPENDIX_D_LENGTH_M": "43.6 mm, so that S-0.47-0.75's 80 °C blocked force (4.40 N) gives App. D's 5.64 mm "
+    "with the App. C slopes; the same rig gives M-1-1.15's 2.02 mm with its own numbers.",
+    "F_M0_N (S-0.47-0.75)": "4.40 N at 80 °C, 10 N at 150 °C, the highest active force of all (Fig. 5e). With "
+    "Table 2's R1·C1 = 12.1 s the systolic pressure reaches only about 40 % of P_act in a 9 s systole, so P_act "
+    "must approach 80 mmHg to eject well against P_th = 30 mmHg: the preset's Eq. 23 stroke is 20 mm "
+    "(P_act = 88 mmHg). Its free contraction is 24 % of the length, below the 35 % bound.",
+    "monocoils": "passive slope ∝ d/S³ (App. B: the monocoil slopes go as the inverse cube of the spring index; "
+    "passive force falls as the mandrel grows, Fig. 5d), 20 N per unit strain for M-1-1.15 — low enough that "
+    "the stiffest, M-1.3-0.75, stays below S-0.47-0.75's active force (Fig. 5e); total slope 1.1 × passive, so "
+    "that at 100 °C the active slope stays below the passive one (passive-dominated, Fig. S1g); blocked force "
+    "∝ d²/S, the fiber's torque over the coil radius (active force falls as the mandrel grows, Fig. 5e), "
+    "1.95 N at 80 °C for M-1-1.15, which gives App. D's 2.02 mm on App. D's rig.",
+    "S-0.47-1.5": "passive slope S-0.47-0.75's × (1.63/2.26)³ (larger mandrel, lower passive force, Fig. 5d), "
+    "App. C's total-to-passive ratio, S-0.47-0.75's free contraction: 1.65 N at 80 °C, 3.75 N at 150 °C.",
+    "S-0.15-0.25": "passive slope 5 N per unit strain (the thinnest fiber), App. C's ratio and S-0.47-0.75's "
+    "free contraction; at its 100 °C the active slope stays below the passive one (passive-dominated with the "
+    "monocoils, Fig. S1g).",
+    "H-0.47-0.32": "passive slope 2 N per unit strain, App. C's ratio, blocked force 0.60 N at 80 °C (1.47 N at "
+    "160 °C): the lowest absolute force of all types with the highest active-to-passive ratio (Fig. S1f), and "
+    "still above the 1.25 N per muscle that four muscles need to contract against the TCPA preset's 5 N.",
 }
+"""Why each illustrative isometric number is what it is (mirrored in docs/parameters.md)."""
 
 
 def get_tcpa_type(name: str) -> TCPAType:

@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from softventricle.models.parameters import (
@@ -48,17 +49,50 @@ def test_table1_has_ten_types_and_appendix_c_slopes():
     assert s.k_p == pytest.approx(15.66 / s.length_m)
 
 
-def test_s047_force_reproduces_appendix_d_at_80C():
-    """The 150 °C blocked force, carried back to 80 °C, gives App. D's 5.64 mm stroke with the
-    App. C slopes for a test muscle of plausible length (the paper gives none)."""
-    from softventricle.models.tcpa_types import APPENDIX_C, APPENDIX_D_STROKE_M, thermal_factor
-    s = get_tcpa_type("S-0.47-0.75")
-    f80 = s.F_M0_N / thermal_factor(150.0, APPENDIX_C["T_C"])
-    slopes = APPENDIX_C["k_p_per_strain_N"] + APPENDIX_C["k_t_per_strain_N"]
-    length_d = APPENDIX_D_STROKE_M["S-0.47-0.75"] * slopes / f80
-    assert 0.02 < length_d < 0.10  # m
-    assert s.F_M0_N / s.k_t < 0.34 * s.length_m  # free contraction below 34 % (bound in the docs)
+def test_appendix_d_strokes_from_the_one_rule():
+    """App. D's antagonistic strokes, 5.64 mm (S-0.47-0.75) and 2.02 mm (M-1-1.15), each within
+    5 %, from the same rule: each type carried back to App. C's 80 °C, one rig's muscle length."""
+    from softventricle.models.tcpa_types import APPENDIX_D_STROKE_M, appendix_d_stroke_m
+    for name, stroke in APPENDIX_D_STROKE_M.items():
+        assert appendix_d_stroke_m(get_tcpa_type(name)) == pytest.approx(stroke, rel=0.05), name
     assert {t.structure for t in TCPA_TYPES.values()} == {"Monocoil", "Supercoil", "Hypercoil"}
+
+
+def test_every_type_is_carried_to_its_operating_temperature_by_one_rule():
+    """k_t and F_M0 at the Table 1 temperature are the 80 °C values × App. F's temperature-rise
+    factor, k_p is not carried; one ventricle muscle length for all."""
+    from softventricle.models.tcpa_types import ISOMETRIC_80C, MUSCLE_LENGTH_M, thermal_factor
+    for name, t in TCPA_TYPES.items():
+        k_p, k_t, f_m0 = ISOMETRIC_80C[name]
+        up = thermal_factor(t.T_act_C, 80.0)
+        assert (t.k_p_per_strain_N, t.length_m) == (k_p, MUSCLE_LENGTH_M), name
+        assert t.k_t_per_strain_N == pytest.approx(k_t * up, rel=1e-12), name
+        assert t.F_M0_N == pytest.approx(f_m0 * up, rel=1e-12), name
+
+
+def test_no_unloaded_contraction_beyond_35_percent():
+    """F_M0/k_t, the free contraction, at most 35 % of the muscle's length for every type."""
+    from softventricle.models.tcpa_types import FREE_CONTRACTION_MAX
+    assert FREE_CONTRACTION_MAX == 0.35
+    for name, t in TCPA_TYPES.items():
+        assert t.F_M0_N / t.k_t <= FREE_CONTRACTION_MAX * t.length_m, name
+        assert t.free_contraction == pytest.approx(t.F_M0_N / t.k_t / t.length_m, rel=1e-12)
+
+
+# slow: one cycle of each of the ten types
+@pytest.mark.slow
+def test_s047_075_gives_the_largest_stroke_volume_of_table1():
+    """The paper rates S-0.47-0.75 the best: at the TCPA preset's conditions (φ_M = 4, 5 N,
+    0.45 A) it ejects more than any other Table 1 type."""
+    from softventricle.models.simulate import simulate
+    sv = {n: simulate(with_overrides(get_preset("tcpa"), {"tcpa_type": n})).metrics["SV"] for n in TCPA_TYPES}
+    best = sv.pop("S-0.47-0.75")
+    assert best > 1.0 and all(best > v for v in sv.values()), sv
+
+
+STRAINS = (1e-3, 0.1)
+"""The isometric comparisons hold at both ends of 0–10 % strain, so over all of it (forces are
+linear in the strain, and so is each difference of two active-to-passive ratios in 1/strain)."""
 
 
 def test_table1_trends_the_paper_states():
@@ -67,13 +101,23 @@ def test_table1_trends_the_paper_states():
     assert t["M-1-0.75"].k_p > t["M-1-1.15"].k_p > t["M-1-2.33"].k_p
     assert t["M-1.3-0.75"].k_p > t["M-1.3-1.15"].k_p > t["M-1.3-2.33"].k_p
     assert t["S-0.47-0.75"].k_p > t["S-0.47-1.5"].k_p
-    # S-0.47-0.75 has the highest active force (Fig. 5e)
-    assert max(t.values(), key=lambda m: m.F_M0_N).name == "S-0.47-0.75"
-
-    # H-0.47-0.32 has the highest active-to-passive ratio at 10 % strain (Fig. S1f)
-    def ratio(m):
-        return (m.F_M0_N + (m.k_t_per_strain_N - m.k_p_per_strain_N) * 0.1) / (m.k_p_per_strain_N * 0.1)
-    assert max(t.values(), key=ratio).name == "H-0.47-0.32"
+    for e in (0.0, *STRAINS):
+        # S-0.47-0.75 has the highest active force (Fig. 5e), which falls as the mandrel grows
+        assert max(t.values(), key=lambda m: m.active_force_N(e)).name == "S-0.47-0.75"
+        for family in (("M-1-0.75", "M-1-1.15", "M-1-2.33"), ("M-1.3-0.75", "M-1.3-1.15", "M-1.3-2.33"),
+                       ("S-0.47-0.75", "S-0.47-1.5")):
+            assert np.all(np.diff([t[n].active_force_N(e) for n in family]) < 0), (family, e)
+        # H-0.47-0.32 "generated the lowest absolute force" (Fig. S1f)
+        assert min(t.values(), key=lambda m: m.total_force_N(e)).name == "H-0.47-0.32"
+    # ... "but the highest active-to-passive force ratio" (Fig. S1f)
+    for e in STRAINS:
+        assert max(t.values(), key=lambda m: m.active_force_N(e) / m.passive_force_N(e)).name == "H-0.47-0.32"
+    # monocoils and S-0.15-0.25 passive-dominated, S-0.47 and H active-dominated (App. B, Fig. S1g):
+    # the active slope, total less passive, against the passive slope
+    for m in t.values():
+        active_slope = m.k_t_per_strain_N - m.k_p_per_strain_N
+        dominated = m.structure == "Monocoil" or m.name == "S-0.15-0.25"
+        assert (active_slope < m.k_p_per_strain_N) == dominated, m.name
 
 
 @pytest.mark.parametrize(
@@ -140,9 +184,16 @@ def test_describe_lists_every_parameter_with_a_unit():
 
 
 def test_every_illustrative_value_is_documented():
+    from softventricle.models.tcpa_types import ILLUSTRATIVE_NOTES, ISOMETRIC_80C
     text = DOCS.read_text()
-    for name in ILLUSTRATIVE:
+    for name in [*ILLUSTRATIVE, *ILLUSTRATIVE_NOTES]:
         assert name in text, f"{name} missing from docs/parameters.md"
+    # every type's numbers, at 80 °C and at its actuation temperature, in its row of the table
+    rows = {line.split("|")[1].strip(): line for line in text.splitlines() if line.startswith("| ")}
+    for name, t in TCPA_TYPES.items():
+        k_p, k_t, f_m0 = ISOMETRIC_80C[name]
+        for value in (k_t, t.k_t_per_strain_N, f_m0, t.F_M0_N):
+            assert f"{value:.3g}" in rows[name] or f"{value:.4g}" in rows[name], (name, value)
 
 
 def test_round_trip_as_plain_data():
