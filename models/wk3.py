@@ -10,8 +10,8 @@ Two directions:
 
 * :func:`wk3_flow` — pressure in, flow out, as the paper uses it. It needs dP/dt of the
   measured signal, which amplifies sensor noise, and it has no valve threshold and no end
-  stop: fed with the AWK3's own systolic pressure it mis-predicts the ejected volume
-  (:func:`compare_volume` measures both effects, Fig. 3c).
+  stop: fed with the AWK3's own pressure it mis-predicts the chamber's volume
+  (:func:`compare_volume` measures both effects over a whole cycle, Fig. 3c).
 * :func:`wk3_pressure` — flow in, pressure out (the usual afterload model):
   P = R1·Q + P_c with C1·dP_c/dt = Q − P_c/R2, integrated exactly for a piecewise-linear
   flow, and periodic on request. A test checks it against svZeroDSolver's RCR block.
@@ -111,28 +111,51 @@ def wk3_pressure(
 
 @dataclass
 class VolumeComparison:
-    """WK3 versus AWK3 systolic volume (plain data; volumes in mL, times in s)."""
+    """WK3 (pressure in) against AWK3 over one whole cycle (plain data; Fig. 3c).
+
+    Volumes in mL, flows in mL/s, pressures in mmHg, dP/dt in mmHg/s, times in s. ``*_clean``
+    is the WK3 fed the AWK3's pressure as sampled, ``*_noisy`` the same with sensor noise.
+    """
 
     t: np.ndarray
+    P: np.ndarray
+    P_noisy: np.ndarray
+    dPdt_clean: np.ndarray
+    dPdt_noisy: np.ndarray
+    Q_awk3: np.ndarray
+    Q_wk3_clean: np.ndarray
+    Q_wk3_noisy: np.ndarray
     V_awk3: np.ndarray
     V_wk3_clean: np.ndarray
     V_wk3_noisy: np.ndarray
-    P_noisy: np.ndarray
     noise_mmHg: float
     sample_rate_Hz: float
     max_error_clean: float
     max_error_noisy: float
     sv_error_clean: float
     sv_error_noisy: float
+    noise_volume_error: float
+    dPdt_noise_rms: float
+    flow_noise_rms: float
 
 
 def compare_volume(trace, hydraulics: Hydraulics, noise_mmHg: float = 0.5, sample_rate_Hz: float = 100.0,
                    seed: int = 0) -> VolumeComparison:
-    """Feed the AWK3's systolic pressure to the WK3 and compare the volumes (Fig. 3c).
+    """Feed the AWK3's pressure to the WK3 over the whole cycle and compare (Fig. 3c).
 
-    The AWK3 trace is resampled at ``sample_rate_Hz`` over systole, Gaussian sensor noise of
-    ``noise_mmHg`` (RMS) is added with a seeded generator, and the WK3 outflow is integrated
-    into a volume from the same EDV, once from the clean and once from the noisy signal.
+    The AWK3 trace is resampled at ``sample_rate_Hz`` over the cycle, Gaussian sensor noise of
+    ``noise_mmHg`` (RMS) is added with a seeded generator, and the WK3 outflow of Eq. 8 is
+    integrated into a volume from the same start, once from the clean and once from the noisy
+    signal. Two errors come apart:
+
+    * structural — the WK3 has no valve threshold, no end stop and no filling path, so its
+      volume leaves the AWK3's from the start of IVC and drifts through diastole
+      (``max_error_clean``; ``sv_error_*`` the WK3's volume change over the AWK3's ejection, from
+      its largest volume to its smallest, less the AWK3's SV);
+    * noise — dP/dt of the samples amplifies the sensor noise by the sample rate
+      (``dPdt_noise_rms``), but Eq. 8 integrated exactly relaxes the flow with
+      C1·R1/(1 + R1/R2), which smooths most of it out again (``flow_noise_rms``) before the
+      volume integrates it (``noise_volume_error``, the largest |V_noisy − V_clean|).
 
     Raises:
         ValueError: for a negative noise level or a non-positive sample rate.
@@ -141,22 +164,28 @@ def compare_volume(trace, hydraulics: Hydraulics, noise_mmHg: float = 0.5, sampl
         raise ValueError(f"noise_mmHg={noise_mmHg} is out of range: must be ≥ 0")
     if not sample_rate_Hz > 0:
         raise ValueError(f"sample_rate_Hz={sample_rate_Hz} is out of range: must be > 0")
-    t = np.arange(0.0, trace.t_sys, 1.0 / sample_rate_Hz)
-    P = np.interp(t, trace.t, trace.P)
-    V = np.interp(t, trace.t, trace.V)
+    ts, i = np.unique(trace.t, return_index=True)
+    t_end = float(ts[-1])
+    t = np.arange(0.0, t_end + 0.5 / sample_rate_Hz, 1.0 / sample_rate_Hz)
+    t = t[t <= t_end]
+    P, V, Q = (np.interp(t, ts, np.asarray(y)[i]) for y in (trace.P, trace.V, trace.Q))
     rng = np.random.default_rng(seed)
     P_noisy = P + rng.normal(0.0, noise_mmHg, size=P.shape)
     h = hydraulics
 
-    def volume(p: np.ndarray) -> np.ndarray:
-        q = wk3_flow(t, p, h.R1, h.R2, h.C1, Q0=0.0)
+    def volume(q: np.ndarray) -> np.ndarray:
         return V[0] - np.concatenate([[0.0], np.cumsum(0.5 * (q[1:] + q[:-1]) * np.diff(t))])
 
-    Vc, Vn = volume(P), volume(P_noisy)
-    sv = V[0] - V.min()
+    qc, qn = wk3_flow(t, P, h.R1, h.R2, h.C1, Q0=0.0), wk3_flow(t, P_noisy, h.R1, h.R2, h.C1, Q0=0.0)
+    Vc, Vn = volume(qc), volume(qn)
+    ed, es = int(np.argmax(V)), int(np.argmin(V))  # the AWK3's inlet and outlet closures
+    sv = V[ed] - V[es]
+    dc, dn = np.gradient(P, t), np.gradient(P_noisy, t)
     return VolumeComparison(
-        t=t, V_awk3=V, V_wk3_clean=Vc, V_wk3_noisy=Vn, P_noisy=P_noisy, noise_mmHg=noise_mmHg,
-        sample_rate_Hz=sample_rate_Hz, max_error_clean=float(np.max(np.abs(Vc - V))),
-        max_error_noisy=float(np.max(np.abs(Vn - V))), sv_error_clean=float((V[0] - Vc.min()) - sv),
-        sv_error_noisy=float((V[0] - Vn.min()) - sv),
+        t=t, P=P, P_noisy=P_noisy, dPdt_clean=dc, dPdt_noisy=dn, Q_awk3=Q, Q_wk3_clean=qc, Q_wk3_noisy=qn,
+        V_awk3=V, V_wk3_clean=Vc, V_wk3_noisy=Vn, noise_mmHg=noise_mmHg, sample_rate_Hz=sample_rate_Hz,
+        max_error_clean=float(np.max(np.abs(Vc - V))), max_error_noisy=float(np.max(np.abs(Vn - V))),
+        sv_error_clean=float(Vc[ed] - Vc[es] - sv), sv_error_noisy=float(Vn[ed] - Vn[es] - sv),
+        noise_volume_error=float(np.max(np.abs(Vn - Vc))), dPdt_noise_rms=float(np.std(dn - dc)),
+        flow_noise_rms=float(np.std(qn - qc)),
     )

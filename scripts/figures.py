@@ -68,5 +68,6 @@ def make_figures(out_dir: str | Path, progress: bool = True, panels: tuple[Panel
         return written
     r = simulate(get_preset("sea"))
     comp = compare_volume(r.trace, r.params.hydraulics)
-    written.append(plots.plot_wk3(comp, out / "fig3c_wk3_vs_awk3.png", "Fig. 3c WK3 (pressure in) vs AWK3 (SEA)"))
+    written.append(plots.plot_wk3(comp, r.trace, r.params.chamber.A_c, out / "fig3c_wk3_vs_awk3.png",
+                                  "Fig. 3c: WK3 (pressure in) vs AWK3 (actuator force in), SEA preset"))
     return written

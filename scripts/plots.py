@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from softventricle.models import units  # noqa: E402
 from softventricle.models.datafiles import atomic_write  # noqa: E402
 
 PHASE_COLOURS = {"IVC": "#fde0dd", "ejection": "#fa9fb5", "IVR": "#c6dbef", "filling": "#e5f5e0"}
@@ -44,6 +45,16 @@ def plot_loops(loops: Sequence[tuple[str, object]], path: str | Path, title: str
     return save_figure(fig, path)
 
 
+def _shade_phases(ax, trace) -> None:
+    """Shade ``ax`` by the trace's phases, the colours of :data:`PHASE_COLOURS`."""
+    t, phase = trace.t, np.asarray(trace.phase)
+    start = 0
+    for k in range(1, len(t) + 1):
+        if k == len(t) or phase[k] != phase[start]:
+            ax.axvspan(t[start], t[min(k, len(t) - 1)], color=PHASE_COLOURS.get(str(phase[start]), "w"), lw=0)
+            start = k
+
+
 def plot_cycle(trace, path: str | Path, title: str = "") -> Path:
     """P–V loop beside P, P_act, V and Q against time, phases shaded."""
     fig = plt.figure(figsize=(11, 4.8))
@@ -63,11 +74,7 @@ def plot_cycle(trace, path: str | Path, title: str = "") -> Path:
     ax_pv.set_title(title)
     t = trace.t
     for ax in (ax_p, ax_v, ax_q):
-        start = 0
-        for k in range(1, len(t) + 1):
-            if k == len(t) or phase[k] != phase[start]:
-                ax.axvspan(t[start], t[min(k, len(t) - 1)], color=PHASE_COLOURS.get(str(phase[start]), "w"), lw=0)
-                start = k
+        _shade_phases(ax, trace)
         ax.grid(alpha=0.3)
     ax_p.plot(t, trace.P, "k", lw=1.2, label="P")
     ax_p.plot(t, trace.P_act, "r--", lw=1.0, label="P_act")
@@ -84,21 +91,41 @@ def plot_cycle(trace, path: str | Path, title: str = "") -> Path:
     return save_figure(fig, path)
 
 
-def plot_wk3(comparison, path: str | Path, title: str = "") -> Path:
-    """Fig. 3c: the WK3's volume from the AWK3 pressure (clean and noisy) against the AWK3."""
+def plot_wk3(comparison, trace, A_c: float, path: str | Path, title: str = "") -> Path:
+    """Fig. 3c as the paper draws it, over the whole cycle, phases shaded.
+
+    (a) the AWK3's input, the actuator force on the chamber F_act = A_c·P_act (N); (b) the WK3's
+    input, the chamber pressure sampled with sensor noise; (c) the dP/dt the WK3 must take of
+    it; (d) the volumes: the AWK3's (the stand-in for the measurement) and the WK3's from the
+    clean and the noisy pressure. ``comparison`` is :func:`~softventricle.models.wk3.compare_volume`'s
+    for ``trace``; ``A_c`` the chamber's area (m²).
+    """
     c = comparison
-    fig, (ax_p, ax_v) = plt.subplots(2, 1, figsize=(6, 5.5), sharex=True)
-    label = f"P + noise ({c.noise_mmHg} mmHg RMS, {c.sample_rate_Hz:g} Hz)"
-    ax_p.plot(c.t, c.P_noisy, color="0.6", lw=0.8, label=label)
+    fig, axes = plt.subplots(4, 1, figsize=(7, 9), sharex=True)
+    ax_f, ax_p, ax_d, ax_v = axes
+    for ax in axes:
+        _shade_phases(ax, trace)
+        ax.grid(alpha=0.3)
+    ax_f.plot(trace.t, units.mmhg_to_pa(trace.P_act) * A_c, "k", lw=1.4, label="F_act = A_c·P_act (AWK3 input)")
+    ax_f.set_ylabel("F_act (N)")
+    ax_f.legend(fontsize=8, loc="upper right")
+    ax_f.set_title(title)
+    noise = f"{c.noise_mmHg} mmHg RMS, {c.sample_rate_Hz:g} Hz"
+    ax_p.plot(c.t, c.P_noisy, color="0.55", lw=0.6, label=f"P sampled + noise ({noise}): WK3 input")
+    ax_p.plot(c.t, c.P, "k", lw=1.2, label="P (AWK3 output)")
     ax_p.set_ylabel("P (mmHg)")
-    ax_p.legend(fontsize=8)
-    ax_p.grid(alpha=0.3)
-    ax_p.set_title(title)
+    ax_p.legend(fontsize=8, loc="upper right")
+    ax_d.plot(c.t, c.dPdt_noisy, color="0.55", lw=0.6,
+              label=f"from the noisy samples (noise {c.dPdt_noise_rms:.3g} RMS)")
+    ax_d.plot(c.t, c.dPdt_clean, "k", lw=1.2, label="from the clean samples")
+    ax_d.set_ylabel("dP/dt (mmHg/s)")
+    ax_d.legend(fontsize=8, loc="upper right")
     ax_v.plot(c.t, c.V_awk3, "k", lw=2, label="AWK3 (actuator force in)")
-    ax_v.plot(c.t, c.V_wk3_clean, "b--", lw=1.4, label="WK3, clean pressure in")
-    ax_v.plot(c.t, c.V_wk3_noisy, "r:", lw=1.4, label="WK3, noisy pressure in")
-    ax_v.set_xlabel("time in systole t (s)")
+    ax_v.plot(c.t, c.V_wk3_clean, "b--", lw=1.4,
+              label=f"WK3, clean pressure in (largest error {c.max_error_clean:.3g} mL)")
+    ax_v.plot(c.t, c.V_wk3_noisy, "r:", lw=1.4,
+              label=f"WK3, noisy pressure in ({c.noise_volume_error:.2g} mL from the clean)")
+    ax_v.set_xlabel("time in cycle t (s)")
     ax_v.set_ylabel("V (mL)")
-    ax_v.legend(fontsize=8)
-    ax_v.grid(alpha=0.3)
+    ax_v.legend(fontsize=8, loc="lower left")
     return save_figure(fig, path)

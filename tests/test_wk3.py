@@ -32,8 +32,25 @@ def test_wk3_fed_the_awk3_pressure_overshoots_the_sea_stroke_volume():
     # no valve threshold and no end stop: flow from the start of IVC, far beyond the plate
     assert c.sv_error_clean > 1.0
     assert c.max_error_noisy > 1.0
+    # and no filling path: through diastole the WK3 drains at about P/(R1 + R2), so the volume it
+    # reports leaves the AWK3's closed loop by that over the diastole
+    h, t_dia = r.params.hydraulics, r.params.protocol.t_dia
+    drain = h.P_ref / (h.R1 + h.R2) * t_dia
+    assert c.V_awk3[-1] - c.V_wk3_clean[-1] > 0.5 * drain
     again = compare_volume(r.trace, r.params.hydraulics, noise_mmHg=0.5, seed=1)
     assert np.array_equal(c.V_wk3_noisy, again.V_wk3_noisy)  # seeded
+
+
+def test_fig3c_noise_argument_the_derivative_amplifies_the_volume_does_not_accumulate():
+    """dP/dt of samples amplifies white noise σ to σ/(√2·h) (central differences, h = 1/f);
+    Eq. 8 integrated exactly relaxes the flow over C1·R1/(1 + R1/R2), which averages it out
+    again, so the noise moves the WK3's volume far less than its missing valve, end stop and
+    filling path do (the paper's Fig. 3c argument holds for the derivative, not the volume)."""
+    r = simulate(get_preset("sea"))
+    for sigma, rate in ((0.5, 100.0), (2.0, 1000.0)):
+        c = compare_volume(r.trace, r.params.hydraulics, noise_mmHg=sigma, sample_rate_Hz=rate, seed=2)
+        assert c.dPdt_noise_rms == pytest.approx(sigma * rate / np.sqrt(2.0), rel=0.1)
+        assert c.noise_volume_error < 0.05 * c.max_error_clean
 
 
 def test_bad_input():
