@@ -377,16 +377,17 @@ def drive_diastole(tau: float, z, c: Coefficients, release=(0.0, 0.0, 1.0)):
     return x, rate, 0.0
 
 
-def release_offset(x_offset, t_release, t_since):
+def release_offset(x_offset, t_release, t_since, maximum=np.maximum, where=np.where):
     """The E7 release's drive offset (m) and its rate (m/s), ``t_since`` s into diastole.
 
     The offset falls linearly from ``x_offset`` to 0 over ``t_release``, the time the plate
-    takes to come to rest (see :func:`sea_release`). Works on floats and arrays.
+    takes to come to rest (see :func:`sea_release`). Works on floats (returned as floats) and
+    arrays; ``maximum`` and ``where`` are numpy's, or the physics interface's scalar stand-ins.
     """
-    left = np.maximum(0.0, 1.0 - t_since / t_release)
+    left = maximum(0.0, 1.0 - t_since / t_release)
     if np.ndim(left) == 0:
         return (x_offset * left, x_offset / t_release) if left > 0.0 else (0.0, 0.0)
-    return x_offset * left, np.where(left > 0.0, x_offset / t_release, 0.0)
+    return x_offset * left, where(left > 0.0, x_offset / t_release, 0.0)
 
 
 NO_RELEASE = (0.0, 0.0, 1.0)

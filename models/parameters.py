@@ -321,9 +321,10 @@ ILLUSTRATIVE: dict[str, tuple[str, str]] = {
     ),
     "S_release": (
         "30 mmHg/s",
-        "slope of Eq. E7: the release lasts P_sys,ES/S and 'completes quickly' (App. E); the "
-        "motor must travel back x_act,ES in that time, and at 30 mmHg/s every Fig. 4 setting "
-        "returns within the motor's no-load speed (17.16 mm per 1.5 s), in about 1.5 s.",
+        "slope of Eq. E7: P_act falls from P_sys,ES at S and reaches zero after P_sys,ES/S, about "
+        "1.5 s, a release that 'completes quickly' (App. E); the motor retracts at the speed that "
+        "brings the drive to zero at S, at 30 mmHg/s at most 5.3 mm/s in every Fig. 4 setting, "
+        "within its no-load 11.4 mm/s (17.16 mm per 1.5 s).",
     ),
     "systole_fraction (SEA)": (
         "0.1 (3 s of the 30 s cycle)",

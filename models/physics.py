@@ -137,9 +137,7 @@ def _rates(c: Coefficients, kind: str, xp, st: dict, P, V, z, t):
     """(dP/dt, dV/dt, dz/dt, P_wall, Q_in, Q_out): one kernel for floats and arrays alike."""
     where, maximum = xp.where, xp.maximum
     x, dx, dz = _drive(c, kind, xp, st["action"], st["u"], z)
-    left = maximum(0.0, 1.0 - (t - st["t_switch"]) / st["t_release"])  # the E7 release's offset
-    off = st["x_offset"] * left
-    doff = where(left > 0.0, st["x_offset"] / st["t_release"], 0.0)
+    off, doff = awk3.release_offset(st["x_offset"], st["t_release"], t - st["t_switch"], maximum, where)
     sys_ = awk3.hydraulic_rates_systole(P, V, x, c, maximum=maximum)
     dia_ = awk3.hydraulic_rates_diastole(P, V, x - off, dx + doff, c, maximum=maximum)
     dP, dV, P_wall, Q_in, Q_out = (where(st["systole"], a, b) for a, b in zip(sys_, dia_, strict=True))
