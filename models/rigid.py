@@ -615,6 +615,7 @@ class _Filler:
         self.sim, self.tol = sim, tol
         self.topped = False
         self.steps = _FillSteps()
+        self.blind, self.creep = False, []  # see __call__: a refill the samples do not show
         c = sim.c
         self.E_wall = float(c.K / c.ml_per_m)
         if sim.two_way:
@@ -630,12 +631,27 @@ class _Filler:
         P = np.array([r["P"] for r in rows])
         deficit = fill_deficit(t, P, np.array([r["Q_out"] for r in rows]), float(sim.c.P_ref), tol)
         dV = self.steps.volume(deficit, sim.P - P0, self.E, sim.V, float(sim.c.V_rest), tol)
+        if dV < 0.0 and (self.blind or (self.steps.last <= 0.0 and sim.V - rows[0]["V"] > 1e-3 * tol)):
+            # overfull by the samples, yet the cycle drew fluid in: the pressure dipped below P_ref
+            # between two samples. Take nothing back from then on (every fuller volume is periodic
+            # too); the refill creeps up to its limit, extrapolated along its geometric approach
+            self.blind, dV = True, self._extrapolated(sim.V)
         if dV == 0.0:
             return False
         sim.V += dV
         sim.P += dV / sim.compliance if sim.two_way else self.E_wall * dV
         self.topped = True
         return True
+
+    def _extrapolated(self, V: float) -> float:
+        """The volume (mL) left of a creeping refill, Aitken's Δ² on three cycles' end volumes; 0 before."""
+        self.creep.append(V)
+        if len(self.creep) < 3:
+            return 0.0
+        v0, v1, v2 = self.creep
+        self.creep = []
+        r = (v2 - v1) / (v1 - v0) if v1 > v0 else 0.0
+        return (v2 - v1) * r / (1.0 - r) if 0.0 < r < 0.995 else 0.0
 
 
 def simulate_rigid(
