@@ -86,13 +86,13 @@ class Coefficients:
     S_release: np.ndarray | float = 1.0  # Eq. E7 slope (mmHg/s)
     # TCPA
     thermal: bool = False
-    dx: np.ndarray | float = 0.0  # template amplitude Δx(γ_I) (m)
-    dx1: np.ndarray | float = 0.0  # thermal amplitude Δx(γ = 1) (m)
+    dx: np.ndarray | float = 0.0  # Eq. 23's stroke Δx(γ_I) at the supply current, Eq. F9 (m)
+    dx1: np.ndarray | float = 0.0  # Δx(γ = 1), at the reference current (m)
     tau_h: float = 1.0
     tau_c: float = 1.0
-    u_on: np.ndarray | float = 0.0  # (I/I_ref)², the heating input
-    theta_on: float = 0.0
-    theta_full: float = 1.0
+    u_on: np.ndarray | float = 0.0  # (I/I_ref)², the heating input of the supply current
+    theta_on: float = 0.0  # periodic end-diastolic thermal state of the protocol at I_ref
+    theta_full: float = 1.0  # and its end-systolic state
 
     # reciprocals the right-hand side multiplies by (a product is cheaper than a quotient on
     # the batched solver's arrays); computed once per instance, which is never mutated
@@ -150,6 +150,20 @@ class Coefficients:
     def inv_R3C2(self):
         """1/(R3·C2) (1/s): the rate at which the wall's pressure relaxes through R3 into C2."""
         return self.G3 * self.inv_C2
+
+    @cached_property
+    def theta_ed(self):
+        """u_on·θ_on: the thermal state at end-diastole of the protocol at the supply current (1).
+
+        The thermal state is linear in its heating input, so the protocol's periodic state at
+        the supply current runs between u_on·θ_on and u_on·θ_full (:attr:`theta_es`).
+        """
+        return self.u_on * self.theta_on
+
+    @cached_property
+    def theta_es(self):
+        """u_on·θ_full: the thermal state at end-systole of the protocol at the supply current (1)."""
+        return self.u_on * self.theta_full
 
     @cached_property
     def m_per_ml(self):
@@ -321,8 +335,25 @@ def drive_systole(tau: float, z, c: Coefficients, advancing: bool):
             dz = 0.0 * z
         return x_c, dz
     if c.thermal:
-        return c.dx1 * actuation.thermal_activation(z, c.theta_on, c.theta_full), (c.u_on - z) / c.tau_h
+        dz = (c.u_on - z) / c.tau_h
+        return thermal_drive(z, dz, c)[0], dz
     return c.dx * actuation.thermal_heating(tau, c.t_sys, c.tau_h), 0.0  # z plays no part (Eq. F8)
+
+
+def thermal_drive(theta, dtheta, c: Coefficients, maximum=np.maximum, where=np.where):
+    """x_drive (m) and its rate (m/s) of the TCPAs at the thermal state θ changing at dθ/dt.
+
+    Eqs. 24, F8 and F9 on a state: x_drive = Δx(γ_I)·a(θ), with the activation
+    a(θ) = max(0, θ − θ_ED)/(θ_ES − θ_ED) between the periodic end-diastolic and end-systolic
+    states of the protocol at the supply current (:attr:`Coefficients.theta_ed`,
+    :attr:`~Coefficients.theta_es`). F8 is normalised to run from 0 at end-diastole to 1 at
+    end-systole whatever the current, and F9 puts all of the current in Δx(γ_I); under the
+    protocol θ(t) = u_on·θ_1(t), so a(θ(t)) is F8 exactly and the drive is the template's
+    Δx(γ_I)·T(t) at every current. ``maximum`` and ``where`` are numpy's, or the scalar
+    stand-ins of the physics interface.
+    """
+    x = c.dx * actuation.thermal_activation(theta, c.theta_ed, c.theta_es, maximum)
+    return x, where(theta > c.theta_ed, c.dx * dtheta / (c.theta_es - c.theta_ed), 0.0)
 
 
 def drive_diastole(tau: float, z, c: Coefficients, release=(0.0, 0.0, 1.0)):
@@ -340,55 +371,63 @@ def drive_diastole(tau: float, z, c: Coefficients, release=(0.0, 0.0, 1.0)):
         return x_c - off, dx_c + doff, dz
     if c.thermal:
         dz = -z / c.tau_c
-        on = z > c.theta_on
-        scale = c.dx1 / (c.theta_full - c.theta_on)
-        return c.dx1 * actuation.thermal_activation(z, c.theta_on, c.theta_full), np.where(on, scale * dz, 0.0), dz
+        return (*thermal_drive(z, dz, c), dz)
     x = c.dx * actuation.thermal_cooling(tau, c.t_sys, c.t_cycle, c.tau_c)
     rate = c.dx * actuation.thermal_cooling_rate(tau, c.t_sys, c.t_cycle, c.tau_c)
     return x, rate, 0.0
 
 
-def release_offset(x_offset, t_release, t_since):
+def release_offset(x_offset, t_release, t_since, maximum=np.maximum, where=np.where):
     """The E7 release's drive offset (m) and its rate (m/s), ``t_since`` s into diastole.
 
-    The offset falls linearly from ``x_offset`` to 0 over ``t_release`` (see :func:`sea_release`).
-    Works on floats and arrays.
+    The offset falls linearly from ``x_offset`` to 0 over ``t_release``, the time the plate
+    takes to come to rest (see :func:`sea_release`). Works on floats (returned as floats) and
+    arrays; ``maximum`` and ``where`` are numpy's, or the physics interface's scalar stand-ins.
     """
-    left = np.maximum(0.0, 1.0 - t_since / t_release)
+    left = maximum(0.0, 1.0 - t_since / t_release)
     if np.ndim(left) == 0:
         return (x_offset * left, x_offset / t_release) if left > 0.0 else (0.0, 0.0)
-    return x_offset * left, np.where(left > 0.0, x_offset / t_release, 0.0)
+    return x_offset * left, where(left > 0.0, x_offset / t_release, 0.0)
 
 
 NO_RELEASE = (0.0, 0.0, 1.0)
 """The ``release`` argument for TCPAs (and for an SEA whose diastole has not started)."""
 
 
-def sea_release(P_sys_es, V_es, z_es, c: Coefficients, v_motor=None):
-    """The SEA's Eq. E7 release for the end-systolic state: ``(v_motor, x_offset, t_release)``.
+def sea_release(P_sys_es, V_es, z_es, c: Coefficients):
+    """The SEA's Eq. E7 release for the end-systolic state: ``(v_motor, x_offset, t_rest)``.
 
-    The release lasts t_release = P_sys,ES/S (App. E; at least 1 ms). Over it:
+    E7: the actuation pressure falls from the chamber pressure P_sys,ES at the constant rate S,
+    P_act,dia = max(0, P_sys,ES − S·t), and reaches zero at t_release = P_sys,ES/S (App. E).
+    With the plate held by the shut valves, P_act = P_drive − (k_c/A_c)·x_p, so the drive
+    pressure P_drive = (k_c/A_c)·x_drive must start at P_D0 = P_sys,ES + (k_c/A_c)·x_p,ES and
+    fall at S; it reaches zero, the plate at rest, at t_rest = P_D0/S. So:
 
-    * the actuation pressure starts from the chamber pressure P_sys,ES, as E7 does: the
-      systolic drop across R1 (Eq. 7's actuator-side damping, P_wall − P at end-systole)
-      vanishes with the flow that caused it, linearly over t_release. ``x_offset`` is that
-      drop as a drive compression (m);
-    * the motor returns home at ``v_motor`` = x_act,ES/t_release (m/s), capped at its no-load
-      speed (:func:`~softventricle.models.actuation.sea_release_speed`), unless a controller
-      commands another speed (``v_motor``).
+    * the motor retracts at the constant ``v_motor`` that takes the plate to rest in t_rest:
+      the plate moves while the series spring's force exceeds F_ext, over the motor travel
+      x_act,ES − F_ext/k_s (:func:`~softventricle.models.actuation.sea_release_speed`; capped
+      at the no-load speed, when the plate then comes to rest later, at the rate the motor
+      allows). It goes on home (x_act = 0) after.
+    * the systolic drop across R1 (Eq. 7's actuator-side damping, P_wall − P at end-systole),
+      as a drive compression ``x_offset`` (m), is taken off the spring's compression in
+      proportion to it, vanishing as the plate comes to rest (:func:`release_offset`, a
+      linear ramp over t_rest, the spring's compression being linear in time too). The drive
+      is then (P_D0/(k_c/A_c))·(1 − t/t_rest) for t < t_rest and 0 after: it never rises, so
+      with both valves shut the pressure never rises either.
 
-    Works elementwise on arrays. For TCPAs it returns :data:`NO_RELEASE`.
+    ``t_rest`` (s, at least 1 ms) is what the physics interfaces keep as ``t_release``. Works
+    elementwise on arrays. For TCPAs it returns :data:`NO_RELEASE`.
     """
     if c.kind != "sea":
         return NO_RELEASE
-    t_release = np.maximum(np.asarray(P_sys_es, dtype=float) / c.S_release, 1e-3)
-    if v_motor is None:
-        v_motor = actuation.sea_release_speed(z_es, P_sys_es, c.S_release, c.v_free)
     x_c = actuation.sea_compression_from_position(z_es, c.F_ext, c.k_s, c.k_par)
-    x_offset = (x_c - (c.V_rest - V_es) / c.ml_per_m) - P_sys_es / c.K
-    if np.ndim(t_release) == 0:
-        return float(v_motor), float(x_offset), float(t_release)
-    return v_motor, x_offset, t_release
+    x_p = (c.V_rest - V_es) / c.ml_per_m
+    x_offset = x_c - x_p - P_sys_es / c.K
+    travel = np.maximum(z_es - c.F_ext / c.k_s, 0.0)
+    v_motor, t_rest = actuation.sea_release_speed(travel, P_sys_es + c.K * x_p, c.S_release, c.v_free)
+    if np.ndim(t_rest) == 0:
+        return float(v_motor), float(x_offset), float(t_rest)
+    return v_motor, x_offset, t_rest
 
 
 def wall_pressure(x_drive, V, c: Coefficients):
@@ -562,28 +601,47 @@ enormous resistance that opens without passing anything does not make an ejectio
 
 
 def label_phases(t, Q_in, Q_out, t_sys: float):
-    """Phase label of every sample of one cycle, the paper's four phases.
+    """Phase label of every sample of one cycle, the paper's four phases, from the valves.
 
-    IVC until the outlet valve first opens; ejection from then until the end of systole or,
-    if the outlet is still open when the actuator releases, until it closes; IVR — both
-    valves shut while the pressure falls — until the inlet valve first opens in diastole;
-    filling from then on. A valve is open where its flow exceeds :data:`NO_FLOW_ML_S`.
+    A valve is open where its flow exceeds :data:`NO_FLOW_ML_S`. Ejection while the outlet
+    conducts, filling while the inlet conducts; a sample with both valves shut is IVC if the
+    inlet was the last valve open and the outlet the next (the cycle read round, since it is
+    periodic), IVR if the outlet was the last open and the inlet the next. A pause between two
+    openings of the same valve belongs to that valve's phase: it moves nothing, and an
+    ejection or a filling that stops and starts again is still one phase. So a trace that
+    starts (at the protocol's t = 0) while the chamber is still filling begins in filling,
+    and IVC starts where the inlet closes.
+
+    A cycle in which only one valve opens is labelled in time order: IVC before the outlet
+    first opens, ejection until it last closes, IVR after (outlet only); or IVC in systole and
+    IVR in diastole around the filling (inlet only, or neither: nothing ejected).
     """
     t = np.asarray(t)
-    Q_in, Q_out = np.asarray(Q_in), np.asarray(Q_out)
+    outlet = np.asarray(Q_out) > NO_FLOW_ML_S
+    inlet = np.asarray(Q_in) > NO_FLOW_ML_S
     n = t.size
-    dia = t >= t_sys
-    fill = np.flatnonzero(dia & (Q_in > NO_FLOW_ML_S))
-    i_fill = int(fill[0]) if fill.size else n
-    opened = np.flatnonzero(Q_out[:i_fill] > NO_FLOW_ML_S)
-    labels = np.full(n, "IVR", dtype=object)
-    if opened.size:
-        i_open = int(opened[0])
-        sys_end = int(np.searchsorted(t, t_sys, side="left"))
-        i_end = max(sys_end, int(opened[-1]) + 1)
-        labels[:i_open] = "IVC"
-        labels[i_open:i_end] = "ejection"
-    else:
-        labels[: int(np.searchsorted(t, t_sys, side="left"))] = "IVC"
-    labels[i_fill:] = "filling"
-    return labels
+    labels = np.where(outlet, "ejection", np.where(inlet, "filling", "IVR")).astype(object)
+    shut = ~(outlet | inlet)
+    if not shut.any():
+        return labels
+    if not (outlet.any() and inlet.any()):
+        if outlet.any():
+            opened = np.flatnonzero(outlet)
+            before, after = np.arange(n) < opened[0], np.arange(n) > opened[-1]
+            labels[shut] = np.where(before, "IVC", np.where(after, "IVR", "ejection"))[shut]
+        else:
+            labels[shut & (t < t_sys)] = "IVC"
+        return labels
+    # the valve open last before each sample and first after it, round the periodic cycle
+    kind = np.where(outlet, 1, np.where(inlet, 2, 0))
+    idx = np.arange(n)
+    open_at = np.flatnonzero(kind)
+    last = np.maximum.accumulate(np.where(kind > 0, idx, -1))
+    last = np.where(last < 0, open_at[-1], last)
+    following = np.minimum.accumulate(np.where(kind > 0, idx, n)[::-1])[::-1]
+    following = np.where(following >= n, open_at[0], following)
+    before, after = kind[last], kind[following]
+    labels[shut & (before == 2) & (after == 1)] = "IVC"
+    labels[shut & (before == 1) & (after == 1)] = "ejection"
+    labels[shut & (before == 2) & (after == 2)] = "filling"
+    return labels  # the rest of the shut samples, after ejection and before filling, stay IVR

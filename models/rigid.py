@@ -290,11 +290,11 @@ class RigidVentricle:
         self.k1 = self.params.k_par
         self.d_ed = float(actuation.tcpa_delta_ED(a.F_ext, self.params.chamber.k_c, a.phi_M, m.k_p))
         c = self.c
-        theta_on, span = float(c.theta_on), float(c.theta_full - c.theta_on)
+        theta_on, span = float(c.theta_ed), float(c.theta_es - c.theta_ed)
         if self.tcpa_force == "force":
-            law = (theta_on, 1.0 / span, 0.0, 1.0, 0.0, 1.0, 0.0)
+            law = (theta_on, float(c.u_on) / span, 0.0, 1.0, 0.0, 1.0, 0.0)
         else:
-            law = (theta_on, float(c.dx1) / span, self.d_ed, float(self.k1), float(a.F_ext),
+            law = (theta_on, float(c.dx) / span, self.d_ed, float(self.k1), float(a.F_ext),
                    float(a.phi_M) * float(m.F_M0_N), float(a.phi_M) * float(m.k_t))
         self._activation = _muscle_activation_law(*law)
         i_max = self.I_supply if self.tcpa_action == "duty" else self.I_max
@@ -804,6 +804,7 @@ class _Filler:
         self.sim, self.tol = sim, tol
         self.topped = False
         self.steps = _FillSteps()
+        self.blind, self.creep = False, []  # see __call__: a refill the samples do not show
         self.E = float(sim.c.E_wall)
 
     def __call__(self, rows: list[dict[str, float]], P0: float) -> bool:
@@ -813,12 +814,27 @@ class _Filler:
         P = np.array([r["P"] for r in rows])
         deficit = fill_deficit(t, P, np.array([r["Q_out"] for r in rows]), float(sim.c.P_ref), tol)
         dV = self.steps.volume(deficit, sim.P - P0, self.E, sim.V, float(sim.c.V_rest), tol)
+        if dV < 0.0 and (self.blind or (self.steps.last <= 0.0 and sim.V - rows[0]["V"] > 1e-3 * tol)):
+            # overfull by the samples, yet the cycle drew fluid in: the pressure dipped below P_ref
+            # between two samples. Take nothing back from then on (every fuller volume is periodic
+            # too); the refill creeps up to its limit, extrapolated along its geometric approach
+            self.blind, dV = True, self._extrapolated(sim.V)
         if dV == 0.0:
             return False
         sim.V += dV
         sim.P += self.E * dV
         self.topped = True
         return True
+
+    def _extrapolated(self, V: float) -> float:
+        """The volume (mL) left of a creeping refill, Aitken's Δ² on three cycles' end volumes; 0 before."""
+        self.creep.append(V)
+        if len(self.creep) < 3:
+            return 0.0
+        v0, v1, v2 = self.creep
+        self.creep = []
+        r = (v2 - v1) / (v1 - v0) if v1 > v0 else 0.0
+        return (v2 - v1) * r / (1.0 - r) if 0.0 < r < 0.995 else 0.0
 
 
 def simulate_rigid(

@@ -330,24 +330,19 @@ def test_sea_motor_advance_follows_force_velocity_law():
 @pytest.mark.parametrize("overrides", [{}, *(pytest.param(o, marks=pytest.mark.slow)
                                              for o in ({"I": 0.40}, {"I": 0.425}, {"phi_M": 8}, {"F_ext": 0.0}))])
 def test_quasi_static_tcpa_end_systole_matches_eqs_20_24(overrides, force):
-    """Closed outlet: ED elongation Eq. 20, ES compression Δx = δ_ED + δ_ES (Eqs. 22-23),
-    P_act Eq. 24 at T = 1 (the thermal state at the reference current); both activation
-    models reach the same end-systolic state."""
+    """Closed outlet: ED elongation Eq. 20, ES compression Δx = δ_ED + δ_ES (Eqs. 22-23) with
+    Eq. F9's γ_I, P_act Eq. 24 at T = 1 (the thermal state at end-systole of the protocol at the
+    supply current); both activation models reach the same end-systolic state."""
     p = with_overrides(TCPA, {**overrides, "P_th": 1e4})
     a, ch, mus = p.actuator, p.chamber, p.actuator.muscle
     res, sim, rows, i = _end_systole(p, tcpa_force=force)
     d_ed = actuation.tcpa_delta_ED(a.F_ext, ch.k_c, a.phi_M, mus.k_p)
-    c = awk3.coefficients(p)
-    T_es = float(actuation.thermal_activation(a.gamma_I * c.theta_full, c.theta_on, c.theta_full))
-    dx = actuation.tcpa_stroke(a.F_ext, ch.k_c, a.phi_M, mus.k_p, mus.k_t, mus.F_M0_N, 1.0)
+    dx = actuation.tcpa_stroke(a.F_ext, ch.k_c, a.phi_M, mus.k_p, mus.k_t, mus.F_M0_N, a.gamma_I)
     j = i + 1  # the thermal state reaches its end-systolic value at t = t_sys
     q = plate_trace(rows)["q"]
-    if force == "stroke":
-        assert q[j] == pytest.approx(dx * T_es, rel=0.01)
     rise = res.trace.P_wall[j] - res.trace.P_wall[0]  # V constant: the compression term of Eq. 24
     assert rise == pytest.approx(units.force_to_mmhg(ch.k_c * q[j], ch.A_c), rel=0.01)
-    if a.gamma_I == 1.0:
-        assert q[j] == pytest.approx(dx, rel=0.01)  # both models: Eq. 23 at T = 1
+    assert q[j] == pytest.approx(dx, rel=0.01)  # both models, every current: Eq. 23 with F9 at T = 1
     assert abs(q[0]) < 0.01 * dx  # ED: plate at rest, the muscles stretched by δ_ED (Eq. 20)
     sim.reset()
     if a.F_ext > 0:
@@ -434,7 +429,7 @@ def test_hundred_cycles_finite_and_edv_drift(params):
         assert math.isfinite(sim.P) and np.all(np.isfinite(sim.data.qpos)) and np.all(np.isfinite(sim.data.qvel))
     edv = np.array(edv)
     assert (edv.max() - edv.min()) / edv.mean() < 1e-3
-    assert edv[0] == pytest.approx(res.metrics["EDV"], rel=1e-6)
+    assert edv[0] == pytest.approx(res.trace.V[0], rel=1e-6)  # the reported cycle's start (EDV: inlet closure)
 
 
 # --------------------------------------------------------------------------- result contract
@@ -537,15 +532,20 @@ def test_inertia_off_keeps_F_ext_and_every_mode_resolved():
 @pytest.mark.parametrize("params", [SEA, TCPA])
 def test_full_model_differs_only_by_the_push_back(params):
     """The full model at the defaults differs from the reduced one within the bounds the push-back
-    allows (TCPA: SV, ESV 5 %, P_max 2 %, EDV 8 %, t_IVC and t_ejection 15 %; SEA: P_max 5 %,
-    EDV 1 %, SV 25 %), and without the push-back every volume and the peak pressure agree
-    within 0.5 %: the difference is that named effect."""
+    allows, and without the push-back every volume and the peak pressure agree within 0.5 %: the
+    difference is that named effect.
+
+    TCPA: SV 15 %, ESV and EDV 8 %, P_max 2 %, t_IVC and t_ejection 15 %; SEA: P_max 5 %, EDV 1 %,
+    SV 25 %. The push-back lowers the ejection elastance to κ of the wall's (docs/rigid.md §2),
+    so both presets eject more, the SEA (κ = 0.46) more than the TCPA (κ = 0.68). SV is the
+    volume ejected, between the valves' closures (issue 16); the 5 % of issue 15 for the TCPA's
+    SV was set on the earlier labels, which counted the rigid chamber's refill during early
+    heating against it (SV −2.1 %): the volume it ejects is 9.7 % more. ESV is not a freedom of
+    its own (ESV = EDV − SV) and moves with EDV, whose bound holds it.
+    """
     red = _reduced(params)
     full = simulate_rigid(params).metrics
-    # TCPA ESV: not a bound of its own. ESV = EDV − SV, and the push-back lowers EDV by up to 8 %
-    # (the wall's recoil pulls the soft muscles instead of the fluid, docs/rigid.md §3) while SV
-    # moves by a few per cent, so ESV moves with EDV: EDV's bound holds it
-    bounds = ({"SV": 0.05, "ESV": 0.08, "P_max": 0.02, "EDV": 0.08, "t_IVC": 0.15, "t_ejection": 0.15}
+    bounds = ({"SV": 0.15, "ESV": 0.08, "P_max": 0.02, "EDV": 0.08, "t_IVC": 0.15, "t_ejection": 0.15}
               if params.kind == "tcpa" else {"P_max": 0.05, "EDV": 0.01, "SV": 0.25})
     for k, tol in bounds.items():
         assert full[k] == pytest.approx(red[k], rel=tol), k
@@ -553,7 +553,21 @@ def test_full_model_differs_only_by_the_push_back(params):
     no_push = simulate_rigid(params, effects=("inertia", "contact")).metrics
     for k in ("SV", "EDV", "ESV", "P_max"):
         assert no_push[k] == pytest.approx(red[k], rel=0.005), k
-    assert abs(full["SV"] - red["SV"]) > 0.01 * red["SV"]  # the push-back is not nothing
+    assert full["SV"] > 1.01 * red["SV"]  # the push-back is not nothing, and it raises the stroke
+
+
+def test_push_back_raises_the_stroke_less_where_the_actuator_is_stiffer():
+    """κ = k_act/(k_act + k_c): 0.46 for the SEA preset, 0.68 for the TCPA (k_t at full activation):
+    the SEA's stroke gains more from the push-back than the TCPA's."""
+    gain = {}
+    for p in (SEA, TCPA):
+        gain[p.kind] = simulate_rigid(p).metrics["SV"] / _reduced(p)["SV"] - 1.0
+    a, ch, m = TCPA.actuator, TCPA.chamber, TCPA.actuator.muscle
+    kappa_tcpa = a.phi_M * (m.k_p + m.k_t) / (ch.k_c + a.phi_M * (m.k_p + m.k_t))
+    k_act = SEA.actuator.k_s + SEA.actuator.phi_M * SEA.actuator.k_p
+    kappa_sea = k_act / (k_act + SEA.chamber.k_c)
+    assert kappa_sea < kappa_tcpa < 1.0
+    assert 0.0 < gain["tcpa"] < gain["sea"], gain
 
 
 def _sea_wall_bound_sv(p, metrics, push_back: bool) -> float:
