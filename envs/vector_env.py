@@ -24,6 +24,7 @@ from softventricle.envs import targets as targets_mod
 from softventricle.envs.arguments import check_env_arguments
 from softventricle.envs.task import CYCLE_METRICS, OBS_BOUND, REWARD_TERMS, TrackingTask
 from softventricle.envs.ventricle_env import (
+    DEFAULT_BACKEND,
     DEFAULT_PHYSICS_DT,
     P_SAFE_MMHG,
     build_params,
@@ -56,7 +57,7 @@ class VectorVentricleEnv(VectorEnv):
         self,
         num_envs: int = 1,
         preset: str = "tcpa",
-        backend: str = "reduced",
+        backend: str = DEFAULT_BACKEND,
         params: dict[str, Any] | None = None,
         target=None,
         target_set: str = "train",
@@ -88,6 +89,7 @@ class VectorVentricleEnv(VectorEnv):
                             weights=weights, lookahead=lookahead, lookahead_dt=lookahead_dt,
                             targets_file=targets_file, target_plant=target_plant, feedback_obs=feedback_obs)
         self.num_envs = num_envs
+        self.backend = backend
         self.base = build_params(preset, params)
         self.preset, self.kind = self.base.preset, self.base.kind
         self.randomize = check_randomize(randomize, self.kind)

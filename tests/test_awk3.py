@@ -2,9 +2,11 @@
 
 import numpy as np
 import pytest
+from conftest import cyclic_order
 
-from softventricle.models import actuation
-from softventricle.models.awk3 import coefficients, stack_coefficients
+from softventricle.models import actuation, awk3
+from softventricle.models.awk3 import PHASES, coefficients, stack_coefficients
+from softventricle.models.metrics import compute_metrics
 from softventricle.models.parameters import get_preset, with_overrides
 from softventricle.models.simulate import simulate
 from softventricle.models.solvers import solve_batched, solve_reference
@@ -34,9 +36,21 @@ def test_default_presets_have_all_four_phases_and_close(preset, sea, tcpa):
     assert m["closure_error"] < 1e-6
     assert r.trace.periodic_error < 1e-6
     assert m["SV"] > 1.0 and m["P_max"] > r.params.hydraulics.P_th
-    # phases in cycle order, each once
-    order = [p for i, p in enumerate(r.trace.phase) if i == 0 or p != r.trace.phase[i - 1]]
-    assert order == ["IVC", "ejection", "IVR", "filling"]
+    # phases in cycle order, each once, read round the periodic cycle (the protocol's t = 0 may
+    # fall in filling: the inlet closes, and IVC begins, once the pressure has risen to P_ref)
+    assert cyclic_order(r.trace.phase) == list(PHASES)
+
+
+# slow rows: the SEA's batched cycles (3,000 RK4 steps a cycle)
+@pytest.mark.parametrize(("preset", "overrides", "solver"), [
+    ("tcpa", {}, "reference"), ("tcpa", {}, "batched"), ("tcpa", {"F_ext": 25.0}, "reference"),
+    ("sea", {}, "reference"), pytest.param("sea", {}, "batched", marks=pytest.mark.slow),
+    ("sea", {"systole_fraction": 0.3}, "reference"), ("sea", {"F_ext": 10.0}, "reference")])
+def test_phases_and_metrics_follow_the_valves(preset, overrides, solver, phases_follow_the_valves):
+    """IVC and IVR only with both valves shut, ejection only while the outlet conducts, filling
+    only while the inlet does; EDV at the inlet's closure and ESV, ESP at the outlet's, so SV is
+    the volume ejected and ESP is the threshold the outlet closes at."""
+    phases_follow_the_valves(simulate(with_overrides(get_preset(preset), overrides), solver=solver))
 
 
 # slow rows: the SEA's extreme preloads, afterloads and loads (its default loop closes in the fast suite too)
@@ -80,20 +94,33 @@ def test_valves_are_passive(preset, sea, tcpa):
     assert np.max(np.abs(tr.V[i] - tr.V[0] + ejected)) < 0.01 * (tr.V.max() - tr.V.min())
 
 
-def test_sea_release_lasts_P_sys_ES_over_S(sea):
-    """Eq. E7: the release takes t_release = P_sys,ES/S; the actuation pressure never goes below 0."""
-    tr, a = sea.trace, sea.params.actuator
-    P_es = np.interp(tr.t_sys, tr.t, tr.P)
-    home = tr.t[(tr.t > tr.t_sys) & (tr.z <= 0.0)][0]
-    assert home - tr.t_sys == pytest.approx(P_es / a.S_release, rel=0.02)
-    assert np.all(tr.P_act >= 0.0) and np.all(tr.P_recoil <= 0.0)
-    # the actuation pressure falls linearly while both valves are shut
+@pytest.mark.parametrize("F_ext", [0.0, 5.0, 10.0])
+def test_sea_release_falls_at_S_and_never_raises_the_pressure(F_ext, sea):
+    """Eq. E7: from P_sys,ES the actuation pressure falls at S while both valves are shut,
+    reaching zero at P_sys,ES/S unless the plate comes to rest first; with both valves shut in
+    diastole the pressure never rises (the release's drive only ever falls)."""
+    r = sea if F_ext == 0.0 else run("sea", F_ext=F_ext)
+    tr, a = r.trace, r.params.actuator
     t, i = np.unique(tr.t, return_index=True)
-    ivr = tr.phase[i] == "IVR"
-    slope = np.diff(tr.P_act[i][ivr]) / np.diff(t[ivr])
-    assert np.ptp(slope[tr.P_act[i][ivr][1:] > 0]) < 1e-6 * np.abs(slope).max()
-    first = i[t >= tr.t_sys][0]  # E7 starts from P_sys,ES
-    assert tr.P_act[first] == pytest.approx(P_es, rel=1e-6)
+    P, P_act, phase = tr.P[i], tr.P_act[i], tr.phase[i]
+    _, _, t_rest = awk3.sea_release(*(np.interp(tr.t_sys, t, y[i]) for y in (tr.P, tr.V, tr.z)),
+                                    coefficients(r.params))
+    first = np.flatnonzero(t >= tr.t_sys)[0]
+    assert P_act[first] == pytest.approx(np.interp(tr.t_sys, t, P), rel=1e-6)  # E7 starts from P_sys,ES
+    falling = (phase == "IVR") & (P_act > 0.0) & (t < tr.t_sys + t_rest)
+    steps = falling[:-1] & falling[1:]
+    assert steps.sum() > 10
+    slope = np.diff(P_act)[steps] / np.diff(t)[steps]
+    assert np.all(np.abs(slope + a.S_release) <= 0.05 * a.S_release)
+    assert np.all(tr.P_act >= 0.0) and np.all(tr.P_recoil <= 0.0)
+    # both valves shut in diastole: P never climbs above where it was in the same stretch
+    shut = (t >= tr.t_sys) & (tr.Q_in[i] <= awk3.NO_FLOW_ML_S) & (tr.Q_out[i] <= awk3.NO_FLOW_ML_S)
+    rise, lowest = 0.0, None
+    for k in range(t.size):
+        lowest = None if not shut[k] else P[k] if lowest is None else min(lowest, P[k])
+        if lowest is not None:
+            rise = max(rise, P[k] - lowest)
+    assert rise <= 0.1
 
 
 def test_isovolumic_rc_relaxation_matches_the_exponential():
@@ -212,17 +239,17 @@ def test_tcpa_module_count_stroke_work_is_non_monotonic_under_a_large_load_fig6e
     assert work[1] > work[0] and work[1] > work[2]
 
 
-def test_thermal_drive_reproduces_the_template_at_the_reference_current(tcpa):
-    thermal = run("tcpa", drive="thermal")
+@pytest.mark.parametrize("I", [0.45, 0.425, 0.40])
+def test_thermal_drive_is_the_eq_f9_template_at_every_current(I):
+    """The thermal state, normalised between the protocol's periodic states at the supply
+    current, reproduces Eq. F8 × F9 exactly: the same SV and peak actuation pressure (the
+    issue's bar is 1 %; the drive is the template's to the integrator's tolerance)."""
+    template, thermal = (run("tcpa", I=I, drive=d) for d in ("template", "thermal"))
     for k in ("SV", "P_max", "EDV", "ESV", "stroke_work"):
-        assert thermal.metrics[k] == pytest.approx(tcpa.metrics[k], rel=1e-6), k
+        assert thermal.metrics[k] == pytest.approx(template.metrics[k], rel=1e-6), k
+    assert thermal.trace.P_act.max() == pytest.approx(template.trace.P_act.max(), rel=1e-6)
     # phase durations are resolved to the trace's sampling (10 ms)
-    assert thermal.metrics["t_ejection"] == pytest.approx(tcpa.metrics["t_ejection"], abs=0.02)
-
-
-def test_thermal_drive_is_more_sensitive_to_current_than_eq_f9():
-    low = {d: run("tcpa", drive=d, I=0.40).metrics["SV"] for d in ("template", "thermal")}
-    assert low["thermal"] < low["template"]
+    assert thermal.metrics["t_ejection"] == pytest.approx(template.metrics["t_ejection"], abs=0.02)
 
 
 # ------------------------------------------------------------------ solvers agree
@@ -239,7 +266,7 @@ def test_batched_solver_agrees_with_the_reference(preset):
     res = solve_batched(stack_coefficients(batch))
     for k, p in enumerate(batch):
         tr = solve_reference(coefficients(p))
-        sv = tr.V[0] - tr.V.min()
+        sv = compute_metrics(tr)["SV"]
         assert res.SV[k] == pytest.approx(sv, rel=1e-3)  # the bench's goal, both presets
         assert res.P_max[k] == pytest.approx(tr.P.max(), rel=1e-3)
         assert res.periodic_error[k] < 1e-4

@@ -476,3 +476,36 @@ def test_the_shipped_policy_meets_the_issue_bar_on_the_held_out_targets():
                        policies={"ppo": policy})
     m = mean_loop_error(rows)
     assert m["ppo"] <= 1.25 * m["oracle"] and m["ppo"] < m["optimised"] and m["ppo"] <= 0.5 * m["open_loop"]
+
+
+def test_optimiser_grids_stay_within_the_knob_ranges():
+    """The coarse grid's last point was 0.3 + 7·0.1 = 1.0000000000000002 for the SEA level, which
+    Schedule (rightly) refuses: `ventricle evaluate --preset sea` failed on it."""
+    from softventricle.controllers import optimise
+
+    for kind, knobs in optimise.KNOBS.items():
+        grid = optimise._grid(kind, 0, None)
+        for k in knobs:
+            assert grid[k.name].min() >= k.lo and grid[k.name].max() <= k.hi, (kind, k.name)
+            assert grid[k.name].max() == k.hi
+
+
+@pytest.mark.slow  # both backends, 8 held-out targets, two controllers, 10 cycles each
+@pytest.mark.parametrize("preset", ["tcpa", "sea"])
+def test_model_based_controllers_reach_the_rigid_loops_as_they_reach_the_reduced_ones(preset):
+    """Scored against each target's loop on the backend driven (the same schedule on the same
+    plant traced there), `oracle` and `feedback` on the rigid backend are each within 5x of their
+    reduced-backend loop errors; the same rigid cycles against the reduced loops (the sim-to-sim
+    gap) are further off than against the rigid ones."""
+    from softventricle.controllers.evaluate import Offline, reduced_loop_errors
+
+    setup = EvalSetup(preset, T.library_targets(preset, "held_out"))
+    offline = Offline(setup)
+    names = ["oracle", "feedback"]
+    red_rows, _ = evaluate(setup, names, "reduced", offline=offline)
+    rig_rows, rig_eps = evaluate(setup, names, "rigid", offline=offline)
+    red, rig = mean_loop_error(red_rows), mean_loop_error(rig_rows)
+    gap = mean_loop_error(reduced_loop_errors(setup, rig_rows, rig_eps))
+    for name in names:
+        assert rig[name] <= 5.0 * red[name], (name, rig[name], red[name])
+        assert gap[name] > rig[name], (name, gap[name], rig[name])

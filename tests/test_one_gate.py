@@ -286,10 +286,10 @@ def test_an_outlet_that_opens_after_the_actuator_releases_makes_an_ejection(R1):
     assert {"IVC", "ejection", "IVR", "filling"} == set(tr.phase)
 
 
-def test_the_reference_labels_are_unchanged_where_the_outlet_opens_in_systole():
+def test_the_reference_cycle_is_labelled_by_its_valves():
     tr = simulate(get_preset("tcpa")).trace
-    assert tr.phase[0] == "IVC" and tr.phase[-1] == "filling"
-    assert np.all(tr.phase[tr.Q_out > 1e-9] == "ejection")
+    assert {"IVC", "ejection", "IVR", "filling"} == set(tr.phase)
+    assert np.all(tr.phase[tr.Q_out > 1e-9] == "ejection") and np.all(tr.phase[tr.Q_in > 1e-9] == "filling")
 
 
 @pytest.mark.parametrize(("kind", "settings", "target"), [
