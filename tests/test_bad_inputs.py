@@ -37,8 +37,10 @@ REFUSAL_GUARD_S = 60
 0.01-0.5 s), so 60 s is over 30 times that."""
 
 COMPUTE_GUARD_S = 120
-"""Hang guard of a computed extreme: the slowest, the SEA with F_stall = 1 on the batched solver
-(16 cycles at 0.76 s each), took 12-14 s here alone, so 120 s is more than 8 times that."""
+"""Hang guard of a computed extreme: the slowest, the TCPA with P_th = 1e9 on the rigid body,
+took 8.9 s here with the machine lightly loaded; the SEA with F_stall = 1 on the batched
+solver, which hit the old 20 s alarm under load, took 3.4 s (12-14 s before the physics of
+issue 16). 120 s is more than 13 times the slowest."""
 
 # legal but extreme (NEVER_EJECTS x BACKENDS): SV = 0 and t_ejection = 0
 NEVER_EJECTS = [
