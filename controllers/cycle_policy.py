@@ -35,8 +35,8 @@ from softventricle.envs.sb3 import BatchedVecEnv
 from softventricle.envs.targets import TargetLoop
 from softventricle.envs.task import TrackingTask
 from softventricle.envs.ventricle_env import P_SAFE_MMHG, env_action, native_command, power_max, target_base
-from softventricle.models.parameters import VentricleParams, get_preset, with_overrides
 from softventricle.models.physics import BatchReducedPhysics
+from softventricle.models.physics.parameters import VentricleParams, get_preset, with_overrides
 
 KNOB_SCALE = np.array([0.03, 0.6])
 """How far an action of ±1 moves each knob from the nominal optimum u₀ (duty 1, s). With R2

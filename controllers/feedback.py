@@ -30,7 +30,7 @@ import numpy as np
 
 from softventricle.controllers.open_loop import PaperProtocol, Schedule
 from softventricle.envs.targets import TargetLoop
-from softventricle.models.parameters import VentricleParams
+from softventricle.models.physics.parameters import VentricleParams
 
 TIME_SCALE_S = 10.0
 """Seconds per unit of the time knob in the Gauss–Newton step."""

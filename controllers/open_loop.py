@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from softventricle.models.awk3 import coefficients, sea_release, stack_coefficients
-from softventricle.models.parameters import TCPAActuator, VentricleParams
 from softventricle.models.physics import check_control_step
+from softventricle.models.physics.awk3 import coefficients, sea_release, stack_coefficients
+from softventricle.models.physics.parameters import TCPAActuator, VentricleParams
 
 
 class Schedule:
@@ -90,7 +90,7 @@ class PaperProtocol(Schedule):
     Raises:
         ValueError: if the protocol's switching times are not whole control steps.
 
-    >>> from softventricle.models.parameters import get_preset
+    >>> from softventricle.models.physics.parameters import get_preset
     >>> p = PaperProtocol(get_preset("tcpa"), 0.1)
     >>> state = {"P": 5.0, "V": 60.0, "motor_position": 0.0}
     >>> p({"t": 1.0, **state}), p({"t": 20.0, **state})

@@ -31,8 +31,8 @@ from softventricle.controllers.open_loop import BatchSchedule
 from softventricle.envs.targets import TargetLoop
 from softventricle.envs.task import CYCLE_METRICS, TrackingTask
 from softventricle.envs.ventricle_env import P_SAFE_MMHG, env_action, native_command, power_max
-from softventricle.models.parameters import VentricleParams
 from softventricle.models.physics import BatchReducedPhysics
+from softventricle.models.physics.parameters import VentricleParams
 
 EVAL_CYCLES = 10
 """Cycles run from rest; the last is measured (twice the registered episode, so that the

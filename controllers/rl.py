@@ -28,7 +28,7 @@ from softventricle.envs import EPISODE_CYCLES
 from softventricle.envs.targets import TargetLoop, library_targets
 from softventricle.envs.task import observation_names
 from softventricle.models.datafiles import atomic_write, read_json, write_text_atomic
-from softventricle.models.parameters import get_preset
+from softventricle.models.physics.parameters import get_preset
 
 ALGOS: tuple[str, ...] = ("ppo", "sac")
 """The reinforcement-learning algorithms (stable-baselines3)."""

@@ -16,7 +16,7 @@ from numbers import Integral, Real
 from typing import Any
 
 COUPLINGS: tuple[str, ...] = ("two-way", "one-way")
-"""The rigid-body couplings (:data:`softventricle.models.rigid.MODES`, without importing MuJoCo)."""
+"""The rigid-body couplings (:data:`softventricle.models.physics.rigid.MODES`, without importing MuJoCo)."""
 
 TCPA_ACTIONS: tuple[str, ...] = ("duty", "current")
 """What a TCPA action sets: the heating duty at the preset's current, or the current."""
@@ -87,7 +87,7 @@ def check_env_arguments(
         ValueError: naming the first bad argument, its value and what it must be.
     """
     from softventricle.envs.targets import TargetLoop
-    from softventricle.models.parameters import VentricleParams
+    from softventricle.models.physics.parameters import VentricleParams
 
     if coupling not in COUPLINGS:
         raise ValueError(f"coupling={coupling!r} is not valid; valid: {', '.join(COUPLINGS)}")

@@ -6,7 +6,7 @@ it is traced. Four objects, none of them inside the physics loop:
 * :class:`PVPanel` rasterises the axes once with matplotlib (Agg) and then draws the loop
   (coloured by phase), optional P(t) and V(t) traces and a time / phase / P / V / Q
   read-out into a numpy image (no matplotlib figure per frame);
-* :class:`VentricleRenderer` turns a :class:`~softventricle.models.rigid.RigidVentricle`
+* :class:`VentricleRenderer` turns a :class:`~softventricle.models.physics.rigid.RigidVentricle`
   state into an RGB frame (``render_mode="rgb_array"``): the simulator's ``qpos`` is copied
   into a render model (the physics model plus visual-only scenery) and drawn by MuJoCo's
   offscreen renderer without shadows or reflections (llvmpipe draws shadows about 6x
@@ -39,15 +39,15 @@ import numpy as np  # noqa: E402
 
 from softventricle.controllers.open_loop import PaperProtocol  # noqa: E402
 from softventricle.envs import scenery  # noqa: E402
-from softventricle.models import awk3, mjcf  # noqa: E402
 from softventricle.models.datafiles import atomic_write, check_output_path  # noqa: E402
-from softventricle.models.rigid import RigidVentricle, simulate_rigid  # noqa: E402
+from softventricle.models.physics import awk3, mjcf  # noqa: E402
+from softventricle.models.physics.rigid import RigidVentricle, simulate_rigid  # noqa: E402
 
 _COLD = np.array([0.20, 0.40, 0.95, 1.0], dtype=np.float32)
 _HOT = np.array([0.95, 0.20, 0.10, 1.0], dtype=np.float32)
 
 PHASES: tuple[str, ...] = ("IVC", "ejection", "IVR", "filling")
-"""Phase labels of :func:`softventricle.models.awk3.label_phases`, in cycle order."""
+"""Phase labels of :func:`softventricle.models.physics.awk3.label_phases`, in cycle order."""
 
 PHASE_COLORS: dict[str, tuple[int, int, int]] = {
     "IVC": (255, 127, 14),
@@ -610,7 +610,7 @@ class VentricleRenderer:
     def flows(self) -> tuple[bool, float]:
         """``(systole, Q)``: the circuit in use and the flow (mL/s) through the open valve.
 
-        The valves are passive (:func:`softventricle.models.awk3.valve_flows`): Q is the
+        The valves are passive (:func:`softventricle.models.physics.awk3.valve_flows`): Q is the
         outflow while the outlet is open, else the inflow (0 with both shut).
         """
         sim = self.sim
@@ -1058,7 +1058,7 @@ def _panel_for(params, result, mode: str, height: int, traces: bool, reference: 
     vs, ps = [tr.V], [tr.P]
     ref = None
     if reference:
-        from softventricle.models.simulate import simulate
+        from softventricle.models.physics.simulate import simulate
 
         red = simulate(params).trace
         ref = (red.V, red.P)
@@ -1162,8 +1162,8 @@ LOOP_RECORD_SAMPLES = 100
 
 def _stills_cycle(preset: str, mode: str):
     """(params, rigid result, simulator at the end of the cycle, reduced trace) of one still's preset."""
-    from softventricle.models.parameters import get_preset, with_overrides
-    from softventricle.models.simulate import simulate
+    from softventricle.models.physics.parameters import get_preset, with_overrides
+    from softventricle.models.physics.simulate import simulate
 
     params = get_preset(preset)
     if preset == "sea":

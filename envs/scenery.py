@@ -1,6 +1,6 @@
 """The rig as it is built, for the renderer: visual-only additions to the physics MJCF.
 
-:func:`build_render_model` takes the ``MjSpec`` of :func:`softventricle.models.mjcf.build_spec`
+:func:`build_render_model` takes the ``MjSpec`` of :func:`softventricle.models.physics.mjcf.build_spec`
 and adds what a photograph of the bench shows (paper Figs. 2a, 4a, 6a and S6a) but the
 mechanics do not need: a floor with a 10 mm grid, a neutral backdrop, the frame's posts
 and base, the bellows' fixed end with its two ports, tubes and check valves, the
@@ -27,8 +27,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from softventricle.models import awk3, mjcf
-from softventricle.models.parameters import VentricleParams
+from softventricle.models.physics import awk3, mjcf
+from softventricle.models.physics.parameters import VentricleParams
 
 CAMERAS: tuple[str, ...] = ("front", mjcf.CAMERA, "end_stop")
 """Named cameras of the render model: a three-quarter front view (the default), a side
@@ -245,7 +245,7 @@ def add_scenery(spec: mujoco.MjSpec, params: VentricleParams) -> RigLayout:
     frame = spec.body(mjcf.FRAME)
     plate_joint = spec.joint(mjcf.PLATE_JOINT)
     if frame is None or plate_joint is None:
-        raise ValueError("spec is not a ventricle set-up: build it with softventricle.models.mjcf.build_spec")
+        raise ValueError("spec is not a ventricle set-up: build it with softventricle.models.physics.mjcf.build_spec")
     c = awk3.coefficients(params)
     kind = params.kind
     r = mjcf.chamber_radius(params)

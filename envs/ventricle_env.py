@@ -13,8 +13,8 @@ from gymnasium import spaces
 from softventricle.envs import targets as targets_mod
 from softventricle.envs.arguments import check_env_arguments
 from softventricle.envs.task import CYCLE_METRICS, OBS_BOUND, REWARD_TERMS, TASK_READOUTS, TrackingTask
-from softventricle.models.parameters import PARAMETERS, VentricleParams, get_preset, with_overrides
 from softventricle.models.physics import ReducedPhysics
+from softventricle.models.physics.parameters import PARAMETERS, VentricleParams, get_preset, with_overrides
 
 BACKENDS: tuple[str, ...] = ("reduced", "rigid")
 """Physics backends: the reduced-order AWK3 (default, as the native vector env's) or the MuJoCo
@@ -219,7 +219,7 @@ class VentricleEnv(gym.Env):
     * ``backend`` — ``"reduced"`` (default) or ``"rigid"``; ``coupling`` for the rigid model
       (``"two-way"``: every mechanical effect, or ``"one-way"``: without the fluid's push-back).
     * ``params`` — flat ``{NAME: VALUE}`` overrides of the preset (``ventricle simulate
-      --set`` names), or a whole :class:`~softventricle.models.parameters.VentricleParams`.
+      --set`` names), or a whole :class:`~softventricle.models.physics.parameters.VentricleParams`.
     * ``target`` — a library name, a CSV path (header ``phase,P,V``) or a
       :class:`~softventricle.envs.targets.TargetLoop`; None draws from ``target_set``
       (``"train"`` or ``"held_out"``) at each reset. ``reset(options={"target": ...})``
@@ -312,7 +312,7 @@ class VentricleEnv(gym.Env):
     def _make_physics(self, params: VentricleParams):
         if self.backend == "reduced":
             return ReducedPhysics(params, self.control_dt, self.physics_dt, self.tcpa_action, self.I_max)
-        from softventricle.models.rigid import RigidVentricle
+        from softventricle.models.physics.rigid import RigidVentricle
 
         return RigidVentricle(params, mode=self.coupling, control_dt=self.control_dt, physics_dt=self.physics_dt,
                               tcpa_action=self.tcpa_action, I_max=self.I_max)

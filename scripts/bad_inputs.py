@@ -47,8 +47,8 @@ def _trace_rows(rows: int = 301) -> list[str]:
     """A valid measured TCPA cycle (t, P, Q_out, Q_in), written from the reference solver."""
     import numpy as np
 
-    from softventricle.models import identify as ident
-    from softventricle.models.parameters import get_preset
+    from softventricle.models.design import identify as ident
+    from softventricle.models.physics.parameters import get_preset
 
     m = ident.synthetic_measurement(get_preset("tcpa"), noise=0.0, samples=rows)
     return [f"{t:.6g},{p:.6g},{qo:.6g},{qi:.6g}" for t, p, qo, qi in np.column_stack([m.t, m.P, m.Q_out, m.Q_in])]
@@ -89,7 +89,7 @@ def _backflow(path: Path) -> None:
 def _isometric(path: Path) -> None:
     import numpy as np
 
-    from softventricle.models import isometric as iso
+    from softventricle.models.design import isometric as iso
 
     iso.write_isometric_csv(path, iso.synthetic_isometric(15.66, 18.38, 1.92, np.arange(0.0, 0.1001, 0.005)))
 

@@ -12,10 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from softventricle.models.awk3 import coefficients, initial_state, stack_coefficients
-from softventricle.models.metrics import compute_metrics
-from softventricle.models.parameters import VentricleParams, get_preset, with_overrides
-from softventricle.models.solvers import _cycle_batched, solve_batched, solve_reference
+from softventricle.models.physics.awk3 import coefficients, initial_state, stack_coefficients
+from softventricle.models.physics.metrics import compute_metrics
+from softventricle.models.physics.parameters import VentricleParams, get_preset, with_overrides
+from softventricle.models.physics.solvers import _cycle_batched, solve_batched, solve_reference
 
 
 def random_tcpa_sets(n: int, seed: int = 0) -> list[VentricleParams]:

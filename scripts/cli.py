@@ -28,8 +28,8 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 from tqdm import tqdm  # noqa: E402
 
 from softventricle import __version__  # noqa: E402
-from softventricle.models.parameters import get_preset, with_overrides  # noqa: E402
-from softventricle.models.simulate import SOLVERS, CycleResult, simulate  # noqa: E402
+from softventricle.models.physics.parameters import get_preset, with_overrides  # noqa: E402
+from softventricle.models.physics.simulate import SOLVERS, CycleResult, simulate  # noqa: E402
 from softventricle.scripts.common import (  # noqa: E402
     UsageError,
     add_coupling_option,
@@ -57,7 +57,7 @@ class _Parser(argparse.ArgumentParser):
 
 def _run(params, args: argparse.Namespace) -> CycleResult:
     if args.backend == "rigid":
-        from softventricle.models.rigid import simulate_rigid
+        from softventricle.models.physics.rigid import simulate_rigid
 
         return simulate_rigid(params, mode=args.coupling)
     return simulate(params, solver=args.solver)

@@ -27,8 +27,8 @@ from pathlib import Path
 from typing import Any
 
 from softventricle.models.datafiles import check_output_path
-from softventricle.models.metrics import METRIC_UNITS
-from softventricle.models.parameters import (
+from softventricle.models.physics.metrics import METRIC_UNITS
+from softventricle.models.physics.parameters import (
     PARAMETERS,
     VentricleParams,
     get_preset,
@@ -38,7 +38,7 @@ from softventricle.models.parameters import (
 )
 
 COUPLINGS: tuple[str, ...] = ("two-way", "one-way")
-"""Rigid-body couplings (the same as :data:`softventricle.models.rigid.MODES`, without importing MuJoCo)."""
+"""Rigid-body couplings (the same as :data:`softventricle.models.physics.rigid.MODES`, without importing MuJoCo)."""
 
 PLOT_SUFFIXES: tuple[str, ...] = (".png", ".svg", ".pdf")
 """File types ``--plot`` writes (matplotlib picks the format from the suffix)."""

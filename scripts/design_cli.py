@@ -22,21 +22,21 @@ from typing import Any
 
 import numpy as np
 
-from softventricle.models import design as design_mod
-from softventricle.models import identify as ident
-from softventricle.models import isometric as iso
 from softventricle.models.datafiles import check_output_path, read_json
-from softventricle.models.metrics import METRIC_UNITS
-from softventricle.models.parameters import get_preset, parameter_set_by, with_overrides
-from softventricle.models.simulate import simulate
-from softventricle.models.tcpa_types import check_new_type_name, get_tcpa_type, save_user_type, types_file
-from softventricle.models.uncertainty import (
+from softventricle.models.design import design as design_mod
+from softventricle.models.design import identify as ident
+from softventricle.models.design import isometric as iso
+from softventricle.models.design.uncertainty import (
     DEFAULT_SAMPLES,
     lognormal_draws,
     parse_range,
     propagate,
     uniform_draws,
 )
+from softventricle.models.physics.metrics import METRIC_UNITS
+from softventricle.models.physics.parameters import get_preset, parameter_set_by, with_overrides
+from softventricle.models.physics.simulate import simulate
+from softventricle.models.physics.tcpa_types import check_new_type_name, get_tcpa_type, save_user_type, types_file
 from softventricle.scripts.common import (
     UsageError,
     add_model_options,
@@ -138,7 +138,7 @@ def _connected(args: argparse.Namespace) -> Iterator[Any]:
     if not args.scheduler:
         yield None
         return
-    from softventricle.models.scaleout import connect
+    from softventricle.models.design.scaleout import connect
 
     client = connect(args.scheduler)
     try:
@@ -498,7 +498,7 @@ def run_design_bench(quick: bool = False, repeats: int = 3) -> dict[str, Any]:
     """
     from distributed import Client, LocalCluster
 
-    from softventricle.models.scaleout import EvalOptions, TargetLoop, evaluate_sets
+    from softventricle.models.design.scaleout import EvalOptions, TargetLoop, evaluate_sets
 
     base = get_preset("tcpa")
     n = 250 if quick else 1000

@@ -7,9 +7,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from softventricle.models.parameters import PARAMETERS, get_preset, with_overrides
-from softventricle.models.simulate import simulate
-from softventricle.models.wk3 import compare_volume
+from softventricle.models.physics.parameters import PARAMETERS, get_preset, with_overrides
+from softventricle.models.physics.simulate import simulate
+from softventricle.models.physics.wk3 import compare_volume
 from softventricle.scripts import plots
 
 

@@ -24,8 +24,8 @@ import numpy as np
 
 from softventricle.controllers.open_loop import BatchSchedule, Schedule
 from softventricle.envs.targets import TargetLoop
-from softventricle.models.parameters import get_preset, with_overrides
 from softventricle.models.physics import BatchReducedPhysics
+from softventricle.models.physics.parameters import get_preset, with_overrides
 
 CONTROL_DT = 0.1
 """Control step of the recorded loops (s): 300 samples per 30 s cycle."""
@@ -78,7 +78,7 @@ def rigid_loops(preset: str, knobs: list[dict[str, float]], plants: list[dict[st
     The two-way model (every mechanical effect) at 1 ms physics and the targets' control step,
     the last of ``cycles`` cycles from rest, each with the closure error of that cycle.
     """
-    from softventricle.models.rigid import RigidVentricle
+    from softventricle.models.physics.rigid import RigidVentricle
 
     out = []
     for knob, plant in zip(knobs, plants, strict=True):

@@ -11,8 +11,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from softventricle.models import units  # noqa: E402
 from softventricle.models.datafiles import atomic_write  # noqa: E402
+from softventricle.models.physics import units  # noqa: E402
 
 PHASE_COLOURS = {"IVC": "#fde0dd", "ejection": "#fa9fb5", "IVR": "#c6dbef", "filling": "#e5f5e0"}
 
@@ -97,7 +97,7 @@ def plot_wk3(comparison, trace, A_c: float, path: str | Path, title: str = "") -
     (a) the AWK3's input, the actuator force on the chamber F_act = A_c·P_act (N); (b) the WK3's
     input, the chamber pressure sampled with sensor noise; (c) the dP/dt the WK3 must take of
     it; (d) the volumes: the AWK3's (the stand-in for the measurement) and the WK3's from the
-    clean and the noisy pressure. ``comparison`` is :func:`~softventricle.models.wk3.compare_volume`'s
+    clean and the noisy pressure. ``comparison`` is :func:`~softventricle.models.physics.wk3.compare_volume`'s
     for ``trace``; ``A_c`` the chamber's area (m²).
     """
     c = comparison

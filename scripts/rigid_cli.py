@@ -21,12 +21,12 @@ from typing import Any
 
 import numpy as np
 
-from softventricle.models import mjcf
-from softventricle.models.metrics import METRIC_UNITS
-from softventricle.models.mjcf import RigidConfig
-from softventricle.models.parameters import get_preset, parse_values, with_overrides
-from softventricle.models.rigid import MODE_EFFECTS, RigidVentricle, run_cycle, simulate_rigid
-from softventricle.models.simulate import simulate
+from softventricle.models.physics import mjcf
+from softventricle.models.physics.metrics import METRIC_UNITS
+from softventricle.models.physics.mjcf import RigidConfig
+from softventricle.models.physics.parameters import get_preset, parse_values, with_overrides
+from softventricle.models.physics.rigid import MODE_EFFECTS, RigidVentricle, run_cycle, simulate_rigid
+from softventricle.models.physics.simulate import simulate
 from softventricle.scripts.common import (
     TABLE_KEYS,
     add_coupling_option,

@@ -13,8 +13,8 @@ import sys
 
 import numpy as np
 
-from softventricle.models.parameters import get_preset, with_overrides
-from softventricle.models.simulate import simulate
+from softventricle.models.physics.parameters import get_preset, with_overrides
+from softventricle.models.physics.simulate import simulate
 
 T_SYS: tuple[float, ...] = (1.5, 2.5, 2.75, 3.0, 3.25, 3.5, 3.75, 4.5, 9.0)
 """Systole durations tried (s): 1.5 s is App. E's contraction alone, 9 s is 30 % of 30 s."""

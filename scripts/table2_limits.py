@@ -1,7 +1,7 @@
 """The sweeps behind docs/model.md's "Where Table 2 cannot give the paper's figures".
 
 ``python -m softventricle.scripts.table2_limits`` derives each bound of
-:mod:`softventricle.models.limits` for the presets, runs the model across it and prints the
+:mod:`softventricle.models.physics.limits` for the presets, runs the model across it and prints the
 tables the section quotes (Markdown). About a minute on one core.
 """
 
@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import brentq
 
-from softventricle.models import limits, tcpa_types, units
-from softventricle.models.parameters import get_preset, with_overrides
-from softventricle.models.simulate import simulate
+from softventricle.models.physics import limits, tcpa_types, units
+from softventricle.models.physics.parameters import get_preset, with_overrides
+from softventricle.models.physics.simulate import simulate
 
 
 def _sv(params, **overrides) -> float:

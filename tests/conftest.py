@@ -7,8 +7,8 @@ import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-from softventricle.models import awk3  # noqa: E402
-from softventricle.models.awk3 import PHASES  # noqa: E402
+from softventricle.models.physics import awk3  # noqa: E402
+from softventricle.models.physics.awk3 import PHASES  # noqa: E402
 
 
 def cyclic_order(phase):

@@ -5,9 +5,9 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from softventricle.models import actuation
-from softventricle.models.parameters import get_preset, with_overrides
-from softventricle.models.tcpa_types import get_tcpa_type
+from softventricle.models.physics import actuation
+from softventricle.models.physics.parameters import get_preset, with_overrides
+from softventricle.models.physics.tcpa_types import get_tcpa_type
 
 
 def test_eq18_arrested_compression_sea():

@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 from conftest import cyclic_order
 
-from softventricle.models import actuation, awk3
-from softventricle.models.awk3 import PHASES, coefficients, stack_coefficients
-from softventricle.models.metrics import compute_metrics
-from softventricle.models.parameters import get_preset, with_overrides
-from softventricle.models.simulate import simulate
-from softventricle.models.solvers import solve_batched, solve_reference
+from softventricle.models.physics import actuation, awk3
+from softventricle.models.physics.awk3 import PHASES, coefficients, stack_coefficients
+from softventricle.models.physics.metrics import compute_metrics
+from softventricle.models.physics.parameters import get_preset, with_overrides
+from softventricle.models.physics.simulate import simulate
+from softventricle.models.physics.solvers import solve_batched, solve_reference
 
 
 def run(preset, **overrides):
@@ -277,7 +277,7 @@ def test_batched_solver_agrees_with_the_reference(preset):
 def test_batched_node_flows_skip_only_valves_that_pass_nothing(P_range):
     """The batched solver's valve shortcut: a valve shut for every set of the batch is skipped,
     and the node's rates are exactly those of both valves computed in full."""
-    from softventricle.models import awk3
+    from softventricle.models.physics import awk3
 
     rng = np.random.default_rng(3)
     base = get_preset("tcpa")  # P_ref 5, P_th 10 mmHg; vary both across the batch
@@ -307,7 +307,7 @@ def test_batch_must_share_timing():
 
 
 def test_simulate_many_matches_simulate():
-    from softventricle.models.simulate import simulate_many
+    from softventricle.models.physics.simulate import simulate_many
     batch = [with_overrides(get_preset("tcpa"), {"phi_M": n}) for n in (3, 5)]
     many = simulate_many(batch)
     for k, p in enumerate(batch):

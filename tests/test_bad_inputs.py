@@ -26,8 +26,8 @@ from contextlib import contextmanager
 import numpy as np
 import pytest
 
-from softventricle.models.parameters import get_preset, with_overrides
-from softventricle.models.rigid import simulate_rigid
+from softventricle.models.physics.parameters import get_preset, with_overrides
+from softventricle.models.physics.rigid import simulate_rigid
 from softventricle.scripts.bad_inputs import ENV_ID, ENV_REFUSED, REFUSED, make_fixtures, run_row, snapshot
 from softventricle.scripts.cli import main
 
@@ -142,7 +142,7 @@ def test_nothing_ejected_is_the_same_on_the_rigid_body():
 
 
 def test_nothing_ejected_agrees_between_the_reduced_solvers():
-    from softventricle.models.simulate import simulate
+    from softventricle.models.physics.simulate import simulate
 
     p = with_overrides(get_preset("tcpa"), {"P_th": 1e9})
     ref, bat = simulate(p), simulate(p, solver="batched")
@@ -155,7 +155,7 @@ def test_nothing_ejected_agrees_between_the_reduced_solvers():
 
 
 def _tcpa():
-    from softventricle.models.parameters import get_preset
+    from softventricle.models.physics.parameters import get_preset
 
     return get_preset("tcpa")
 
@@ -169,7 +169,7 @@ def _refused(fn, fragment):
                                               (math.nan, "dt=nan"), (1e9, "dt=1000000000.0"),
                                               (1e-9, r"dt=1e-09 s is out of range for the batched solver")])
 def test_simulate_many_refuses_a_bad_step(dt, fragment):
-    from softventricle.models.simulate import simulate_many
+    from softventricle.models.physics.simulate import simulate_many
 
     _refused(lambda: simulate_many([_tcpa()], dt=dt), fragment)
 
@@ -177,16 +177,16 @@ def test_simulate_many_refuses_a_bad_step(dt, fragment):
 @pytest.mark.parametrize("kw", [{"max_cycles": 0}, {"max_cycles": 2.5}, {"tol": 0.0}, {"tol": math.inf},
                                 {"warm_dt": -1.0}])
 def test_solve_batched_refuses_bad_arguments(kw):
-    from softventricle.models.awk3 import stack_coefficients
-    from softventricle.models.solvers import solve_batched
+    from softventricle.models.physics.awk3 import stack_coefficients
+    from softventricle.models.physics.solvers import solve_batched
 
     _refused(lambda: solve_batched(stack_coefficients([_tcpa()]), **kw), f"{next(iter(kw))}=")
 
 
 @pytest.mark.parametrize("kw", [{"max_cycles": 0}, {"samples": 1}, {"tol": -1.0}, {"rtol": 2.0}])
 def test_solve_reference_refuses_bad_arguments(kw):
-    from softventricle.models.awk3 import coefficients
-    from softventricle.models.solvers import solve_reference
+    from softventricle.models.physics.awk3 import coefficients
+    from softventricle.models.physics.solvers import solve_reference
 
     _refused(lambda: solve_reference(coefficients(_tcpa()), **kw), f"{next(iter(kw))}=")
 
@@ -195,8 +195,8 @@ def test_the_stiffness_budget_names_the_parameter_and_a_range_that_works():
     """The bound in the message is real: just inside it the solve runs, just outside it is refused."""
     import re
 
-    from softventricle.models.parameters import get_preset, with_overrides
-    from softventricle.models.simulate import simulate
+    from softventricle.models.physics.parameters import get_preset, with_overrides
+    from softventricle.models.physics.simulate import simulate
 
     sea = get_preset("sea")
     with pytest.raises(ValueError, match="R2=1e-09") as err:
@@ -218,7 +218,7 @@ def test_the_stiffness_budget_names_the_parameter_and_a_range_that_works():
     (lambda d: [d], "is not a dict"),
 ])
 def test_from_dict_refuses_what_to_dict_cannot_make(change, fragment):
-    from softventricle.models.parameters import from_dict
+    from softventricle.models.physics.parameters import from_dict
 
     _refused(lambda: from_dict(change(_tcpa().to_dict())), fragment)
 
@@ -229,7 +229,7 @@ def test_every_physics_refuses_a_non_finite_or_out_of_range_action(backend, acti
     from softventricle.models.physics import ReducedPhysics
 
     if backend == "rigid":
-        from softventricle.models.rigid import RigidVentricle
+        from softventricle.models.physics.rigid import RigidVentricle
 
         sim = RigidVentricle(_tcpa())
     else:
@@ -255,7 +255,7 @@ def test_only_a_warning_raised_during_the_step_refuses_it():
     refusal gives are those of the counters that are set."""
     import mujoco
 
-    from softventricle.models.rigid import RigidVentricle
+    from softventricle.models.physics.rigid import RigidVentricle
 
     sim = RigidVentricle(_tcpa())
     sim.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 3  # left over, not from this step
@@ -269,7 +269,7 @@ def test_mujoco_instability_is_a_value_error_not_a_reset():
     would reset and run on; the step refuses instead, naming MuJoCo's warning."""
     import mujoco
 
-    from softventricle.models.rigid import RigidVentricle
+    from softventricle.models.physics.rigid import RigidVentricle
 
     sim = RigidVentricle(_tcpa())
     sim.model.jnt_stiffness[sim.model.joint("plate").id] = 1e13
@@ -284,8 +284,8 @@ def test_mujoco_instability_is_a_value_error_not_a_reset():
 def test_rigid_stiffness_refused_before_compiling_with_a_bound_that_works():
     import re
 
-    from softventricle.models.parameters import get_preset, with_overrides
-    from softventricle.models.rigid import RigidVentricle
+    from softventricle.models.physics.parameters import get_preset, with_overrides
+    from softventricle.models.physics.rigid import RigidVentricle
 
     with pytest.raises(ValueError, match="k_s=1e") as err:
         RigidVentricle(with_overrides(get_preset("sea"), {"k_s": 1e7}))
@@ -298,8 +298,8 @@ def test_rigid_stiffness_refused_before_compiling_with_a_bound_that_works():
 def test_a_chamber_that_would_empty_is_refused_with_the_volume_that_suffices():
     import re
 
-    from softventricle.models.parameters import with_overrides
-    from softventricle.models.simulate import simulate
+    from softventricle.models.physics.parameters import with_overrides
+    from softventricle.models.physics.simulate import simulate
 
     with pytest.raises(ValueError, match="V_free=1e-06") as err:
         simulate(with_overrides(_tcpa(), {"V_free": 1e-6}))

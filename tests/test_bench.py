@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from softventricle.models.parameters import get_preset
+from softventricle.models.physics.parameters import get_preset
 from softventricle.scripts.bench import format_bench, random_tcpa_sets, run_reduced_bench
 
 

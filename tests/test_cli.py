@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from softventricle.models.metrics import METRIC_UNITS
+from softventricle.models.physics.metrics import METRIC_UNITS
 from softventricle.scripts.cli import main
 
 METRICS = ["EDV", "ESV", "SV", "EF", "EDP", "ESP", "P_max", "stroke_work", "dPdt_max", "dPdt_min",

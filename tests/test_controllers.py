@@ -18,8 +18,8 @@ from softventricle.controllers.open_loop import BatchSchedule, PaperProtocol, Sc
 from softventricle.controllers.optimise import optimise_schedules, simulate_schedules
 from softventricle.envs import targets as T
 from softventricle.envs.ventricle_env import VentricleEnv, target_base
-from softventricle.models.parameters import get_preset, with_overrides
 from softventricle.models.physics import BatchReducedPhysics, ReducedPhysics
+from softventricle.models.physics.parameters import get_preset, with_overrides
 from softventricle.scripts.cli import main
 
 HELD = T.load_library()["tcpa"]["held_out"]

@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from softventricle.models import design as D
 from softventricle.models.datafiles import write_csv_columns
-from softventricle.models.parameters import get_preset, with_overrides
-from softventricle.models.scaleout import TargetLoop
-from softventricle.models.simulate import simulate
+from softventricle.models.design import design as D
+from softventricle.models.design.scaleout import TargetLoop
+from softventricle.models.physics.parameters import get_preset, with_overrides
+from softventricle.models.physics.simulate import simulate
 from softventricle.scripts.cli import main
 
 TCPA_AXES = {"tcpa_type": ["S-0.47-0.75", "S-0.47-1.5", "H-0.47-0.32"], "phi_M": [4, 6, 8, 10],

@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from softventricle.models import identify as ident
-from softventricle.models.parameters import get_preset, with_overrides
-from softventricle.models.scaleout import EvalOptions, evaluate_sets
-from softventricle.models.simulate import simulate
+from softventricle.models.design import identify as ident
+from softventricle.models.design.scaleout import EvalOptions, evaluate_sets
+from softventricle.models.physics.parameters import get_preset, with_overrides
+from softventricle.models.physics.simulate import simulate
 from softventricle.scripts.cli import main
 
 

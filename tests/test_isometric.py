@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from softventricle.models import isometric as iso
-from softventricle.models.tcpa_types import TCPA_TYPES, get_tcpa_type, load_user_types
+from softventricle.models.design import isometric as iso
+from softventricle.models.physics.tcpa_types import TCPA_TYPES, get_tcpa_type, load_user_types
 from softventricle.scripts.cli import main
 
 STRAINS = np.arange(0.0, 0.1001, 0.005)

@@ -17,9 +17,9 @@ import time
 import numpy as np
 import pytest
 
-from softventricle.models import identify as ident
-from softventricle.models.parameters import get_preset, with_overrides
-from softventricle.models.simulate import simulate
+from softventricle.models.design import identify as ident
+from softventricle.models.physics.parameters import get_preset, with_overrides
+from softventricle.models.physics.simulate import simulate
 from softventricle.scripts.bad_inputs import make_fixtures, snapshot
 from softventricle.scripts.cli import main
 
@@ -52,7 +52,7 @@ def _one_line(capsys, fragment: str) -> str:
 ])
 def test_design_checks_uncertain_before_the_search(uncertain, fragment, monkeypatch, capsys):
     """`design --uncertain k_c=abc` was refused after the whole search (25 s); twice, as `--set k_c`."""
-    from softventricle.models import design
+    from softventricle.models.design import design
 
     _forbid(monkeypatch, design, "search")
     argv = DESIGN + [x for u in uncertain for x in ("--uncertain", u)]
@@ -110,7 +110,7 @@ def test_the_samples_must_cover_the_phases_fitted():
 
 
 def test_design_connects_to_its_scheduler_before_the_search(monkeypatch, capsys):
-    from softventricle.models import design
+    from softventricle.models.design import design
 
     _forbid(monkeypatch, design, "search")
     assert main(DESIGN + ["--scheduler", "nonsense"]) == 2

@@ -16,12 +16,15 @@ def test_only_softventricle_is_importable_from_outside_the_repo(tmp_path):
     out = _run_outside(tmp_path, "import importlib.util as u; "
                                  "print([u.find_spec(n) for n in ('models', 'scripts', 'envs', 'controllers')])")
     assert out == "[None, None, None, None]"
-    assert _run_outside(tmp_path, "import softventricle.models.simulate as s; print(s.simulate.__name__)") == "simulate"
+    code = "import softventricle.models.physics.simulate as s; print(s.simulate.__name__)"
+    assert _run_outside(tmp_path, code) == "simulate"
 
 
 def test_reduced_order_physics_imports_no_mujoco_gymnasium_torch_or_rendering(tmp_path):
-    modules = ["parameters", "tcpa_types", "actuation", "awk3", "solvers", "metrics", "wk3", "units", "simulate",
-               "physics", "datafiles", "isometric", "identify", "design", "uncertainty", "scaleout"]
+    modules = [f"physics.{m}" for m in ("parameters", "tcpa_types", "actuation", "awk3", "solvers", "metrics", "wk3",
+                                         "units", "simulate", "limits", "interface")]
+    modules += ["physics", "datafiles"] + [f"design.{m}" for m in ("isometric", "identify", "design", "uncertainty",
+                                                                   "scaleout")]
     code = ("import sys\n"
             + "".join(f"import softventricle.models.{m}\n" for m in modules)
             + "print(sorted(n for n in ('mujoco', 'gymnasium', 'torch', 'stable_baselines3', 'matplotlib', "

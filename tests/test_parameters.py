@@ -5,13 +5,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from softventricle.models.parameters import (
+from softventricle.models.physics.parameters import (
     ILLUSTRATIVE,
     PARAMETERS,
     get_preset,
     with_overrides,
 )
-from softventricle.models.tcpa_types import TCPA_TYPES, get_tcpa_type
+from softventricle.models.physics.tcpa_types import TCPA_TYPES, get_tcpa_type
 from softventricle.scripts.common import parse_assignments
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "parameters.md"
@@ -52,7 +52,7 @@ def test_table1_has_ten_types_and_appendix_c_slopes():
 def test_appendix_d_strokes_from_the_one_rule():
     """App. D's antagonistic strokes, 5.64 mm (S-0.47-0.75) and 2.02 mm (M-1-1.15), each within
     5 %, from the same rule: each type carried back to App. C's 80 °C, one rig's muscle length."""
-    from softventricle.models.tcpa_types import APPENDIX_D_STROKE_M, appendix_d_stroke_m
+    from softventricle.models.physics.tcpa_types import APPENDIX_D_STROKE_M, appendix_d_stroke_m
     for name, stroke in APPENDIX_D_STROKE_M.items():
         assert appendix_d_stroke_m(get_tcpa_type(name)) == pytest.approx(stroke, rel=0.05), name
     assert {t.structure for t in TCPA_TYPES.values()} == {"Monocoil", "Supercoil", "Hypercoil"}
@@ -61,7 +61,7 @@ def test_appendix_d_strokes_from_the_one_rule():
 def test_every_type_is_carried_to_its_operating_temperature_by_one_rule():
     """k_t and F_M0 at the Table 1 temperature are the 80 °C values × App. F's temperature-rise
     factor, k_p is not carried; one ventricle muscle length for all."""
-    from softventricle.models.tcpa_types import ISOMETRIC_80C, MUSCLE_LENGTH_M, thermal_factor
+    from softventricle.models.physics.tcpa_types import ISOMETRIC_80C, MUSCLE_LENGTH_M, thermal_factor
     for name, t in TCPA_TYPES.items():
         k_p, k_t, f_m0 = ISOMETRIC_80C[name]
         up = thermal_factor(t.T_act_C, 80.0)
@@ -72,7 +72,7 @@ def test_every_type_is_carried_to_its_operating_temperature_by_one_rule():
 
 def test_no_unloaded_contraction_beyond_35_percent():
     """F_M0/k_t, the free contraction, at most 35 % of the muscle's length for every type."""
-    from softventricle.models.tcpa_types import FREE_CONTRACTION_MAX
+    from softventricle.models.physics.tcpa_types import FREE_CONTRACTION_MAX
     assert FREE_CONTRACTION_MAX == 0.35
     for name, t in TCPA_TYPES.items():
         assert t.F_M0_N / t.k_t <= FREE_CONTRACTION_MAX * t.length_m, name
@@ -84,7 +84,7 @@ def test_no_unloaded_contraction_beyond_35_percent():
 def test_s047_075_gives_the_largest_stroke_volume_of_table1():
     """The paper rates S-0.47-0.75 the best: at the TCPA preset's conditions (φ_M = 4, 5 N,
     0.45 A) it ejects more than any other Table 1 type."""
-    from softventricle.models.simulate import simulate
+    from softventricle.models.physics.simulate import simulate
     sv = {n: simulate(with_overrides(get_preset("tcpa"), {"tcpa_type": n})).metrics["SV"] for n in TCPA_TYPES}
     best = sv.pop("S-0.47-0.75")
     assert best > 1.0 and all(best > v for v in sv.values()), sv
@@ -161,7 +161,7 @@ def test_aliases():
 
 
 def test_edv_alias_sets_the_preload():
-    from softventricle.models.awk3 import v_rest_ml
+    from softventricle.models.physics.awk3 import v_rest_ml
     sea = with_overrides(get_preset("sea"), {"EDV": 50.0})
     # the pre-displacement reaches the plate through the series spring: x_pre = k_s·x_ED/(k_s + k_c)
     assert sea.actuator.x_ED == pytest.approx((60.0 - 50.0) * 1e-6 / 1.2e-3 * (2.5e3 + 2.9e3) / 2.5e3)
@@ -184,7 +184,7 @@ def test_describe_lists_every_parameter_with_a_unit():
 
 
 def test_every_illustrative_value_is_documented():
-    from softventricle.models.tcpa_types import ILLUSTRATIVE_NOTES, ISOMETRIC_80C
+    from softventricle.models.physics.tcpa_types import ILLUSTRATIVE_NOTES, ISOMETRIC_80C
     text = DOCS.read_text()
     for name in [*ILLUSTRATIVE, *ILLUSTRATIVE_NOTES]:
         assert name in text, f"{name} missing from docs/parameters.md"
@@ -199,7 +199,7 @@ def test_every_illustrative_value_is_documented():
 def test_round_trip_as_plain_data():
     import json
 
-    from softventricle.models.parameters import from_dict
+    from softventricle.models.physics.parameters import from_dict
     for preset in ("sea", "tcpa"):
         p = with_overrides(get_preset(preset), {"R2_scale": 1.5})
         assert from_dict(json.loads(json.dumps(p.to_dict()))) == p

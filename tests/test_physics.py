@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from softventricle.controllers.open_loop import PaperProtocol
-from softventricle.models.parameters import get_preset, with_overrides
 from softventricle.models.physics import READOUT_UNITS, ReducedPhysics, check_control_step
-from softventricle.models.rigid import RigidVentricle, run_cycle
-from softventricle.models.simulate import simulate
+from softventricle.models.physics.parameters import get_preset, with_overrides
+from softventricle.models.physics.rigid import RigidVentricle, run_cycle
+from softventricle.models.physics.simulate import simulate
 
 
 def periodic_rows(sim, protocol, cycles=8):

@@ -32,10 +32,10 @@ from softventricle.envs.rendering import (
     render_video,
     temperature_rgba,
 )
-from softventricle.models import mjcf
-from softventricle.models.parameters import get_preset, with_overrides
-from softventricle.models.rigid import RigidVentricle, simulate_rigid
-from softventricle.models.simulate import simulate
+from softventricle.models.physics import mjcf
+from softventricle.models.physics.parameters import get_preset, with_overrides
+from softventricle.models.physics.rigid import RigidVentricle, simulate_rigid
+from softventricle.models.physics.simulate import simulate
 
 SEA = get_preset("sea")
 SEA_SPRINGS = with_overrides(SEA, {"phi_M": 2})

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from softventricle.controllers.open_loop import PaperProtocol
-from softventricle.models import actuation, awk3, mjcf, units
-from softventricle.models.metrics import METRIC_UNITS
-from softventricle.models.parameters import get_preset, with_overrides
-from softventricle.models.rigid import (
+from softventricle.models.physics import actuation, awk3, mjcf, units
+from softventricle.models.physics.metrics import METRIC_UNITS
+from softventricle.models.physics.parameters import get_preset, with_overrides
+from softventricle.models.physics.rigid import (
     EFFECTS,
     ENERGY_TERMS,
     MODES,
@@ -25,8 +25,8 @@ from softventricle.models.rigid import (
     run_cycle,
     simulate_rigid,
 )
-from softventricle.models.simulate import simulate
-from softventricle.models.solvers import solve_reference
+from softventricle.models.physics.simulate import simulate
+from softventricle.models.physics.solvers import solve_reference
 
 SEA = get_preset("sea")
 TCPA = get_preset("tcpa")

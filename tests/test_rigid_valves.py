@@ -4,9 +4,9 @@ Eq. F9 at every current)."""
 
 import pytest
 
-from softventricle.models.parameters import get_preset, with_overrides
-from softventricle.models.rigid import simulate_rigid
-from softventricle.models.simulate import simulate
+from softventricle.models.physics.parameters import get_preset, with_overrides
+from softventricle.models.physics.rigid import simulate_rigid
+from softventricle.models.physics.simulate import simulate
 
 
 @pytest.mark.parametrize("mode", ["one-way", "two-way"])

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from softventricle.models.parameters import get_preset, with_overrides
-from softventricle.models.scaleout import EvalOptions, TargetLoop, evaluate_sets, loop_shape_error
-from softventricle.models.simulate import simulate
+from softventricle.models.design.scaleout import EvalOptions, TargetLoop, evaluate_sets, loop_shape_error
+from softventricle.models.physics.parameters import get_preset, with_overrides
+from softventricle.models.physics.simulate import simulate
 
 
 def _sets():

@@ -1,6 +1,6 @@
 """Where Table 2 cannot give the paper's figures: each bound of docs/model.md as a test.
 
-Each test states the derivation's limit (models/limits.py) and checks the model against it;
+Each test states the derivation's limit (models/physics/limits.py) and checks the model against it;
 none pins a number the model happens to give today.
 """
 
@@ -9,10 +9,10 @@ import math
 import numpy as np
 import pytest
 
-from softventricle.models import actuation, limits, units
-from softventricle.models.parameters import get_preset, with_overrides
-from softventricle.models.simulate import simulate
-from softventricle.models.tcpa_types import FREE_CONTRACTION_MAX, TCPA_TYPES
+from softventricle.models.physics import actuation, limits, units
+from softventricle.models.physics.parameters import get_preset, with_overrides
+from softventricle.models.physics.simulate import simulate
+from softventricle.models.physics.tcpa_types import FREE_CONTRACTION_MAX, TCPA_TYPES
 from softventricle.scripts.table2_limits import blocked_force
 
 SEA9 = with_overrides(get_preset("sea"), {"systole_fraction": 0.3})  # the paper's 9 s systole

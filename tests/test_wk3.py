@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from softventricle.models.parameters import get_preset
-from softventricle.models.simulate import simulate
-from softventricle.models.wk3 import compare_volume, wk3_flow, wk3_pressure
+from softventricle.models.physics.parameters import get_preset
+from softventricle.models.physics.simulate import simulate
+from softventricle.models.physics.wk3 import compare_volume, wk3_flow, wk3_pressure
 
 
 def test_steady_state_flow_is_pressure_over_total_resistance():

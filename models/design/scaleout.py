@@ -21,10 +21,10 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from softventricle.models.awk3 import stack_coefficients
-from softventricle.models.metrics import compute_metrics
-from softventricle.models.parameters import VentricleParams
-from softventricle.models.solvers import CycleTrace, solve_batched
+from softventricle.models.physics.awk3 import stack_coefficients
+from softventricle.models.physics.metrics import compute_metrics
+from softventricle.models.physics.parameters import VentricleParams
+from softventricle.models.physics.solvers import CycleTrace, solve_batched
 
 SUMMARY = ("EDV", "ESV", "SV", "EF", "EDP", "ESP", "P_max", "stroke_work")
 """Metrics :func:`evaluate_chunk` returns per set (units as in ``metrics.METRIC_UNITS``)."""

@@ -3,7 +3,7 @@
 The search runs over a grid of actuator settings — for TCPAs the muscle type (Table 1 and
 saved types) × φ_M × heating current I × external load F_ext; for the SEA the series
 stiffness k_s × φ_M parallel springs × pre-displacement x_ED × PWM duty — and solves every
-candidate with the batched solver (:func:`~softventricle.models.scaleout.evaluate_sets`,
+candidate with the batched solver (:func:`~softventricle.models.design.scaleout.evaluate_sets`,
 in-process or on Dask). If the grid is larger than the budget, a seeded random half of the
 budget is solved first and the rest, in rounds of a tenth of the budget, goes to the unsolved
 grid neighbours (one step along any axis) of the best designs so far.
@@ -12,7 +12,7 @@ Each design gets a *loop error* against the target and an *energy per cycle*:
 
 * loop error = √(mean of the squared terms) over the relative SV error, the relative P_max
   error and, with a target loop, the loop-shape distance of
-  :func:`~softventricle.models.scaleout.loop_shape_error` (0 for a perfect match);
+  :func:`~softventricle.models.design.scaleout.loop_shape_error` (0 for a perfect match);
 * energy per cycle (J): TCPA Joule heat φ_M·I²·R_heater·t_sys with R_heater the heating
   wire's resistance per muscle (a parameter, illustrative); SEA the motor's
   mechanical work on the series spring over its advance, ∫F_motor dx_act from 0 to the
@@ -30,11 +30,11 @@ from typing import Any
 import numpy as np
 from scipy.integrate import quad
 
-from softventricle.models import actuation
 from softventricle.models.datafiles import increasing, read_csv_table
-from softventricle.models.parameters import PARAMETERS, VentricleParams, parse_values, with_overrides
-from softventricle.models.scaleout import SUMMARY, EvalOptions, TargetLoop, evaluate_sets
-from softventricle.models.tcpa_types import TCPA_TYPES, load_user_types
+from softventricle.models.design.scaleout import SUMMARY, EvalOptions, TargetLoop, evaluate_sets
+from softventricle.models.physics import actuation
+from softventricle.models.physics.parameters import PARAMETERS, VentricleParams, parse_values, with_overrides
+from softventricle.models.physics.tcpa_types import TCPA_TYPES, load_user_types
 
 MAX_AXIS_VALUES = 10_000
 """Most values one ``--axis`` may hold (a LO:HI:STEP typo must not allocate billions)."""

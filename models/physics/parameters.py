@@ -16,8 +16,8 @@ import math
 from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from typing import Any, Literal
 
-from softventricle.models import units
-from softventricle.models.tcpa_types import AMBIENT_C, NYLON_MELT_C, TCPA_TYPES, get_tcpa_type
+from softventricle.models.physics import units
+from softventricle.models.physics.tcpa_types import AMBIENT_C, NYLON_MELT_C, TCPA_TYPES, get_tcpa_type
 
 # --------------------------------------------------------------------------- groups
 
@@ -353,7 +353,7 @@ ILLUSTRATIVE: dict[str, tuple[str, str]] = {
         "reach 260 °C, the melting point of nylon 6,6 (the paper says only nylon; nylon 6 melts at 220 °C).",
     ),
     "TCPA isometric data": (
-        "see models/tcpa_types.py",
+        "see models/physics/tcpa_types.py",
         "F_M0 and all slopes other than S-0.47-0.75's (Appendix C), set at 80 °C to meet the trends of Figs. 5, S1 "
         "and App. D's strokes, carried to each type's Table 1 temperature by one rule (App. F); the muscle lengths.",
     ),
@@ -616,7 +616,7 @@ def max_current(a: TCPAActuator) -> float:
     Joule heating raises the muscle's steady temperature above ambient in proportion to I²
     (the same scaling as γ_I, Eq. F9); the type reaches its actuation temperature T_act at
     I_ref. The current is capped where that temperature would reach nylon 6,6's melting point
-    (:data:`~softventricle.models.tcpa_types.NYLON_MELT_C`, illustrative):
+    (:data:`~softventricle.models.physics.tcpa_types.NYLON_MELT_C`, illustrative):
     I_ref·√((T_melt − T_amb)/(T_act − T_amb)), 0.62 A for S-0.47-0.75 (150 °C at 0.45 A).
     """
     m = a.muscle

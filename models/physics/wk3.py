@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from softventricle.models.parameters import Hydraulics
+from softventricle.models.physics.parameters import Hydraulics
 
 
 def _check_rc(R1: float, R2: float, C1: float) -> None:

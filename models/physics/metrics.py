@@ -1,6 +1,6 @@
 """P–V loop metrics of one periodic cycle (design.md §5).
 
-All metrics come from a :class:`~softventricle.models.solvers.CycleTrace`: pressures in mmHg, volumes
+All metrics come from a :class:`~softventricle.models.physics.solvers.CycleTrace`: pressures in mmHg, volumes
 in mL, times in s, stroke work in mmHg·mL (``stroke_work_J`` in J).
 """
 
@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from softventricle.models.units import J_PER_MMHG_ML
+from softventricle.models.physics.units import J_PER_MMHG_ML
 
 METRIC_UNITS: dict[str, str] = {
     "EDV": "mL",
@@ -73,7 +73,7 @@ def compute_metrics(trace) -> dict[str, float]:
 
     End-diastole is the inlet's closure (the end of filling): EDV. End-systole is the outlet's
     closure (the end of ejection): ESV and ESP. SV = EDV − ESV, the volume ejected (no fluid
-    enters between the two closures, :func:`~softventricle.models.awk3.label_phases`); a cycle
+    enters between the two closures, :func:`~softventricle.models.physics.awk3.label_phases`); a cycle
     that ejects nothing has SV = 0. EDP is the pressure at the start of the cycle, the end of
     the protocol's diastole (the inlet may still be open then: a negative EDP is a chamber
     still under suction). Stroke work is the loop area −∮P dV, positive for a pumping

@@ -21,8 +21,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from softventricle.models import awk3, units
-from softventricle.models.awk3 import Coefficients
+from softventricle.models.physics import awk3, units
+from softventricle.models.physics.awk3 import Coefficients
 
 
 @dataclass
@@ -586,7 +586,7 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bo
     """One cycle of RK4 for a batch; returns the end state, EDV, P_max, ESV, P_min and samples.
 
     EDV and ESV are the largest and the smallest volume at the step points, the volumes at the
-    inlet's and the outlet's closure (the metrics of :func:`~softventricle.models.metrics.
+    inlet's and the outlet's closure (the metrics of :func:`~softventricle.models.physics.metrics.
     compute_metrics`): the volume grows only while the inlet is open and falls only while the
     outlet is open, so it peaks where filling ends and is lowest where ejection ends. Filling
     ends in systole or runs on to the end of the cycle (whose volume is the start's), and
@@ -750,7 +750,7 @@ def stiffness_error(c: Coefficients, solver: str, lead: str | None = None, dt: f
     (default :data:`MAX_WORK`; for a spent runtime budget a quarter of the present work).
     ``lead`` says what happened; by default that the work exceeds the budget.
     """
-    from softventricle.models.parameters import get_preset
+    from softventricle.models.physics.parameters import get_preset
 
     where = ""
     if c.size is not None:

@@ -43,8 +43,8 @@ from functools import cached_property
 
 import numpy as np
 
-from softventricle.models import actuation, units
-from softventricle.models.parameters import SEAActuator, TCPAActuator, VentricleParams
+from softventricle.models.physics import actuation, units
+from softventricle.models.physics.parameters import SEAActuator, TCPAActuator, VentricleParams
 
 PHASES: tuple[str, ...] = ("IVC", "ejection", "IVR", "filling")
 """Phase labels, in cycle order."""
@@ -405,7 +405,7 @@ def sea_release(P_sys_es, V_es, z_es, c: Coefficients):
 
     * the motor retracts at the constant ``v_motor`` that takes the plate to rest in t_rest:
       the plate moves while the series spring's force exceeds F_ext, over the motor travel
-      x_act,ES − F_ext/k_s (:func:`~softventricle.models.actuation.sea_release_speed`; capped
+      x_act,ES − F_ext/k_s (:func:`~softventricle.models.physics.actuation.sea_release_speed`; capped
       at the no-load speed, when the plate then comes to rest later, at the rate the motor
       allows). It goes on home (x_act = 0) after.
     * the systolic drop across R1 (Eq. 7's actuator-side damping, P_wall − P at end-systole),

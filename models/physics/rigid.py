@@ -2,11 +2,11 @@
 
 :class:`RigidVentricle` implements the physics interface of :mod:`softventricle.models.physics`
 (``reset``, ``step(action)``, ``get_state``/``set_state``, ``readouts``) on a MuJoCo model
-built from the same parameters (:mod:`softventricle.models.mjcf`).
+built from the same parameters (:mod:`softventricle.models.physics.mjcf`).
 
 **One pump, two fidelities.** The fluid *is* the reduced model's AWK3 circuit: Eq. 7 in
 systole, Eq. 13 in diastole, the same passive valves (Eqs. 6, 12), the same Eq. E7 release and
-the same switch that follows the actuator (:func:`~softventricle.models.awk3.scalar_circuit`),
+the same switch that follows the actuator (:func:`~softventricle.models.physics.awk3.scalar_circuit`),
 driven by the plate's compression q in place of the reduced model's x_drive. The rigid model
 adds mechanics, each a named effect that can be switched off (:data:`EFFECTS`):
 
@@ -66,12 +66,12 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from softventricle.models import actuation, awk3, mjcf, units
-from softventricle.models.metrics import compute_metrics
-from softventricle.models.parameters import TCPAActuator, VentricleParams
-from softventricle.models.physics import P_LIMIT_MMHG, TCPA_ACTIONS, check_action, check_control_step
-from softventricle.models.simulate import CycleResult
-from softventricle.models.solvers import CycleTrace, fill_deficit, trace_from_samples
+from softventricle.models.physics import actuation, awk3, mjcf, units
+from softventricle.models.physics.interface import P_LIMIT_MMHG, TCPA_ACTIONS, check_action, check_control_step
+from softventricle.models.physics.metrics import compute_metrics
+from softventricle.models.physics.parameters import TCPAActuator, VentricleParams
+from softventricle.models.physics.simulate import CycleResult
+from softventricle.models.physics.solvers import CycleTrace, fill_deficit, trace_from_samples
 
 MODES: tuple[str, ...] = ("two-way", "one-way")
 """Couplings: every mechanical effect (the fluid loads the plate), or all but the push-back."""
@@ -767,7 +767,7 @@ MAX_STEPS_PER_CYCLE = 300_000
 
 
 class _FillSteps:
-    """The damping of the rigid model's fill steps (:func:`~softventricle.models.solvers.fill_deficit`).
+    """The damping of the rigid model's fill steps (:func:`~softventricle.models.physics.solvers.fill_deficit`).
 
     A step is taken only from a cycle whose pressure has settled to within half the deficit
     (a transient still in the lowest pressure would misplace it), and its size halves each time
@@ -870,7 +870,7 @@ def simulate_rigid(
         effects: the mechanical effects (a subset of :data:`EFFECTS`) instead of ``mode``.
 
     Returns:
-        A :class:`~softventricle.models.simulate.CycleResult` with ``solver="rigid-<mode>"`` (and
+        A :class:`~softventricle.models.physics.simulate.CycleResult` with ``solver="rigid-<mode>"`` (and
         with ``return_sim`` a tuple ``(result, sim, rows)``).
 
     Raises:

@@ -1,7 +1,7 @@
 """MJCF models of the SEA and TCPA set-ups, built with ``mujoco.MjSpec`` from the presets.
 
 One source of truth: every stiffness, load, travel and area comes from a
-:class:`~softventricle.models.parameters.VentricleParams`; only the few numbers the paper does not give
+:class:`~softventricle.models.physics.parameters.VentricleParams`; only the few numbers the paper does not give
 for a rigid-body model (masses, damping, contact softness) live in :class:`RigidConfig`,
 all marked illustrative in ``docs/rigid.md``.
 
@@ -39,9 +39,9 @@ from dataclasses import dataclass, fields, replace
 
 import mujoco
 
-from softventricle.models import actuation, awk3
-from softventricle.models.parameters import SEAActuator, TCPAActuator, VentricleParams, validate, with_overrides
-from softventricle.models.solvers import fastest_rate
+from softventricle.models.physics import actuation, awk3
+from softventricle.models.physics.parameters import SEAActuator, TCPAActuator, VentricleParams, validate, with_overrides
+from softventricle.models.physics.solvers import fastest_rate
 
 GRAVITY = 9.81
 """Gravitational acceleration of the model (m/s²); the dead weight's mass is F_ext/GRAVITY."""
@@ -294,7 +294,7 @@ def check_circuit_step(c: awk3.Coefficients, physics_dt: float) -> None:
 
     The circuit advances by dt times its rates every physics step; that is stable for
     rate·dt < 2 and accurate to the circuit's own timescale for rate·dt ≤ 1, with the rate
-    bound of :func:`~softventricle.models.solvers.set_rates`.
+    bound of :func:`~softventricle.models.physics.solvers.set_rates`.
 
     Raises:
         ValueError: naming physics_dt and the largest step that passes.

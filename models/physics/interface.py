@@ -10,8 +10,8 @@ action; controllers, environments and tests drive it without knowing the backend
   the circuit phase and everything else that affects the future;
 * ``readouts()`` — named quantities (:data:`READOUTS`, units in :data:`READOUT_UNITS`).
 
-:class:`ReducedPhysics` is the AWK3 model (:mod:`softventricle.models.awk3`); the MuJoCo
-rigid-body model, :class:`softventricle.models.rigid.RigidPhysics`, implements the same
+:class:`ReducedPhysics` is the AWK3 model (:mod:`softventricle.models.physics.awk3`); the MuJoCo
+rigid-body model, :class:`softventricle.models.physics.rigid.RigidPhysics`, implements the same
 interface.
 
 Actions (one float, native units; environments scale theirs from [−1, 1]):
@@ -30,7 +30,7 @@ not a clock: systole begins when the actuator is driven (u > 0; heating on) and 
 it releases (u < 0; heating off). A zero SEA command holds the circuit it is in (hysteresis:
 the hold at the end stop belongs to systole, the rest at home to diastole). At the switch to
 diastole the SEA's Eq. E7 release bookkeeping is taken from the state
-(:func:`softventricle.models.awk3.sea_release`). The paper's clocked protocol is one
+(:func:`softventricle.models.physics.awk3.sea_release`). The paper's clocked protocol is one
 controller among others (:class:`softventricle.controllers.open_loop.PaperProtocol`).
 """
 
@@ -42,10 +42,10 @@ from typing import Any
 
 import numpy as np
 
-from softventricle.models import awk3
-from softventricle.models.awk3 import Coefficients
-from softventricle.models.parameters import TCPAActuator, VentricleParams
-from softventricle.models.solvers import fastest_rate
+from softventricle.models.physics import awk3
+from softventricle.models.physics.awk3 import Coefficients
+from softventricle.models.physics.parameters import TCPAActuator, VentricleParams
+from softventricle.models.physics.solvers import fastest_rate
 
 READOUT_UNITS: dict[str, str] = {
     "t": "s",
@@ -165,7 +165,7 @@ def _switch(c: Coefficients, kind: str, xp, st: dict, action) -> dict:
     """The state with the new action held, switching the circuit where the actuator says so.
 
     Systole begins when the actuator is driven; at the switch to diastole the SEA's E7
-    release is taken from the state (:func:`~softventricle.models.awk3.sea_release`).
+    release is taken from the state (:func:`~softventricle.models.physics.awk3.sea_release`).
     """
     where = xp.where
     old = st["systole"]

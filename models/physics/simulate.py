@@ -1,7 +1,7 @@
 """The public entry point: parameters in, one periodic cycle and its metrics out.
 
->>> from softventricle.models.simulate import simulate
->>> from softventricle.models.parameters import get_preset
+>>> from softventricle.models.physics.simulate import simulate
+>>> from softventricle.models.physics.parameters import get_preset
 >>> result = simulate(get_preset("tcpa"))
 >>> round(result.metrics["closure_error"], 6)
 0.0
@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from softventricle.models.awk3 import actuator_stroke, coefficients, stack_coefficients
-from softventricle.models.metrics import METRIC_UNITS, compute_metrics
-from softventricle.models.parameters import VentricleParams
-from softventricle.models.solvers import CycleTrace, solve_batched, solve_reference
+from softventricle.models.physics.awk3 import actuator_stroke, coefficients, stack_coefficients
+from softventricle.models.physics.metrics import METRIC_UNITS, compute_metrics
+from softventricle.models.physics.parameters import VentricleParams
+from softventricle.models.physics.solvers import CycleTrace, solve_batched, solve_reference
 
 
 @dataclass

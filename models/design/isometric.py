@@ -32,7 +32,7 @@ import numpy as np
 from scipy.optimize import brentq, curve_fit
 
 from softventricle.models.datafiles import read_csv_table, write_csv_columns
-from softventricle.models.tcpa_types import TCPAType
+from softventricle.models.physics.tcpa_types import TCPAType
 
 ISOMETRIC_COLUMNS = ("strain", "passive_force", "total_force")
 """Required CSV columns: strain (1), passive and total force (N); optional ``temperature`` (°C)."""

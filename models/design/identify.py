@@ -35,12 +35,12 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import least_squares
 
-from softventricle.models.awk3 import stack_coefficients
 from softventricle.models.datafiles import at_least, increasing, read_csv, within, write_csv_columns
-from softventricle.models.parameters import PARAMETERS, VentricleParams, with_overrides
-from softventricle.models.simulate import simulate
-from softventricle.models.solvers import CycleTrace, solve_batched
-from softventricle.models.uncertainty import DEFAULT_SAMPLES, Propagation, lognormal_draws, propagate
+from softventricle.models.design.uncertainty import DEFAULT_SAMPLES, Propagation, lognormal_draws, propagate
+from softventricle.models.physics.awk3 import stack_coefficients
+from softventricle.models.physics.parameters import PARAMETERS, VentricleParams, with_overrides
+from softventricle.models.physics.simulate import simulate
+from softventricle.models.physics.solvers import CycleTrace, solve_batched
 
 SYSTOLIC = ("R1", "R2", "C1", "P_th")
 DIASTOLIC = ("R3", "R4", "C2")

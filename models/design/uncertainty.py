@@ -2,7 +2,7 @@
 
 A distribution over flat parameters — a log-normal from a fit's covariance, or uniform
 ranges a user gives — is sampled (at least 1,000 draws by default), every draw is solved by
-the batched solver through :func:`~softventricle.models.scaleout.evaluate_sets`, and the
+the batched solver through :func:`~softventricle.models.design.scaleout.evaluate_sets`, and the
 5–95 % intervals of SV, P_max, EF and stroke work are reported. Draws that fail parameter
 validation (e.g. P_th sampled below P_ref) are dropped and counted.
 """
@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from softventricle.models.parameters import VentricleParams, with_overrides
-from softventricle.models.scaleout import EvalOptions, evaluate_sets
+from softventricle.models.design.scaleout import EvalOptions, evaluate_sets
+from softventricle.models.physics.parameters import VentricleParams, with_overrides
 
 INTERVAL_METRICS = ("SV", "P_max", "EF", "stroke_work")
 """Metrics given a 5–95 % interval; keys ``SV_interval``, ``P_max_interval``, ...."""

@@ -13,8 +13,8 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
-from softventricle.models.awk3 import coefficients
-from softventricle.models.parameters import TCPAActuator, VentricleParams
+from softventricle.models.physics.awk3 import coefficients
+from softventricle.models.physics.parameters import TCPAActuator, VentricleParams
 
 # --------------------------------------------------------------------------- SEA afterload
 
