@@ -37,10 +37,10 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from softventricle.controllers.open_loop import PaperProtocol  # noqa: E402
 from softventricle.envs import scenery  # noqa: E402
 from softventricle.models.datafiles import atomic_write, check_output_path  # noqa: E402
 from softventricle.models.physics import awk3, mjcf  # noqa: E402
+from softventricle.models.physics.protocols import PaperProtocol  # noqa: E402
 from softventricle.models.physics.rigid import RigidVentricle, simulate_rigid  # noqa: E402
 
 _COLD = np.array([0.20, 0.40, 0.95, 1.0], dtype=np.float32)

@@ -13,7 +13,7 @@ from gymnasium import spaces
 from softventricle.envs import targets as targets_mod
 from softventricle.envs.arguments import check_env_arguments
 from softventricle.envs.task import CYCLE_METRICS, OBS_BOUND, REWARD_TERMS, TASK_READOUTS, TrackingTask
-from softventricle.models.physics import ReducedPhysics
+from softventricle.models.physics import PhysicalRangeError, ReducedPhysics
 from softventricle.models.physics.parameters import PARAMETERS, VentricleParams, get_preset, with_overrides
 
 BACKENDS: tuple[str, ...] = ("reduced", "rigid")
@@ -371,9 +371,7 @@ class VentricleEnv(gym.Env):
         failed = False
         try:
             self.physics.step(native)
-        except ValueError as exc:
-            if "action" in str(exc).split("=")[0]:
-                raise
+        except PhysicalRangeError as exc:  # a physical failure ends the episode; a bad action is raised
             failed = True
             reason = str(exc)
         r = self.physics.readouts()

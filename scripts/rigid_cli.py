@@ -405,8 +405,8 @@ def run_rigid_bench(repeats: int = 5, render_frames: int = 120, preset: str = "t
     """
     import mujoco
 
-    from softventricle.controllers.open_loop import PaperProtocol
     from softventricle.envs.rendering import measure_render_fps
+    from softventricle.models.physics.protocols import PaperProtocol
 
     params = get_preset(preset)
     sim = RigidVentricle(params, mode="two-way", physics_dt=1e-3)

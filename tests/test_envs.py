@@ -407,3 +407,26 @@ def test_pickle_and_deepcopy_step_identically(env_id, backend):
             assert np.array_equal(o1, o2) and r1 == r2 and t1 == t2 and u1 == u2 and i1.keys() == i2.keys()
     ref_reset, clone_reset = env.reset(seed=11)[0], clones[0].reset(seed=11)[0]
     assert np.array_equal(ref_reset, clone_reset)
+
+
+def test_a_physical_failure_ends_the_episode_and_a_bad_action_is_raised(monkeypatch):
+    """The env tells a plant's failure from a bad argument by the exception's type, not its text:
+    a PhysicalRangeError terminates the episode (whatever it says), any other ValueError is raised."""
+    from softventricle.models.physics import PhysicalRangeError
+
+    env = VentricleEnv(backend="reduced")
+    env.reset(seed=0)
+
+    def fails(action):
+        raise PhysicalRangeError("action=0.5 drove the state out of range")  # 'action' in the text
+
+    monkeypatch.setattr(env.physics, "step", fails)
+    _, reward, terminated, truncated, info = env.step(np.zeros(1, np.float32))
+    assert terminated and not truncated and "out of range" in info["failure"] and reward <= -100.0
+
+    def refuses(action):
+        raise ValueError("duty=2 is out of range")
+
+    monkeypatch.setattr(env.physics, "step", refuses)
+    with pytest.raises(ValueError, match="duty=2"):
+        env.step(np.zeros(1, np.float32))

@@ -16,11 +16,12 @@ from softventricle.models.physics.interface import (
     READOUTS,
     TCPA_ACTIONS,
     BatchReducedPhysics,
+    PhysicalRangeError,
     ReducedPhysics,
     ReducedState,
     check_action,
     check_control_step,
 )
 
-__all__ = ["P_LIMIT_MMHG", "READOUT_UNITS", "READOUTS", "TCPA_ACTIONS", "BatchReducedPhysics", "ReducedPhysics",
-           "ReducedState", "check_action", "check_control_step"]
+__all__ = ["P_LIMIT_MMHG", "READOUT_UNITS", "READOUTS", "TCPA_ACTIONS", "BatchReducedPhysics", "PhysicalRangeError",
+           "ReducedPhysics", "ReducedState", "check_action", "check_control_step"]

@@ -31,7 +31,7 @@ it releases (u < 0; heating off). A zero SEA command holds the circuit it is in 
 the hold at the end stop belongs to systole, the rest at home to diastole). At the switch to
 diastole the SEA's Eq. E7 release bookkeeping is taken from the state
 (:func:`softventricle.models.physics.awk3.sea_release`). The paper's clocked protocol is one
-controller among others (:class:`softventricle.controllers.open_loop.PaperProtocol`).
+controller among others (:class:`softventricle.models.physics.protocols.PaperProtocol`).
 """
 
 from __future__ import annotations
@@ -70,6 +70,15 @@ READOUTS: tuple[str, ...] = tuple(READOUT_UNITS)
 
 P_LIMIT_MMHG = 1.0e4
 """Largest |pressure| (mmHg) a state may reach before a step is refused as unphysical."""
+
+class PhysicalRangeError(ValueError):
+    """A step left the state's physical range: a physical failure of the plant, not a bad argument.
+
+    Non-finite, V < 0, |P| > :data:`P_LIMIT_MMHG`, or the rigid model's physics warnings. Both
+    backends raise it from ``step``; an environment ends the episode on it (``terminated``) and
+    lets every other ``ValueError`` (a bad action) through.
+    """
+
 
 TCPA_ACTIONS = ("duty", "current")
 """Action conventions for TCPAs: PWM duty of the supply, or the current itself."""
@@ -364,7 +373,7 @@ class ReducedPhysics(_ReducedBase):
         new = _rk4(self.c, self.kind, _ScalarOps, st, self.n_sub, self.physics_dt)
         P, V, z, t = new["P"], new["V"], new["z"], new["t"]
         if not (math.isfinite(P) and math.isfinite(V) and math.isfinite(z) and V >= 0.0 and abs(P) <= P_LIMIT_MMHG):
-            raise ValueError(f"state left its physical range at t={t:.4g} s (P={P:.4g} mmHg, V={V:.4g} mL): "
+            raise PhysicalRangeError(f"state left its physical range at t={t:.4g} s (P={P:.4g} mmHg, V={V:.4g} mL): "
                              "check the parameters (|P| ≤ 1e4 mmHg, V ≥ 0 mL)")
         st.update(new)
         self._s = ReducedState(**{f: st[f] for f in _STATE_FIELDS})

@@ -67,9 +67,16 @@ import mujoco
 import numpy as np
 
 from softventricle.models.physics import actuation, awk3, mjcf, units
-from softventricle.models.physics.interface import P_LIMIT_MMHG, TCPA_ACTIONS, check_action, check_control_step
+from softventricle.models.physics.interface import (
+    P_LIMIT_MMHG,
+    TCPA_ACTIONS,
+    PhysicalRangeError,
+    check_action,
+    check_control_step,
+)
 from softventricle.models.physics.metrics import compute_metrics
 from softventricle.models.physics.parameters import TCPAActuator, VentricleParams
+from softventricle.models.physics.protocols import PaperProtocol
 from softventricle.models.physics.simulate import CycleResult
 from softventricle.models.physics.solvers import CycleTrace, fill_deficit, trace_from_samples
 
@@ -516,8 +523,9 @@ class RigidVentricle:
         if new or not (math.isfinite(P) and math.isfinite(V) and V >= 0.0 and abs(P) <= P_LIMIT_MMHG
                        and all(math.isfinite(x) for x in self._qpos)):
             said = f", MuJoCo: {', '.join(new)}" if new else ""
-            raise ValueError(f"rigid-body state left its physical range at t={self.time:.4g} s (P={P:.4g} mmHg, "
-                             f"V={V:.4g} mL{said}): check the stiffnesses, masses and physics_dt")
+            raise PhysicalRangeError(f"rigid-body state left its physical range at t={self.time:.4g} s "
+                                     f"(P={P:.4g} mmHg, V={V:.4g} mL{said}): check the stiffnesses, masses and "
+                                     "physics_dt")
 
     def _warning_count(self, counters: bytes) -> int:
         """The sum of the :data:`PHYSICS_WARNINGS` counters in a snapshot of MuJoCo's counter buffer."""
@@ -849,11 +857,12 @@ def simulate_rigid(
     return_sim: bool = False,
     energy_books: bool = False,
     effects: Iterable[str] | None = None,
+    protocol=None,
 ):
-    """Periodic cycle of the rigid-body model under the paper's protocol, like ``simulate``.
+    """Periodic cycle of the rigid-body model under a protocol (the paper's by default), like ``simulate``.
 
-    The protocol (:class:`~softventricle.controllers.open_loop.PaperProtocol`) drives the
-    physics interface at a 10 ms control step.
+    The protocol (:class:`~softventricle.models.physics.protocols.PaperProtocol` unless given)
+    drives the physics interface at a 10 ms control step.
 
     Args:
         params: the ventricle.
@@ -868,6 +877,9 @@ def simulate_rigid(
         return_sim: also return the simulator (at the end of the reported cycle) and the rows.
         energy_books: keep the simulator's work books for the reported cycle.
         effects: the mechanical effects (a subset of :data:`EFFECTS`) instead of ``mode``.
+        protocol: the controller that drives every cycle (a callable of the read-outs with
+            ``steps_per_cycle``, e.g. a :class:`~softventricle.models.physics.protocols.Schedule`
+            at the 10 ms control step); None: the paper's protocol.
 
     Returns:
         A :class:`~softventricle.models.physics.simulate.CycleResult` with ``solver="rigid-<mode>"`` (and
@@ -877,8 +889,6 @@ def simulate_rigid(
         ValueError: naming the argument or parameter, before the model compiles; or when no
             periodic state is reached within ``max_cycles`` or the state leaves its range.
     """
-    from softventricle.controllers.open_loop import PaperProtocol
-
     if cycles is not None and (isinstance(cycles, bool) or not isinstance(cycles, int) or not 1 <= cycles <= 10_000):
         raise ValueError(f"cycles={cycles!r} is out of range: must be a whole number in [1, 10000] (or None)")
     if isinstance(max_cycles, bool) or not (isinstance(max_cycles, int) and 1 <= max_cycles <= 10_000):
@@ -894,7 +904,10 @@ def simulate_rigid(
                          f"{MAX_STEPS_PER_CYCLE * physics_dt:g} s")
     sim = RigidVentricle(params, mode=mode, control_dt=SAMPLE_DT, physics_dt=physics_dt, config=config,
                          tcpa_force=tcpa_force, energy_books=energy_books, effects=effects)
-    protocol = PaperProtocol(params, SAMPLE_DT)
+    protocol = PaperProtocol(params, SAMPLE_DT) if protocol is None else protocol
+    if getattr(protocol, "control_dt", SAMPLE_DT) != SAMPLE_DT:
+        raise ValueError(f"protocol's control_dt={protocol.control_dt} is not valid: the rigid cycle runs at "
+                         f"{SAMPLE_DT} s control steps")
     n = 0
     if cycles is None:
         err = math.inf

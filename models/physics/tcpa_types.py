@@ -334,11 +334,6 @@ def load_user_types(path: str | Path | None = None) -> dict[str, TCPAType]:
     return dict(_read_user_file(Path(path) if path else user_types_path())[0])
 
 
-def user_type_extras(name: str, path: str | Path | None = None) -> dict:
-    """What was saved with a type besides its fields (fit uncertainties, source file)."""
-    return dict(_read_user_file(Path(path) if path else user_types_path())[1].get(name, {}))
-
-
 def check_new_type_name(name: str, path: str | Path | None = None, replace: bool = False) -> Path:
     """The saved-types file that :func:`save_user_type` would write ``name`` to.
 
@@ -372,7 +367,3 @@ def save_user_type(t: TCPAType, path: str | Path | None = None, replace: bool = 
     write_text_atomic(path, json.dumps(doc, indent=1) + "\n", mkdir=True)
     return path
 
-
-def available_tcpa_types() -> dict[str, TCPAType]:
-    """Table 1 and the saved types together (Table 1 first)."""
-    return {**TCPA_TYPES, **load_user_types()}
