@@ -45,14 +45,14 @@ def check_render_options(render_mode: str | None, camera: str | None, width: Any
     Raises:
         ValueError: for a render mode other than ``"rgb_array"`` or None; with ``"rgb_array"``,
             an unknown camera or a width or height outside the video's limits
-            (:data:`softventricle.envs.rendering.LIMITS`: even sizes, 128 pixels for the panel).
+            (:data:`softventricle.envs.video.LIMITS`: even sizes, 128 pixels for the panel).
     """
     if render_mode not in (None, "rgb_array"):
         raise ValueError(f"render_mode={render_mode!r} is not valid; valid: rgb_array or None")
     if render_mode is None:
         return
     from softventricle.envs import scenery
-    from softventricle.envs.rendering import check_option
+    from softventricle.envs.video import check_option
 
     check_option("width", width)
     check_option("height", height)

@@ -11,7 +11,7 @@ a light, a camera, a texture or a material, so the compiled model has the physic
 model's bodies, joints, masses and sites exactly (``build_render_model`` checks this).
 
 What moves with the state (the folding bellows, spring and muscle coils, valve states,
-end-stop highlight) is drawn per frame by :class:`softventricle.envs.rendering.VentricleRenderer`
+end-stop highlight) is drawn per frame by :class:`softventricle.envs.view.VentricleRenderer`
 from the :class:`RigLayout` returned here.
 
 Geometry that the paper does not give (post and reservoir sizes, tube routing, fold

@@ -449,7 +449,7 @@ class VentricleEnv(gym.Env):
         if self.render_mode != "rgb_array":
             return None
         if self._panel is None:
-            from softventricle.envs.rendering import PVPanel
+            from softventricle.envs.panel import PVPanel
 
             tgt = self.target
             pad_v, pad_p = 0.3 * tgt.V_span + 1.0, 0.3 * tgt.P_span + 5.0
@@ -461,7 +461,7 @@ class VentricleEnv(gym.Env):
         if self.backend == "reduced":
             return self._panel.frame()
         if self._view is None or self._view.sim is not self.physics:
-            from softventricle.envs.rendering import VentricleRenderer
+            from softventricle.envs.view import VentricleRenderer
 
             if self._view is not None:
                 self._view.close()

@@ -60,7 +60,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_compare, handler=cmd_compare)
 
     from softventricle.envs import scenery
-    from softventricle.envs.rendering import LIMITS, check_option
+    from softventricle.envs.video import LIMITS, check_option
 
     def limited(name: str, kind: type):
         def parse(text: str):
@@ -299,7 +299,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     entry point turns Ctrl-C into exit code 130 and SIGTERM into 143, with one line.
     """
     from softventricle.envs import scenery
-    from softventricle.envs.rendering import check_output, check_stills_dir, render_stills, render_video
+    from softventricle.envs.video import check_output
+    from softventricle.scripts.render import check_stills_dir, render_stills, render_video
 
     resolve_backend(args)
     if args.stills is not None:
@@ -405,8 +406,8 @@ def run_rigid_bench(repeats: int = 5, render_frames: int = 120, preset: str = "t
     """
     import mujoco
 
-    from softventricle.envs.rendering import measure_render_fps
     from softventricle.models.physics.protocols import PaperProtocol
+    from softventricle.scripts.render_bench import measure_render_fps
 
     params = get_preset(preset)
     sim = RigidVentricle(params, mode="two-way", physics_dt=1e-3)

@@ -22,20 +22,17 @@ import numpy as np
 import pytest
 
 from softventricle.controllers.open_loop import PaperProtocol
-from softventricle.envs import rendering, scenery
-from softventricle.envs.rendering import (
-    PHASE_COLORS,
-    CycleFrames,
-    PVPanel,
-    VentricleRenderer,
-    VideoWriter,
-    render_video,
-    temperature_rgba,
-)
+from softventricle.envs import scenery
+from softventricle.envs import view as view_mod
+from softventricle.envs.panel import PHASE_COLORS, PVPanel
+from softventricle.envs.video import VideoWriter
+from softventricle.envs.view import VentricleRenderer, temperature_rgba
 from softventricle.models.physics import mjcf
 from softventricle.models.physics.parameters import get_preset, with_overrides
 from softventricle.models.physics.rigid import RigidVentricle, simulate_rigid
 from softventricle.models.physics.simulate import simulate
+from softventricle.scripts import render, render_bench
+from softventricle.scripts.render import CycleFrames, render_video
 
 SEA = get_preset("sea")
 SEA_SPRINGS = with_overrides(SEA, {"phi_M": 2})
@@ -216,11 +213,11 @@ def test_valves_and_end_stop_follow_the_state():
     sim.reset()
     view._sync()
     assert not view.end_stop_hit()
-    np.testing.assert_allclose(view.model.geom_rgba[stops], [rendering._STOP_IDLE] * 2)
+    np.testing.assert_allclose(view.model.geom_rgba[stops], [view_mod._STOP_IDLE] * 2)
     _drive(sim, int(0.8 * PaperProtocol(SEA, sim.control_dt).k_sys))  # held at the end stop late in systole
     view._sync()
     assert view.end_stop_hit() and sim.motor_position == pytest.approx(SEA.actuator.x_stop, abs=1e-4)
-    np.testing.assert_allclose(view.model.geom_rgba[stops], [rendering._STOP_HIT] * 2)
+    np.testing.assert_allclose(view.model.geom_rgba[stops], [view_mod._STOP_HIT] * 2)
     view.close()
 
 
@@ -328,7 +325,7 @@ def test_render_video_rejects_bad_arguments_before_simulating(tmp_path, monkeypa
     def no_simulation(*args, **kwargs):
         raise AssertionError("simulated before the arguments were checked")
 
-    monkeypatch.setattr(rendering, "simulate_rigid", no_simulation)
+    monkeypatch.setattr(render, "simulate_rigid", no_simulation)
     kw = {"out": tmp_path / "x.mp4", "cycles": 1, "speed": 5.0, **bad}
     with pytest.raises(ValueError, match=next(iter(bad))):
         render_video(TCPA, kw.pop("out"), progress=False, **kw)
@@ -439,8 +436,8 @@ def test_killed_render_leaves_no_file(tmp_path, sig, code):
 
 @pytest.mark.slow
 def test_stills_are_small_pngs(tmp_path):
-    paths = rendering.render_stills(tmp_path / "img", mkdir=True)
-    assert [p.name for p in paths] == [s[0] for s in rendering.STILLS]
+    paths = render.render_stills(tmp_path / "img", mkdir=True)
+    assert [p.name for p in paths] == [s[0] for s in render.STILLS]
     for p in paths:
         img = imageio.imread(p)
         assert img.shape == (480, 960, 3) and p.stat().st_size < 300_000
@@ -453,11 +450,11 @@ def test_committed_stills_show_what_the_code_draws():
     import hashlib
 
     img = Path(__file__).resolve().parents[1] / "docs" / "img"
-    manifest = json.loads((img / rendering.STILLS_MANIFEST).read_text())
-    assert sorted(manifest["files"]) == sorted(s[0] for s in rendering.STILLS)
+    manifest = json.loads((img / render.STILLS_MANIFEST).read_text())
+    assert sorted(manifest["files"]) == sorted(s[0] for s in render.STILLS)
     for name, digest in manifest["files"].items():
         assert hashlib.sha256((img / name).read_bytes()).hexdigest() == digest, f"{name} is not the recorded still"
-    now = rendering.stills_loops(manifest["mode"])
+    now = render.stills_loops(manifest["mode"])
     for preset, loops in manifest["loops"].items():
         for backend, rec in loops.items():
             for q, tol in (("P", 2e-3), ("V", 2e-3)):
@@ -471,7 +468,7 @@ def test_render_rate_times_the_whole_video_frame_and_the_bare_render_beside_it(m
     import mujoco
 
     full, bare = [], []
-    real_full, real_bare = rendering.VentricleRenderer.render, mujoco.Renderer.render
+    real_full, real_bare = VentricleRenderer.render, mujoco.Renderer.render
 
     def spy_full(self):
         img = real_full(self)
@@ -483,9 +480,9 @@ def test_render_rate_times_the_whole_video_frame_and_the_bare_render_beside_it(m
         bare.append(img.shape)
         return img
 
-    monkeypatch.setattr(rendering.VentricleRenderer, "render", spy_full)
+    monkeypatch.setattr(VentricleRenderer, "render", spy_full)
     monkeypatch.setattr(mujoco.Renderer, "render", spy_bare)
-    r = rendering.measure_render_fps(TCPA, 240, 240, frames=3, repeats=2)
+    r = render_bench.measure_render_fps(TCPA, 240, 240, frames=3, repeats=2)
     assert full == [(240, 480, 3)] * (1 + 3 * 2)  # one warm-up, then frames x repeats
     assert bare == [(240, 240, 3)] * (1 + 3 * 2)
     assert all(math.isfinite(r[k]) and r[k] > 0 for k in ("render_fps", "bare_render_fps", "render_cost_ratio"))

@@ -29,7 +29,7 @@ Geometry (SI, z up; compression of the chamber moves the plate *up*)::
   tendon length): the muscle's total isometric curve scaled by the activation ``ctrl``.
 
 The physics never depends on rendering; the few ``visual`` settings (offscreen buffer,
-no shadows) only matter to :mod:`softventricle.envs.rendering`.
+no shadows) only matter to :mod:`softventricle.envs.view`.
 """
 
 from __future__ import annotations
