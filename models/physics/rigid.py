@@ -511,10 +511,7 @@ class RigidVentricle:
         action = check_action(action, lo, hi)
         self._switch(action)
         counters = self._warning_numbers.tobytes()  # a cheap snapshot; counted only if it changes
-        if self._energy is not None or self.ideal_contact:
-            self._run_exact(self.n_sub)
-        else:
-            self._run(self.n_sub)
+        self._run(self.n_sub)
         self.n += self.n_sub
         now = self._warning_numbers.tobytes()
         raised = now != counters and self._warning_count(now) > self._warning_count(counters)
@@ -554,11 +551,16 @@ class RigidVentricle:
         return tcpa, u, f, retract, speed, push
 
     def _run(self, n: int) -> None:
-        """N coupled physics steps: the AWK3 circuit at the plate's compression, the push-back load."""
+        """N coupled physics steps: the AWK3 circuit at the plate's compression, the push-back load.
+
+        With the work books or the ideal contacts each step ends in :meth:`_after_step` (the
+        slower path, about 1 µs more per step); otherwise the loop runs on plain floats alone.
+        """
         m, d, dt = self.model, self.data, self.dt
         qpos, qvel, qfrc, iq, iv = self._qpos, self._qvel, self._qfrc, self.plate_qadr, self.plate_dadr
         tcpa, u, f, retract, speed, push = self._step_setup()
         rates, activation, offset = self._rates, self._activation if tcpa else None, awk3.release_offset
+        extra = self._after_step if self._energy is not None or self.ideal_contact else None
         V_rest = float(self.c.V_rest)
         ctrl, acts = self._ctrl, self.muscle_acts
         a_held = ctrl[acts[0]] if tcpa else 0.0
@@ -567,12 +569,12 @@ class RigidVentricle:
         for _ in range(n):
             q = qpos[iq]
             if systole:
-                dP, dV, _ = rates(P, V, q, 0.0, True)
+                dP, dV, P_wall = rates(P, V, q, 0.0, True)
             elif x_off and t - t_sw < t_rel:  # inside the E7 release
                 off, doff = offset(x_off, t_rel, t - t_sw)
-                dP, dV, _ = rates(P, V, q - off, qvel[iv] + doff, False)
+                dP, dV, P_wall = rates(P, V, q - off, qvel[iv] + doff, False)
             else:
-                dP, dV, _ = rates(P, V, q, qvel[iv], False)
+                dP, dV, P_wall = rates(P, V, q, qvel[iv], False)
             if push:
                 qfrc[iv] = push * (V_rest - V)  # k_c·x_p: the wall relaxed by the fluid that has left
             if tcpa:
@@ -585,84 +587,55 @@ class RigidVentricle:
             elif retract:
                 self._retract(speed)
             mujoco.mj_step(m, d)
+            if extra is not None:
+                extra(q, P, dP, dV, P_wall, push * (V_rest - V), systole, retract, speed)
             P += dt * dP
             V += dt * dV
             t += dt
         self.P, self.V, self.theta = P, V, theta
 
-    def _run_exact(self, n: int) -> None:
-        """:meth:`_run` with the work books and the ideal contacts (the slower path)."""
-        c, m, d, dt = self.c, self.model, self.data, self.dt
-        qpos, qvel, qfrc, iq, iv = self._qpos, self._qvel, self._qfrc, self.plate_qadr, self.plate_dadr
-        f_act, f_spring, f_bias, f_grav, f_cons = self._f_act, self._f_spring, self._f_bias, self._f_grav, self._f_cons
-        tcpa, u, f, retract, speed, push = self._step_setup()
-        rates, activation, offset = self._rates, self._activation if tcpa else None, awk3.release_offset
-        V_rest = float(c.V_rest)
-        C1, R1, G3 = float(c.C1), float(c.R1), float(c.G3)
-        k_c, k_ref, c_plate = self.k_c, self.k_ref, self.c_plate
-        lo, hi = self.plate_range
-        ideal, sea = self.ideal_contact, self.kind == "sea"
-        iqm, ivm = self.motor_qadr, (self.motor_dadr if sea else -1)
-        x_stop, locked = float(c.x_stop), self._locked()
+    def _after_step(self, q: float, P: float, dP: float, dV: float, P_wall: float, load: float, systole: bool,
+                    retract: bool, speed: float) -> None:
+        """The ideal contacts' projection and the work books, after one ``mj_step`` from plate position q (m).
+
+        ``P`` (mmHg), ``dP``, ``dV`` and ``P_wall`` are the circuit's state and rates of the step,
+        ``load`` the push-back applied over it (N).
+        """
+        qpos, qvel, iq, iv, dt = self._qpos, self._qvel, self.plate_qadr, self.plate_dadr, self.dt
+        if self.ideal_contact:  # project onto the limits: no penetration, an inelastic stop
+            lo, hi = self.plate_range
+            if qpos[iq] < lo or qpos[iq] > hi:
+                qpos[iq] = lo if qpos[iq] < lo else hi
+                qvel[iv] = 0.0
+            if self.kind == "sea":
+                iqm, ivm = self.motor_qadr, self.motor_dadr
+                if self._locked():
+                    lock = self._brake_q[0]
+                    qpos[iqm], qvel[ivm] = lock, (-speed / dt if retract and lock else 0.0)
+                elif qpos[iqm] > float(self.c.x_stop):
+                    qpos[iqm] = float(self.c.x_stop)
+                    if qvel[ivm] > 0.0:
+                        qvel[ivm] = 0.0
         books = self._energy
-        ctrl, acts = self._ctrl, self.muscle_acts
-        a_held = ctrl[acts[0]] if tcpa else 0.0
-        systole, x_off, t_rel, t_sw = self.systole, self.x_offset, self.t_release, self.t_switch
-        P, V, theta, t = self.P, self.V, self.theta, self.time
-        for _ in range(n):
-            q, v = qpos[iq], qvel[iv]
-            if systole:
-                dP, dV, P_wall = rates(P, V, q, 0.0, True)
-            elif x_off and t - t_sw < t_rel:
-                off, doff = offset(x_off, t_rel, t - t_sw)
-                dP, dV, P_wall = rates(P, V, q - off, v + doff, False)
-            else:
-                dP, dV, P_wall = rates(P, V, q, v, False)
-            load = push * (V_rest - V)
-            if push:
-                qfrc[iv] = load
-            if tcpa:
-                a = activation(theta)
-                if a != a_held:
-                    for j in acts:
-                        ctrl[j] = a
-                    a_held = a
-                theta = u + (theta - u) * f
-            elif retract:
-                self._retract(speed)
-            mujoco.mj_step(m, d)
-            if ideal:  # project onto the limits: no penetration, an inelastic stop
-                if qpos[iq] < lo or qpos[iq] > hi:
-                    qpos[iq] = lo if qpos[iq] < lo else hi
-                    qvel[iv] = 0.0
-                if sea:
-                    if locked:
-                        qpos[iqm], qvel[ivm] = self._brake_q[0], (-speed / dt if retract and self._brake_q[0] else 0.0)
-                    elif qpos[iqm] > x_stop:
-                        qpos[iqm] = x_stop
-                        if qvel[ivm] > 0.0:
-                            qvel[ivm] = 0.0
-            if books is not None:
-                dq = qpos[iq] - q
-                # forces over the step, computed by mj_step at its start: the actuator's is everything
-                # on the plate but the chamber spring (the joint's), its damping, the load and the limits
-                books["actuator"] += (f_act[iv] + f_spring[iv] + k_c * (q - k_ref) - f_bias[iv] + f_grav[iv]) * dq
-                books["port"] += (k_c * (q - k_ref) - load) * dq
-                books["damper"] += c_plate * qvel[iv] * dq
-                books["stop"] += f_cons[iv] * dq
-                Q = -dV
-                books["stroke"] += P * Q * dt
-                if systole:
-                    i = Q + C1 * dP  # the current through R1
-                    books["source"] += P_wall * i * dt
-                    books["R1"] += R1 * i * i * dt
-                else:
-                    books["source"] += P_wall * Q * dt
-                    books["R3"] += (P - P_wall) ** 2 * G3 * dt
-            P += dt * dP
-            V += dt * dV
-            t += dt
-        self.P, self.V, self.theta = P, V, theta
+        if books is None:
+            return
+        dq, k_c, k_ref = qpos[iq] - q, self.k_c, self.k_ref
+        # forces over the step, computed by mj_step at its start: the actuator's is everything on the
+        # plate but the chamber spring (the joint's), its damping, the load and the limits
+        books["actuator"] += (self._f_act[iv] + self._f_spring[iv] + k_c * (q - k_ref) - self._f_bias[iv]
+                              + self._f_grav[iv]) * dq
+        books["port"] += (k_c * (q - k_ref) - load) * dq
+        books["damper"] += self.c_plate * qvel[iv] * dq
+        books["stop"] += self._f_cons[iv] * dq
+        Q = -dV
+        books["stroke"] += P * Q * dt
+        if systole:
+            i = Q + float(self.c.C1) * dP  # the current through R1
+            books["source"] += P_wall * i * dt
+            books["R1"] += float(self.c.R1) * i * i * dt
+        else:
+            books["source"] += P_wall * Q * dt
+            books["R3"] += (P - P_wall) ** 2 * float(self.c.G3) * dt
 
     def _retract(self, speed: float) -> None:
         """Move the SEA lead-screw lock towards home by ``speed`` (m per physics step)."""
