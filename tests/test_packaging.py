@@ -100,4 +100,6 @@ def test_the_sdist_carries_what_make_test_needs(tmp_path):
               ".ci/run", "envs/data/targets.json", "controllers/policies/tcpa-ppo.zip"}
     needed |= {str(p.relative_to(ROOT)) for p in (ROOT / "tests").glob("*.py")}
     needed |= {str(p.relative_to(ROOT)) for p in (ROOT / "docs").rglob("*") if p.is_file()}
+    if (ROOT / ".git").exists():  # in a checkout: every tracked file (in an unpacked sdist there is no git)
+        needed |= set(subprocess.run(["git", "ls-files"], capture_output=True, text=True, cwd=ROOT).stdout.split())
     assert needed <= names, sorted(needed - names)
