@@ -31,8 +31,8 @@ from typing import Any
 import numpy as np
 
 from softventricle.controllers.feedback import CycleFeedback, fit_jacobians
-from softventricle.controllers.open_loop import PaperProtocol, Schedule
 from softventricle.controllers.optimise import EVAL_CYCLES, optimise_schedules, simulate_schedules
+from softventricle.envs.schedules import PaperProtocol, Schedule
 from softventricle.envs.targets import TargetLoop
 from softventricle.envs.task import loop_error
 from softventricle.envs.ventricle_env import VentricleEnv, env_action, target_base

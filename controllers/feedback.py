@@ -28,20 +28,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from softventricle.controllers.open_loop import PaperProtocol, Schedule
+from softventricle.envs.cycle_env import TIME_SCALE_S, target_peak_time
+from softventricle.envs.schedules import PaperProtocol, Schedule
 from softventricle.envs.targets import TargetLoop
 from softventricle.models.physics.parameters import VentricleParams
 
-TIME_SCALE_S = 10.0
-"""Seconds per unit of the time knob in the Gauss–Newton step."""
-
 STEP_LIMIT = np.array([0.2, 3.0 / TIME_SCALE_S])
 """Largest change per cycle of (duty, time / TIME_SCALE_S)."""
-
-
-def target_peak_time(target: TargetLoop) -> float:
-    """Time of the target's peak pressure in its cycle (s)."""
-    return float(target.phase[int(np.argmax(target.P))] * target.t_cycle)
 
 
 class CycleFeedback:

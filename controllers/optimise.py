@@ -23,11 +23,9 @@ is better there, so an oracle is never worse than ``optimised`` on the model).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from softventricle.controllers.open_loop import BatchSchedule
+from softventricle.envs.schedules import KNOBS, BatchSchedule
 from softventricle.envs.targets import TargetLoop
 from softventricle.envs.task import CYCLE_METRICS, TrackingTask
 from softventricle.envs.ventricle_env import P_SAFE_MMHG, env_action, native_command, power_max
@@ -40,24 +38,6 @@ cycle-to-cycle feedback controller has converged; open-loop cycles are periodic 
 
 COARSE_CYCLES = 3
 """Cycles the coarse grid stages score (the last of them)."""
-
-
-@dataclass(frozen=True)
-class Knob:
-    """One searched knob: its range and the grid steps of the three stages (s or 1)."""
-
-    name: str
-    lo: float
-    hi: float
-    steps: tuple[float, ...]
-
-
-KNOBS: dict[str, tuple[Knob, ...]] = {
-    "tcpa": (Knob("level", 0.1, 1.0, (0.1, 0.02, 0.004, 0.001)), Knob("t_on", 0.5, 24.5, (1.5, 0.3, 0.1, 0.1))),
-    "sea": (Knob("level", 0.3, 1.0, (0.1, 0.03, 0.01, 0.002)), Knob("t_on", 0.2, 3.0, (0.4, 0.2, 0.1, 0.1)),
-            Knob("hold", 0.0, 8.0, (1.0, 0.3, 0.1, 0.1))),
-}
-"""The searched knobs per actuator (duty 1, s, s). SEA ``hold`` is t_hold − t_on."""
 
 
 def schedule_kwargs(kind: str, x: dict[str, np.ndarray | float]) -> dict:

@@ -89,3 +89,66 @@ class SB3VecEnv(BatchedVecEnv):
 
     def _batch(self) -> VectorVentricleEnv:
         return self.env
+
+
+class CycleVecEnv(BatchedVecEnv):
+    """N cycle-level TCPA tasks (:class:`~softventricle.envs.cycle_env.CycleBatch`) as a stable-baselines3 ``VecEnv``.
+
+    One step is one cycle of all N in one batched call; episodes last
+    :data:`~softventricle.envs.cycle_env.CYCLE_EPISODE` cycles, all sub-envs together (a
+    failed one restarts with the others' next episode). The training environment of the
+    cycle-level policies (u₀ with :data:`~softventricle.envs.cycle_env.U0_NOISE`).
+
+    Args:
+        preset: the preset (TCPA).
+        pool: the training targets (each with ``meta["params"]`` and ``meta["schedule"]``).
+        num_envs: sub-environments.
+        seed: the seed of the draws.
+        randomize: the R2 half-width.
+        control_dt: the control step (s).
+        incremental: the integrating law.
+    """
+
+    def __init__(self, preset: str, pool, num_envs: int, seed: int = 0, randomize: float = 0.3,
+                 control_dt: float = 0.1, incremental: bool = False) -> None:
+        import gymnasium as gym
+
+        from softventricle.envs.cycle_env import OBS_NAMES, CycleBatch
+
+        self.batch = CycleBatch(preset, pool, num_envs, randomize, control_dt, incremental)
+        self.kind = self.batch.kind
+        obs_space = gym.spaces.Box(-np.inf, np.inf, (len(OBS_NAMES),), np.float32)
+        act_space = gym.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        self.render_mode = None  # nothing to render (VecEnv asks before its own init)
+        super().__init__(num_envs, obs_space, act_space)
+        self.rng = np.random.default_rng(seed)
+        self._actions = np.zeros((num_envs, 2), dtype=np.float32)
+
+    def reset(self) -> np.ndarray:
+        """Start a new episode in every sub-env."""
+        return self.batch.new_episode(self.rng)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        """Store the actions of the coming cycle."""
+        self._actions = np.asarray(actions, dtype=np.float32).reshape(self.num_envs, 2)
+
+    def step_wait(self):
+        """Run one cycle; reset all sub-envs at an episode's end (terminal observations in ``infos``)."""
+        from softventricle.envs.cycle_env import CYCLE_EPISODE
+
+        obs, reward, failed, res = self.batch.step(self._actions)
+        n = self.num_envs
+        done = np.full(n, self.batch.cycle >= CYCLE_EPISODE) | failed
+        infos: list[dict[str, Any]] = [{"loop_error": float(res["loop_error"][i]),
+                                        "nominal_loop_error": float(res["nominal_loop_error"][i])} for i in range(n)]
+        if done.all():
+            for i in range(n):
+                infos[i]["terminal_observation"] = obs[i]
+                infos[i]["TimeLimit.truncated"] = not failed[i]
+            obs = self.reset()
+        elif done.any():  # a failed sub-env alone: its episode restarts with the others' next one
+            done = np.zeros(n, dtype=bool)
+        return obs, reward, done, infos
+
+    def close(self) -> None:
+        """Nothing to release."""

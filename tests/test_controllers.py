@@ -286,13 +286,13 @@ def test_rl_learns_a_trivially_reachable_target_better_than_the_open_loop_protoc
     from stable_baselines3 import PPO, SAC
 
     from softventricle.envs.sb3 import SB3VecEnv
+    from softventricle.envs.target_library import periodic_loop
     from softventricle.envs.vector_env import VectorVentricleEnv
-    from softventricle.scripts.make_targets import periodic_loop
 
     d = periodic_loop("tcpa", {"level": 1.0, "t_on": 6.0})
     target = T.TargetLoop("six-seconds", np.array(d["phase"]), np.array(d["P"]), np.array(d["V"]), 30.0)
     kw = {"target": target, "control_dt": 0.5, "weights": {"energy": 0.0}}
-    from softventricle.controllers.sb3_tools import DeadBand
+    from softventricle.controllers.rl.wrappers import DeadBand
 
     venv = DeadBand(SB3VecEnv(VectorVentricleEnv(num_envs=4, max_episode_steps=120, **kw)), "tcpa", rl.DEAD_BAND)
     if algo == "ppo":
@@ -393,7 +393,8 @@ class _Still:
 
 @pytest.mark.slow  # eleven whole cycles of the batched twins: 6 s
 def test_the_cycle_env_rewards_the_improvement_on_its_nominal_twin():
-    from softventricle.controllers.cycle_policy import CYCLE_EPISODE, OBS_NAMES, CycleVecEnv
+    from softventricle.envs.cycle_env import CYCLE_EPISODE, OBS_NAMES
+    from softventricle.envs.sb3 import CycleVecEnv
 
     env = CycleVecEnv("tcpa", list(T.load_library()["tcpa"]["train"][:4]), 4, seed=0)
     obs = env.reset()
@@ -413,8 +414,8 @@ def test_the_cycle_env_rewards_the_improvement_on_its_nominal_twin():
 def test_a_cycle_policy_at_zero_correction_is_its_nominal_schedule():
     """CyclePolicyController measures the cycle itself and clocks a Schedule: with a zero policy
     it must be the nominal schedule u0 exactly, step for step, so its row equals that schedule's."""
-    from softventricle.controllers.cycle_policy import OBS_NAMES
     from softventricle.controllers.evaluate import run_episode
+    from softventricle.envs.cycle_env import OBS_NAMES
     from softventricle.envs.ventricle_env import env_action
 
     setup = EvalSetup("tcpa", HELD[2:3], cycles=3)

@@ -187,7 +187,7 @@ def test_library_sets_are_disjoint_feasible_and_closed():
 @pytest.mark.slow  # a held-out target re-simulated to its periodic state: 5-6 s per preset
 @pytest.mark.parametrize("preset", ["tcpa", "sea"])
 def test_library_target_is_the_periodic_loop_of_its_recorded_plant_and_schedule(preset):
-    from softventricle.scripts.make_targets import periodic_loop
+    from softventricle.envs.target_library import periodic_loop
 
     t = T.load_library()[preset]["held_out"][0]
     assert set(t.meta["params"]) and t.meta["params"] != {}

@@ -67,10 +67,10 @@ def test_design_checks_uncertain_before_the_search(uncertain, fragment, monkeypa
 ])
 def test_train_resume_checks_the_checkpoint_before_setting_up(run, fragment, tmp_path, monkeypatch, capsys):
     """`train --resume` with a corrupt or missing checkpoint was refused after 40 s of set-up."""
-    from softventricle.controllers import rl
+    from softventricle.controllers.rl import training
 
     make_fixtures([run], tmp_path)
-    _forbid(monkeypatch, rl, "training_pool", "make_vec_env")
+    _forbid(monkeypatch, training, "training_pool", "make_vec_env")
     before = snapshot(tmp_path)
     assert main(["train", "--preset", "tcpa", "--algo", "ppo", "--out", str(tmp_path / run), "--resume"]) == 2
     _one_line(capsys, fragment)
@@ -79,9 +79,9 @@ def test_train_resume_checks_the_checkpoint_before_setting_up(run, fragment, tmp
 
 def test_train_checks_the_seed_before_writing_its_config(tmp_path, monkeypatch, capsys):
     """`train --seed -1` was refused by numpy after config.json was written."""
-    from softventricle.controllers import rl
+    from softventricle.controllers.rl import training
 
-    _forbid(monkeypatch, rl, "training_pool", "make_vec_env", "write_json")
+    _forbid(monkeypatch, training, "training_pool", "make_vec_env", "write_json")
     assert main(["train", "--preset", "tcpa", "--algo", "sac", "--seed", "-1", "--out", str(tmp_path / "r")]) == 2
     _one_line(capsys, "seed=-1 is out of range")
     assert list(tmp_path.iterdir()) == []
@@ -380,12 +380,12 @@ def test_fit_recovers_the_circulation_from_noisy_traces_with_negative_flows(tmp_
 
 def test_an_interrupted_fresh_training_leaves_no_run_folder(tmp_path, monkeypatch, capsys):
     """`train`, interrupted at 25 s, said 'no file written' and left config.json."""
-    from softventricle.controllers import rl
+    from softventricle.controllers.rl import training
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(rl, "training_pool", interrupted)
+    monkeypatch.setattr(training, "training_pool", interrupted)
     out = tmp_path / "runs" / "first"
     assert main(["train", "--preset", "tcpa", "--algo", "ppo", "--out", str(out)]) == 130
     assert capsys.readouterr().err == "ventricle train: interrupted; no file written\n"
@@ -393,14 +393,14 @@ def test_an_interrupted_fresh_training_leaves_no_run_folder(tmp_path, monkeypatc
 
 
 def test_an_interrupted_resume_keeps_the_run_and_says_so(tmp_path, monkeypatch, capsys):
-    from softventricle.controllers import rl
+    from softventricle.controllers.rl import training
 
     def interrupted(*args, **kwargs):
         raise KeyboardInterrupt
 
     make_fixtures(["run-missing"], tmp_path)
-    monkeypatch.setattr(rl, "check_checkpoint", lambda *a: None)
-    monkeypatch.setattr(rl, "training_pool", interrupted)
+    monkeypatch.setattr(training, "check_checkpoint", lambda *a: None)
+    monkeypatch.setattr(training, "training_pool", interrupted)
     before = snapshot(tmp_path)
     assert main(["train", "--preset", "tcpa", "--algo", "ppo", "--out", str(tmp_path / "run-missing"),
                  "--resume"]) == 130

@@ -1,6 +1,6 @@
-"""The training run's stable-baselines3 pieces: dead band, CSV log, checkpoints, evaluation, progress.
+"""The training loop's stable-baselines3 callbacks and log writer: checkpoints, evaluation, progress, CSV.
 
-Imported by :func:`softventricle.controllers.rl.train` only (it pulls in torch).
+Imported by :func:`softventricle.controllers.rl.training.train` (it pulls in torch).
 """
 
 from __future__ import annotations
@@ -14,31 +14,12 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import KVWriter
-from stable_baselines3.common.vec_env import VecEnvWrapper
 
-from softventricle.controllers import rl
+from softventricle.controllers.rl.config import TrainConfig
+from softventricle.controllers.rl.runs import WallClock, save_checkpoint, save_model, write_json
+from softventricle.controllers.rl.training_env import quick_loop_error
 from softventricle.envs.targets import TargetLoop
 from softventricle.models.datafiles import write_text_atomic
-
-
-class DeadBand(VecEnvWrapper):
-    """Snap actions within ``width`` of the actuator's neutral command to it (:func:`rl.dead_band`)."""
-
-    def __init__(self, venv, kind: str, width: float) -> None:
-        super().__init__(venv)
-        self.kind, self.width = kind, width
-
-    def step_async(self, actions) -> None:
-        """Pass the snapped actions on."""
-        self.venv.step_async(rl.dead_band(actions, self.kind, self.width))
-
-    def step_wait(self):
-        """As the wrapped env."""
-        return self.venv.step_wait()
-
-    def reset(self):
-        """As the wrapped env."""
-        return self.venv.reset()
 
 
 class CSVLog(KVWriter):
@@ -109,13 +90,13 @@ class _Every(BaseCallback):
 class Checkpoints(_Every):
     """Save the model (and SAC's replay buffer) atomically every ``checkpoint_every`` steps."""
 
-    def __init__(self, cfg: rl.TrainConfig, out: Path) -> None:
+    def __init__(self, cfg: TrainConfig, out: Path, clock: WallClock) -> None:
         super().__init__(cfg.checkpoint_every)
-        self.cfg, self.out = cfg, out
+        self.cfg, self.out, self.clock = cfg, out, clock
 
     def fire(self) -> None:
         """Write a checkpoint."""
-        rl.save_checkpoint(self.model, self.out, self.cfg)
+        save_checkpoint(self.model, self.out, self.cfg, self.clock)
 
 
 class Evaluate(_Every):
@@ -125,24 +106,24 @@ class Evaluate(_Every):
     Only training targets are used, so nothing of the held-out set steers the run.
     """
 
-    def __init__(self, cfg: rl.TrainConfig, out: Path, targets: list[TargetLoop]) -> None:
+    def __init__(self, cfg: TrainConfig, out: Path, targets: list[TargetLoop]) -> None:
         super().__init__(cfg.eval_every)
         self.cfg, self.out, self.targets = cfg, out, targets
 
     def fire(self) -> None:
         """Evaluate, log, keep the best."""
-        err = rl.quick_loop_error(self.model, self.cfg, self.targets)
+        err = quick_loop_error(self.model, self.cfg, self.targets)
         self.logger.record("eval/loop_error", err)
         best = self.out / "best.json"
         if not best.is_file() or err < json.loads(best.read_text())["loop_error"]:
-            rl.save_model(self.model, self.out / "best.zip")
-            rl.write_json(best, {"loop_error": err, "steps": int(self.num_timesteps)})
+            save_model(self.model, self.out / "best.zip")
+            write_json(best, {"loop_error": err, "steps": int(self.num_timesteps)})
 
 
 class Progress(BaseCallback):
     """A tqdm bar over the run's total steps (on stderr)."""
 
-    def __init__(self, cfg: rl.TrainConfig, show: bool) -> None:
+    def __init__(self, cfg: TrainConfig, show: bool) -> None:
         super().__init__()
         self.cfg, self.show, self.bar = cfg, show, None
 
