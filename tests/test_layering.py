@@ -69,3 +69,29 @@ def test_the_physics_and_the_design_framework_are_separate_subpackages():
         assert (ROOT / "models" / sub / "__init__.py").is_file()
     loose = sorted(p.name for p in (ROOT / "models").glob("*.py") if p.name != "__init__.py")
     assert loose == ["datafiles.py"], loose  # the one module both use: the CSV reader and atomic writes
+
+
+def _from_imports(path: Path):
+    """(line, module, name) of every ``from softventricle... import name`` in a source."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0 \
+                and node.module.startswith("softventricle"):
+            for alias in node.names:
+                yield node.lineno, node.module, alias.name
+
+
+@pytest.mark.parametrize("path", list(_sources()), ids=lambda p: str(p.relative_to(ROOT)))
+def test_every_imported_name_exists(path):
+    """An import inside a function runs only when it is called: a name that moved must fail here."""
+    import importlib
+
+    missing = []
+    for line, module, name in _from_imports(path):
+        mod = importlib.import_module(module)
+        if not hasattr(mod, name):
+            try:
+                importlib.import_module(f"{module}.{name}")
+            except ModuleNotFoundError:
+                missing.append(f"{path.relative_to(ROOT)}:{line}: {module} has no {name}")
+    assert not missing, "\n".join(missing)

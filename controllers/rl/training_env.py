@@ -2,7 +2,7 @@
 
 The step level trains on the native vector env (:class:`~softventricle.envs.vector_env.VectorVentricleEnv`
 through :class:`~softventricle.envs.sb3.SB3VecEnv`) or, on the rigid backend, on single
-environments stepped in turn; the cycle level on :class:`~softventricle.envs.cycle_env.CycleVecEnv`.
+environments stepped in turn; the cycle level on :class:`~softventricle.envs.sb3.CycleVecEnv`.
 Actions pass the policy's :func:`~softventricle.controllers.rl.config.dead_band` on the way in
 (:class:`~softventricle.controllers.rl.wrappers.DeadBand`).
 """
@@ -47,7 +47,7 @@ def make_vec_env(cfg: TrainConfig, targets_file: Path | str | None, target_set: 
     from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
 
     if cfg.cycle_level:
-        from softventricle.envs.cycle_env import CycleVecEnv
+        from softventricle.envs.sb3 import CycleVecEnv
 
         pool = library_targets(cfg.preset, target_set, targets_file)
         return VecMonitor(CycleVecEnv(cfg.preset, list(pool), cfg.num_envs, seed=cfg.seed,
@@ -81,11 +81,12 @@ def quick_loop_error(model, cfg: TrainConfig, targets: list[TargetLoop], seed: i
     On the reduced training environment, one sub-env per target, seeded plants, one episode
     (:data:`~softventricle.envs.EPISODE_CYCLES` cycles), sampled at the policy's own control
     step; the evaluation of :mod:`softventricle.controllers.evaluate` measures at 0.1 s.
-    A cycle-level policy runs on :class:`~softventricle.envs.cycle_env.CycleVecEnv`
+    A cycle-level policy runs on :class:`~softventricle.envs.sb3.CycleVecEnv`
     (u₀ the targets' generating schedules).
     """
     if cfg.cycle_level:
-        from softventricle.envs.cycle_env import CycleVecEnv, final_loop_errors
+        from softventricle.envs.cycle_env import final_loop_errors
+        from softventricle.envs.sb3 import CycleVecEnv
 
         env = CycleVecEnv(cfg.preset, list(targets), len(targets), seed=seed, randomize=cfg.env["randomize"]["R2"],
                           control_dt=cfg.env["control_dt"], incremental=cfg.env.get("incremental", False))

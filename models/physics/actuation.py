@@ -38,14 +38,26 @@ def sea_compression_from_force(
     return np.minimum(free, np.maximum(arrest, 0.0))
 
 
-def sea_compression_from_position(x_act: ArrayLike, F_ext: ArrayLike, k_s: ArrayLike, k_par: ArrayLike) -> ArrayLike:
+def sea_compression_from_position(x_act: ArrayLike, F_ext: ArrayLike, k_s: ArrayLike, k_par: ArrayLike,
+                                  maximum=np.maximum) -> ArrayLike:
     """Chamber compression x_c (m) for a motor at position x_act (m), Eqs. 16–18.
 
     The motor compresses the series spring; the plate moves once the spring force exceeds
     F_ext: ``x_c = max(0, (k_s·x_act − F_ext)/(k_s + k_par))`` with ``k_par = k_c + φ_M k_p``.
     At the end stop (``x_act = L_max − x_ED``) this is the arrested branch of Eq. 17.
+    ``maximum`` is ``np.maximum`` for arrays, the builtin ``max`` for a fast scalar path.
     """
-    return np.maximum(0.0, (k_s * x_act - F_ext) / (k_s + k_par))
+    return maximum(0.0, (k_s * x_act - F_ext) / (k_s + k_par))
+
+
+def sea_compression_rate(x_act: ArrayLike, dx_act: ArrayLike, F_ext: ArrayLike, k_s: ArrayLike, k_par: ArrayLike,
+                         where=np.where) -> ArrayLike:
+    """The rate of :func:`sea_compression_from_position` (m/s) for a motor moving at dx_act (m/s).
+
+    ``k_s/(k_s + k_par)·dx_act`` once the series spring's force exceeds F_ext, else 0 (the plate
+    rests). ``where`` is ``np.where`` for arrays or a scalar twin.
+    """
+    return where(k_s * x_act > F_ext, k_s / (k_s + k_par) * dx_act, 0.0)
 
 
 def sea_motor_force(x_act: ArrayLike, x_c: ArrayLike, k_s: ArrayLike) -> ArrayLike:
@@ -53,15 +65,17 @@ def sea_motor_force(x_act: ArrayLike, x_c: ArrayLike, k_s: ArrayLike) -> ArrayLi
     return k_s * (x_act - x_c)
 
 
-def sea_motor_speed(F_motor: ArrayLike, duty: ArrayLike, v_free: ArrayLike, F_stall: ArrayLike) -> ArrayLike:
+def sea_motor_speed(F_motor: ArrayLike, duty: ArrayLike, v_free: ArrayLike, F_stall: ArrayLike,
+                    maximum=np.maximum) -> ArrayLike:
     """Advance speed (m/s) of the linear motor under load F_motor (N), Appendix E.
 
     A linear force–velocity characteristic whose no-load speed and stall force both scale
     with the duty cycle: ``v = v_free·max(0, duty − F_motor/F_stall)``. Over the 1.5 s
     advance under a constant load this gives the linear force–stroke line of Fig. S5a,
-    17.16 mm at zero load and full duty, shifted down in proportion to the duty.
+    17.16 mm at zero load and full duty, shifted down in proportion to the duty. ``maximum``
+    as :func:`sea_compression_from_position`.
     """
-    return v_free * np.maximum(0.0, duty - F_motor / F_stall)
+    return v_free * maximum(0.0, duty - F_motor / F_stall)
 
 
 def sea_release_speed(travel: ArrayLike, P_drive_es: ArrayLike, S_release: ArrayLike,

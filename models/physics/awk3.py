@@ -366,7 +366,7 @@ def drive_diastole(tau: float, z, c: Coefficients, release=(0.0, 0.0, 1.0)):
         v_motor, x_offset, t_release = release
         dz = np.where(z > 0.0, -v_motor, 0.0)
         x_c = actuation.sea_compression_from_position(z, c.F_ext, c.k_s, c.k_par)
-        dx_c = np.where(c.k_s * z > c.F_ext, c.k_s / (c.k_s + c.k_par) * dz, 0.0)
+        dx_c = actuation.sea_compression_rate(z, dz, c.F_ext, c.k_s, c.k_par)
         off, doff = release_offset(x_offset, t_release, tau - c.t_sys)
         return x_c - off, dx_c + doff, dz
     if c.thermal:

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from softventricle.models.physics import awk3
+from softventricle.models.physics import actuation, awk3
 from softventricle.models.physics.awk3 import Coefficients
 from softventricle.models.physics.parameters import TCPAActuator, VentricleParams
 from softventricle.models.physics.solvers import fastest_rate
@@ -131,12 +131,12 @@ def _drive(c: Coefficients, kind: str, xp, action, u, z):
     """(x_drive (m), its rate (m/s), dz/dt) of the actuator under the held action."""
     where, maximum = xp.where, xp.maximum
     if kind == "sea":
-        x = maximum(0.0, (c.k_s * z - c.F_ext) / (c.k_s + c.k_par))
-        advance = c.v_free * maximum(0.0, action - c.k_s * (z - x) / c.F_stall)
+        x = actuation.sea_compression_from_position(z, c.F_ext, c.k_s, c.k_par, maximum)
+        F_motor = actuation.sea_motor_force(z, x, c.k_s)
+        advance = actuation.sea_motor_speed(F_motor, action, c.v_free, c.F_stall, maximum)
         dz = where(action > 0.0, where(z < c.x_stop, advance, 0.0),
                    where(action < 0.0, where(z > 0.0, action * c.v_free, 0.0), 0.0))
-        dx = where(c.k_s * z > c.F_ext, c.k_s / (c.k_s + c.k_par) * dz, 0.0)
-        return x, dx, dz
+        return x, actuation.sea_compression_rate(z, dz, c.F_ext, c.k_s, c.k_par, where), dz
     dz = where(action > 0.0, (u - z) / c.tau_h, -z / c.tau_c)
     x, dx = awk3.thermal_drive(z, dz, c, maximum, where)
     return x, dx, dz
@@ -199,7 +199,8 @@ def _readouts(c: Coefficients, kind: str, xp, st: dict, duty, current, R_heater)
     dP, dV, dz, P_wall, Q_in, Q_out = _rates(c, kind, xp, st, st["P"], st["V"], st["z"], st["t"])
     z = st["z"]
     if kind == "sea":
-        spring = c.k_s * (z - maximum(0.0, (c.k_s * z - c.F_ext) / (c.k_s + c.k_par)))
+        spring = actuation.sea_motor_force(z, actuation.sea_compression_from_position(z, c.F_ext, c.k_s, c.k_par,
+                                                                                       maximum), c.k_s)
         power = maximum(0.0, spring * dz)
     else:
         power = duty * current**2 * R_heater
