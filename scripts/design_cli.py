@@ -26,6 +26,7 @@ from softventricle.models.datafiles import check_output_path, read_json
 from softventricle.models.design import design as design_mod
 from softventricle.models.design import identify as ident
 from softventricle.models.design import isometric as iso
+from softventricle.models.design.scaleout import MAX_CHUNK, MAX_WORKERS, check_workers, connect, local_cluster
 from softventricle.models.design.uncertainty import (
     DEFAULT_SAMPLES,
     lognormal_draws,
@@ -46,6 +47,7 @@ from softventricle.scripts.common import (
     params_from_args,
     parse_assignments,
 )
+from softventricle.scripts.design_args import Progress, options_worded, parse_axis
 
 BAND_GRID = 200
 """Times per cycle at which sampled loops are kept for the uncertainty band."""
@@ -100,7 +102,8 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     d.add_argument("--target-loop", metavar="FILE.csv", help="target loop, CSV header V,P[,t] (mL, mmHg, s)")
     d.add_argument("--axis", action="append", default=[], metavar="NAME=VALUES",
                    help="replace or add a search axis: NAME=v1,v2 or NAME=LO:HI:STEP (e.g. I=0.4:0.5:0.025)")
-    d.add_argument("--budget", type=int, default=2000, help="designs to solve at most (default 2000)")
+    d.add_argument("--budget", type=int, default=2000, help="designs to solve at most (default 2000; at most "
+                   f"{design_mod.MAX_BUDGET:,}); above the default grid's size its continuous axes are refined")
     d.add_argument("--top", type=int, default=10, help="rows to print (default 10)")
     d.add_argument("--uncertain", action="append", default=[], metavar="NAME=RANGE",
                    help="uniform uncertainty of a parameter: NAME=LO:HI or NAME=P%% (around each design's value)")
@@ -108,8 +111,12 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                    "replace the preset's and its covariance is sampled")
     d.add_argument("--uncertainty-top", type=int, default=3, help="designs given uncertainty intervals (default 3)")
     d.add_argument("--types-file", help="saved-types JSON file (see `ventricle isometric --write-type`)")
-    d.add_argument("--chunk-size", type=int, default=250, help="parameter sets per batched solve / Dask task")
+    d.add_argument("--chunk-size", type=int, default=None, help="parameter sets per batched solve / Dask task "
+                   f"(default {design_mod.SUMMARY_CHUNK} without traces, {design_mod.TRACE_CHUNK} with; at most "
+                   f"{MAX_CHUNK:,})")
     _sampling_args(d)
+    d.add_argument("--workers", type=int, default=None, metavar="N", help="solve on a local Dask cluster of N worker "
+                   f"processes, one per core at most ({MAX_WORKERS} here); default in-process")
     d.set_defaults(func=cmd_design)
 
 
@@ -134,13 +141,24 @@ def _check_sampling(args: argparse.Namespace) -> None:
 
 @contextlib.contextmanager
 def _connected(args: argparse.Namespace) -> Iterator[Any]:
-    """The Dask client of ``--scheduler``, connected before anything is computed (None: in-process)."""
+    """The Dask client of ``--scheduler`` or of a local cluster of ``--workers`` (None: in-process).
+
+    It is connected (or started) before anything is computed.
+    """
+    workers = getattr(args, "workers", None)
+    if workers is not None:
+        with options_worded():
+            check_workers(workers)
+        if args.scheduler:
+            raise UsageError(f"ventricle {args.command}: give --scheduler or --workers, not both")
+        with local_cluster(workers) as client:
+            yield client
+        return
     if not args.scheduler:
         yield None
         return
-    from softventricle.models.design.scaleout import connect
-
-    client = connect(args.scheduler)
+    with options_worded():
+        client = connect(args.scheduler)
     try:
         yield client
     finally:
@@ -415,11 +433,14 @@ def design_draws(params, uncertain: list[str], fit: dict | None, n: int, seed: i
 
 def cmd_design(args: argparse.Namespace) -> int:
     """``ventricle design``: search, rank, uncertainty for the best, plot."""
-    for name in ("top", "budget", "chunk_size"):
-        if getattr(args, name) < 1:
-            raise ValueError(f"--{name.replace('_', '-')}={getattr(args, name)} is out of range: must be ≥ 1")
+    if args.top < 1:
+        raise ValueError(f"--top={args.top} is out of range: must be ≥ 1")
     if args.uncertainty_top < 0:
         raise ValueError(f"--uncertainty-top={args.uncertainty_top} is out of range: must be ≥ 0")
+    with options_worded():
+        design_mod.check_search(args.budget, args.chunk_size)
+        if args.workers is not None:
+            check_workers(args.workers)
     _check_sampling(args)
     plot = check_plot(args)
     with types_file(args.types_file):
@@ -429,21 +450,29 @@ def cmd_design(args: argparse.Namespace) -> int:
             base = with_overrides(base, fit["values"])
         check_uncertain(base, args.uncertain, fit)  # before the search, not after it
         loop = design_mod.read_target_loop(args.target_loop) if args.target_loop else None
-        target = design_mod.make_target(args.target_sv, args.target_pmax, loop)
-        axes = design_mod.default_axes(base.kind)
-        for a in args.axis:
-            name, values = design_mod.parse_axis(a)
-            axes[name] = values
+        if loop is None and (args.target_sv is None or args.target_pmax is None):
+            raise UsageError("ventricle design needs --target-sv and --target-pmax, or --target-loop FILE.csv")
+        with options_worded():
+            target = design_mod.make_target(args.target_sv, args.target_pmax, loop)
+        user_axes = dict(parse_axis(a) for a in args.axis)
+        axes = design_mod.design_axes(base.kind, args.budget, user_axes)
+        keep = max(args.top, args.uncertainty_top, 3)
         with _connected(args) as scheduler:
-            result = design_mod.search(base, target, axes, args.budget, args.seed, scheduler, _progress(args),
-                                       args.chunk_size)
+            progress = Progress("design", enabled=not getattr(args, "quiet", False))
+            try:
+                with options_worded():
+                    result = design_mod.search(base, target, axes, args.budget, args.seed, scheduler, progress,
+                                               args.chunk_size, keep=keep)
+            finally:
+                progress.close()
             rows = result.rows[: args.top]
             band = None
             if args.uncertain or fit is not None:
                 for k, row in enumerate(rows[: max(0, args.uncertainty_top)]):
                     draws, sources = design_draws(result.params[k], args.uncertain, fit, args.samples, args.seed)
                     prop = propagate(result.params[k], draws, args.seed, sources, grid=BAND_GRID if k == 0 else 0,
-                                     scheduler=scheduler, progress=_progress(args), chunk_size=args.chunk_size)
+                                     scheduler=scheduler, progress=_progress(args),
+                                     chunk_size=args.chunk_size or design_mod.TRACE_CHUNK)
                     row.update(prop.intervals)
                     row["uncertainty"] = prop.to_json()
                     if k == 0 and plot:
@@ -455,7 +484,7 @@ def cmd_design(args: argparse.Namespace) -> int:
                                                        for k, v in r["design"].items()), simulate(p).trace)
                          for r, p in zip(rows[:3], result.params[:3], strict=False)]
                 make_parent(plot, args)
-                plot_design(result.rows, loops, target, band, plot,
+                plot_design(result, loops, band, plot,
                             f"{base.preset.upper()}: {result.n_evaluated} designs of {result.n_grid}")
     if args.json:
         print(json.dumps(rows))

@@ -88,16 +88,20 @@ def plot_fit(measured, V_measured, fitted_trace, predicted, band: dict | None, p
     return save_figure(fig, path)
 
 
-def plot_design(rows: list[dict], loops: list[tuple[str, object]], target, band: dict | None, path: str | Path,
+def plot_design(result, loops: list[tuple[str, object]], band: dict | None, path: str | Path,
                 title: str = "") -> Path:
-    """Pareto plot (loop error vs energy per cycle) beside the best loops and the target."""
+    """Pareto plot (loop error vs energy per cycle) beside the best loops and the target.
+
+    ``result`` is a :class:`~softventricle.models.design.design.DesignResult`: its thinned
+    scatter of the solved designs, its Pareto front and its best rows.
+    """
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12, 4.8))
-    err = np.array([r["loop_error"] for r in rows])
-    energy = np.array([r["energy_per_cycle_J"] for r in rows])
-    front = np.array([r["pareto"] for r in rows])
-    ax.scatter(energy, err, s=6, color="0.6", label="evaluated designs")
-    order = np.argsort(energy[front])
-    ax.plot(energy[front][order], err[front][order], "o-", color="C3", ms=4, label="Pareto front")
+    target, rows = result.target, result.rows
+    err, energy = result.scatter
+    label = "evaluated designs" if err.size == result.n_evaluated else f"{err.size:,} of the evaluated designs"
+    ax.scatter(energy, err, s=6, color="0.6", label=label)
+    front_err, front_energy = result.front
+    ax.plot(front_energy, front_err, "o-", color="C3", ms=4, label="Pareto front")
     for r in rows[:3]:
         ax.annotate(f"#{r['rank']}", (r["energy_per_cycle_J"], r["loop_error"]), fontsize=8,
                     xytext=(4, 4), textcoords="offset points")

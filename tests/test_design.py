@@ -11,6 +11,7 @@ from softventricle.models.design.scaleout import TargetLoop
 from softventricle.models.physics.parameters import get_preset, with_overrides
 from softventricle.models.physics.simulate import simulate
 from softventricle.scripts.cli import main
+from softventricle.scripts.design_args import parse_axis
 
 TCPA_AXES = {"tcpa_type": ["S-0.47-0.75", "S-0.47-1.5", "H-0.47-0.32"], "phi_M": [4, 6, 8, 10],
              "I": [0.40, 0.425, 0.45], "F_ext": [2.5, 5.0, 7.5]}
@@ -84,7 +85,7 @@ def test_energy_per_cycle():
     ("tcpa_type=S-0.47-0.75,H-0.47-0.32", "tcpa_type", ["S-0.47-0.75", "H-0.47-0.32"]),
 ])
 def test_parse_axis(text, name, values):
-    assert D.parse_axis(text) == (name, values)
+    assert parse_axis(text) == (name, values)
 
 
 @pytest.mark.slow  # the whole `ventricle design` path with uncertainty intervals and a plot

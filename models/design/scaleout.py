@@ -14,7 +14,10 @@ Everything here goes through the public solver API (:func:`stack_coefficients`,
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import contextlib
+import itertools
+import os
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -141,7 +144,37 @@ def evaluate_chunk(task: tuple[Any, EvalOptions]) -> dict[str, np.ndarray]:
 
 
 CONNECT_TIMEOUT_S = 10
-"""Seconds to wait for a Dask scheduler before giving up."""
+"""Seconds to wait for a Dask scheduler before giving up (the refusal comes within 15 s)."""
+
+MAX_CHUNK = 20_000
+"""Most parameter sets one chunk (one batched solve, one Dask task) may hold: with traces a set
+keeps about 50 kB, so 20,000 is a gigabyte."""
+
+MAX_WORKERS = os.cpu_count() or 1
+"""Most worker processes :func:`local_cluster` starts: one per core (a CPU-bound solve gains
+nothing from more)."""
+
+
+def check_chunk_size(chunk_size: int) -> None:
+    """Refuse a chunk size outside [1, :data:`MAX_CHUNK`] (sets per batched solve).
+
+    Raises:
+        ValueError: naming ``chunk_size``, its value and the valid range.
+    """
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, int | np.integer) or not 1 <= chunk_size <= MAX_CHUNK:
+        raise ValueError(f"chunk_size={chunk_size!r} is out of range: must be a whole number in [1, {MAX_CHUNK}] "
+                         "(parameter sets per batched solve)")
+
+
+def check_workers(n_workers: int) -> None:
+    """Refuse a worker count outside [1, :data:`MAX_WORKERS`] (one worker process per core at most).
+
+    Raises:
+        ValueError: naming ``n_workers``, its value and the valid range.
+    """
+    if isinstance(n_workers, bool) or not isinstance(n_workers, int | np.integer) or not 1 <= n_workers <= MAX_WORKERS:
+        raise ValueError(f"n_workers={n_workers!r} is out of range: must be a whole number in [1, {MAX_WORKERS}] "
+                         f"(worker processes, at most one per core of this machine)")
 
 
 def _client(scheduler):
@@ -165,6 +198,79 @@ def connect(scheduler: str):
         return _client(scheduler)[0]
     except (OSError, ValueError, TypeError) as exc:
         raise ValueError(f"scheduler={scheduler!r}: cannot connect ({exc})") from None
+
+
+@contextlib.contextmanager
+def local_cluster(n_workers: int) -> Iterator[Any]:
+    """A ``distributed.Client`` of a fresh ``LocalCluster``: ``n_workers`` processes, one thread each.
+
+    On exit the client and the cluster are closed and the worker processes are waited for
+    (up to 30 s), so that nothing of the cluster competes with what runs next (a benchmark).
+
+    Raises:
+        ValueError: for a worker count outside [1, :data:`MAX_WORKERS`].
+    """
+    check_workers(n_workers)
+    import psutil
+    from distributed import Client, LocalCluster
+
+    me = psutil.Process()
+    before = {p.pid for p in me.children(recursive=True)}
+    cluster = LocalCluster(n_workers=int(n_workers), threads_per_worker=1, processes=True, dashboard_address=None)
+    try:
+        client = Client(cluster)
+        try:
+            yield client
+        finally:
+            client.close()
+    finally:
+        cluster.close()
+        spawned = [p for p in me.children(recursive=True) if p.pid not in before]
+        psutil.wait_procs(spawned, timeout=30)
+
+
+def stream_chunks(fn: Callable, tasks: Iterable, scheduler=None, window: int | None = None,
+                  shared: Any = None) -> Iterator[Any]:
+    """``fn(task)`` (or ``fn(shared, task)``) for every task, yielded as each finishes.
+
+    In this process (``scheduler=None``) the tasks run one after another, in order. On a Dask
+    cluster at most ``window`` tasks (default: twice the cluster's threads, at least 4) are
+    in flight, so results never pile up: memory stays bounded however many tasks there are.
+    ``shared`` (anything ``fn`` needs for every task) travels to each worker once. Results
+    come in the order they finish: callers that need an order must carry it in the results.
+
+    Raises:
+        ValueError: if the scheduler cannot be reached.
+    """
+    if scheduler is None:
+        for t in tasks:
+            yield fn(t) if shared is None else fn(shared, t)
+        return
+    from distributed import as_completed
+
+    try:
+        client, owned = _client(scheduler)
+    except OSError as exc:
+        raise ValueError(f"scheduler={scheduler!r}: cannot connect ({exc})") from None
+    try:
+        if window is None:
+            window = max(4, 2 * sum(client.nthreads().values()))
+        ref = None if shared is None else client.scatter(shared, broadcast=True)
+        args = () if ref is None else (ref,)
+        it = iter(tasks)
+        pending = as_completed()
+        for t in itertools.islice(it, window):
+            pending.add(client.submit(fn, *args, t, pure=False))
+        for fut in pending:
+            out = fut.result()
+            fut.release()
+            nxt = next(it, None)
+            if nxt is not None:
+                pending.add(client.submit(fn, *args, nxt, pure=False))
+            yield out
+    finally:
+        if owned:
+            client.close()
 
 
 def map_chunks(fn: Callable, tasks: Sequence, scheduler=None, progress: bool = False, desc: str = "") -> list:
@@ -196,7 +302,7 @@ def map_chunks(fn: Callable, tasks: Sequence, scheduler=None, progress: bool = F
         client, owned = _client(scheduler)
     except OSError as exc:
         bar.close()
-        raise ValueError(f"--scheduler {scheduler!r}: cannot connect ({exc})") from None
+        raise ValueError(f"scheduler={scheduler!r}: cannot connect ({exc})") from None
     try:
         futures = client.map(fn, list(tasks), pure=False)
         for _ in as_completed(futures):
@@ -232,8 +338,7 @@ def evaluate_sets(
     """
     if not sets:
         raise ValueError("no parameter sets to evaluate")
-    if chunk_size < 1:
-        raise ValueError(f"chunk_size={chunk_size} is out of range: must be ≥ 1")
+    check_chunk_size(chunk_size)
     groups: dict[tuple, list[int]] = {}
     for i, p in enumerate(sets):
         groups.setdefault(batch_key(p), []).append(i)
