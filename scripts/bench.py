@@ -89,17 +89,19 @@ def run_reduced_bench(n_sets: int = 10_000, n_check: int = 20, repeats: int = 3,
 
 
 def run_bench(quick: bool = False) -> dict[str, Any]:
-    """All benchmarks: reduced-order solvers, design search throughput, and the rigid-body model."""
+    """All benchmarks: reduced-order solvers, the rigid-body model, the env, and design search throughput (last)."""
     out: dict[str, Any] = run_reduced_bench(n_sets=1000 if quick else 10_000, n_check=5 if quick else 50,
                                             repeats=1 if quick else 3)
-    from softventricle.scripts.design_cli import run_design_bench
     from softventricle.scripts.rigid_cli import run_rigid_bench
 
-    out.update(run_design_bench(quick=quick))
     out.update(run_rigid_bench())
     from softventricle.scripts.env_bench import run_env_bench
 
     out.update(run_env_bench(steps=300 if quick else 600))
+    # last: the design part starts a Dask cluster (worker processes); nothing is measured after it
+    from softventricle.scripts.design_cli import run_design_bench
+
+    out.update(run_design_bench(quick=quick))
     return out
 
 

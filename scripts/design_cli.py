@@ -517,55 +517,66 @@ def _design_text(result, rows: list[dict]) -> str:
 # --------------------------------------------------------------------------- bench
 
 
-def run_design_bench(quick: bool = False, repeats: int = 3) -> dict[str, Any]:
+def _bench_rows(result) -> list:
+    return [(r["design"], r["metrics"], r["loop_error"], r["energy_per_cycle_J"], r["pareto"]) for r in result.rows]
+
+
+def run_design_bench(quick: bool = False, repeats: int = 3, workers: int = 2) -> dict[str, Any]:
     """Design evaluations per second in-process and on a local Dask cluster, same run, same designs.
 
-    The designs are the first feasible points of the TCPA default grid (1,000; 250 with
-    ``quick``), solved in chunks of 125 with traces and a loop target, exactly as
-    ``ventricle design`` solves them. The cluster (2 worker processes, 1 thread each) is
-    started and warmed up before timing. Medians of ``repeats``.
+    The workload is the million-design command's (``ventricle design --preset tcpa
+    --target-sv 9 --target-pmax 37``) at a budget of 20,000 (2,000 with ``quick``): the TCPA
+    default grid refined to the budget (11,856 designs; 1,680), in chunks of 2,048 (256), so
+    that each of the cluster's ``workers`` processes (one thread each) gets several tasks.
+    The cluster is started and warmed up before timing, and shut down with its processes
+    waited for before this returns (nothing of it runs on into a later measurement). Medians
+    of ``repeats``. ``design_evals_per_s_traced`` is the in-process rate of a search that
+    traces every design (a target loop, 500 designs; 250 with ``quick``).
     """
-    from distributed import Client, LocalCluster
-
-    from softventricle.models.design.scaleout import EvalOptions, TargetLoop, evaluate_sets
+    from softventricle.models.design.scaleout import TargetLoop
 
     base = get_preset("tcpa")
-    n = 250 if quick else 1000
-    axes = design_mod.default_axes("tcpa")
-    sets = []
-    for combo in np.ndindex(*(len(v) for v in axes.values())):
-        try:
-            sets.append(with_overrides(base, {k: axes[k][i] for k, i in zip(axes, combo, strict=True)}))
-        except ValueError:
-            continue
-        if len(sets) == n:
-            break
-    tr = simulate(base).trace
-    opts = EvalOptions(target=TargetLoop.from_curve(tr.V, tr.P))
+    budget, chunk = (2000, 256) if quick else (20_000, 2048)
+    target = design_mod.make_target(9.0, 37.0, None)
+    axes = design_mod.design_axes("tcpa", budget)
 
-    def timed(scheduler) -> tuple[float, dict]:
+    def timed(scheduler) -> tuple[float, Any]:
         times, out = [], None
         for _ in range(repeats):
             t0 = time.perf_counter()
-            out = evaluate_sets(sets, opts, scheduler=scheduler, chunk_size=125)
+            out = design_mod.search(base, target, axes, budget, scheduler=scheduler, chunk_size=chunk)
             times.append(time.perf_counter() - t0)
         return statistics.median(times), out
 
     t_in, res_in = timed(None)
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster) as client:
-        evaluate_sets(sets[:10], opts, scheduler=client)  # warm-up: imports on the workers
+    with local_cluster(workers) as client:
+        design_mod.search(base, target, {k: v[:2] for k, v in axes.items()}, scheduler=client)  # warm-up
         t_dask, res_dask = timed(client)
-    equal = all(np.array_equal(res_in[k], res_dask[k], equal_nan=True) for k in res_in)
-    return {"design_evals": len(sets), "design_evals_per_s_inprocess": len(sets) / t_in,
-            "design_evals_per_s_dask_local": len(sets) / t_dask, "design_dask_workers": 2,
-            "design_dask_equals_inprocess": bool(equal)}
+    equal = (_bench_rows(res_in) == _bench_rows(res_dask) and res_in.n_evaluated == res_dask.n_evaluated
+             and all(np.array_equal(a, b) for a, b in zip(res_in.front, res_dask.front, strict=True)))
+    n = res_in.n_evaluated + res_in.n_infeasible
+    tr = simulate(base).trace
+    loop_target = design_mod.make_target(None, None, TargetLoop.from_curve(tr.V, tr.P))
+    n_traced = 250 if quick else 500
+    flat_axes = design_mod.default_axes("tcpa")
+    t0 = time.perf_counter()
+    traced = design_mod.search(base, loop_target, flat_axes, budget=n_traced, seed=0)
+    t_traced = time.perf_counter() - t0
+    return {"design_evals": n, "design_evals_per_s_inprocess": n / t_in,
+            "design_evals_per_s_dask_local": n / t_dask, "design_dask_workers": workers,
+            "design_dask_local_speedup": t_in / t_dask, "design_dask_equals_inprocess": bool(equal),
+            "design_chunk_size": chunk, "design_evals_traced": traced.n_evaluated + traced.n_infeasible,
+            "design_evals_per_s_traced": (traced.n_evaluated + traced.n_infeasible) / t_traced,
+            "goal_design_evals_per_s_inprocess": 500, "goal_design_dask_local_speedup": 1.6}
 
 
 def format_bench(r: dict[str, Any]) -> str:
     """Human-readable lines for the design bench keys."""
-    return (f"design search ({r['design_evals']} TCPA designs, traces and loop error)\n"
-            f"  in-process             {r['design_evals_per_s_inprocess']:.0f} designs/s\n"
+    return (f"design search ({r['design_evals']} TCPA designs for SV and P_max, chunks of {r['design_chunk_size']})\n"
+            f"  in-process             {r['design_evals_per_s_inprocess']:.0f} designs/s"
+            f"   (goal ≥ {r['goal_design_evals_per_s_inprocess']})\n"
             f"  Dask LocalCluster ({r['design_dask_workers']} workers) {r['design_evals_per_s_dask_local']:.0f} "
-            f"designs/s (ratio {r['design_evals_per_s_dask_local'] / r['design_evals_per_s_inprocess']:.2f}x, "
-            f"results equal: {r['design_dask_equals_inprocess']})")
+            f"designs/s (speedup {r['design_dask_local_speedup']:.2f}x, goal ≥ {r['goal_design_dask_local_speedup']}; "
+            f"results equal: {r['design_dask_equals_inprocess']})\n"
+            f"  in-process, every design traced (loop target, {r['design_evals_traced']} designs) "
+            f"{r['design_evals_per_s_traced']:.0f} designs/s")

@@ -143,8 +143,9 @@ def evaluate_chunk(task: tuple[Any, EvalOptions]) -> dict[str, np.ndarray]:
     return out
 
 
-CONNECT_TIMEOUT_S = 10
-"""Seconds to wait for a Dask scheduler before giving up (the refusal comes within 15 s)."""
+CONNECT_TIMEOUT_S = 8
+"""Seconds to wait for a Dask scheduler before giving up: with the imports, the refusal of an
+address where none answers comes within about 12 s."""
 
 MAX_CHUNK = 20_000
 """Most parameter sets one chunk (one batched solve, one Dask task) may hold: with traces a set
@@ -198,6 +199,9 @@ def connect(scheduler: str):
         return _client(scheduler)[0]
     except (OSError, ValueError, TypeError) as exc:
         raise ValueError(f"scheduler={scheduler!r}: cannot connect ({exc})") from None
+    except Exception as exc:  # something answered, but not a Dask scheduler (garbage, a huge frame)  # noqa: BLE001
+        raise ValueError(f"scheduler={scheduler!r}: cannot connect (what answers there is not a Dask scheduler: "
+                         f"{type(exc).__name__})") from None
 
 
 @contextlib.contextmanager
@@ -214,19 +218,18 @@ def local_cluster(n_workers: int) -> Iterator[Any]:
     import psutil
     from distributed import Client, LocalCluster
 
-    me = psutil.Process()
-    before = {p.pid for p in me.children(recursive=True)}
     cluster = LocalCluster(n_workers=int(n_workers), threads_per_worker=1, processes=True, dashboard_address=None)
+    workers: list = []
     try:
         client = Client(cluster)
         try:
+            workers = [psutil.Process(pid) for pid in client.run(os.getpid).values()]
             yield client
         finally:
             client.close()
     finally:
         cluster.close()
-        spawned = [p for p in me.children(recursive=True) if p.pid not in before]
-        psutil.wait_procs(spawned, timeout=30)
+        psutil.wait_procs(workers, timeout=30)
 
 
 def stream_chunks(fn: Callable, tasks: Iterable, scheduler=None, window: int | None = None,
