@@ -124,8 +124,7 @@ class Progress:
 
                 self.bar = tqdm(total=total, desc=self.desc, unit="design", unit_scale=True, leave=False)
             self.bar.total = total
-            self.bar.n = done
-            self.bar.refresh()
+            self.bar.update(done - self.bar.n)
             return
         now = self.clock()
         if now - self.last >= LOG_EVERY_S or done >= total:
