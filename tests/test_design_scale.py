@@ -142,11 +142,14 @@ def test_design_on_a_separately_started_scheduler_and_worker_prints_the_in_proce
         here = json.loads(capsys.readouterr().out)
         assert main(argv + ["--scheduler", address]) == 0
         assert json.loads(capsys.readouterr().out) == here
-    finally:
+    finally:  # the worker first, then its scheduler; a worker that lingers on a busy machine is killed
         for p in reversed(procs):
             p.terminate()
-        for p in procs:
-            p.wait(timeout=60)
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=20)
 
 
 @pytest.mark.slow  # a local cluster of two worker processes

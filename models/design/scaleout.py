@@ -8,6 +8,10 @@ a ``dask.distributed`` cluster (``scheduler`` an address such as ``tcp://host:87
 ``Client``). The chunks and the function are the same either way, so the results are
 bit-for-bit the same.
 
+A design search streams its chunks instead (:func:`stream_chunks`: a bounded window of Dask
+tasks, results folded in as they finish) and starts its own local cluster with
+:func:`local_cluster`, whose worker processes are waited for on exit.
+
 Everything here goes through the public solver API (:func:`stack_coefficients`,
 :func:`solve_batched`, :class:`CycleTrace`, :func:`compute_metrics`).
 """
