@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import itertools
+import logging
 import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
@@ -222,7 +223,9 @@ def local_cluster(n_workers: int) -> Iterator[Any]:
     import psutil
     from distributed import Client, LocalCluster
 
-    cluster = LocalCluster(n_workers=int(n_workers), threads_per_worker=1, processes=True, dashboard_address=None)
+    # its logs stay quiet (a task cancelled by Ctrl-C would print warnings beside the command's one line)
+    cluster = LocalCluster(n_workers=int(n_workers), threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=logging.CRITICAL)
     workers: list = []
     try:
         client = Client(cluster)
