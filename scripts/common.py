@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -108,6 +109,30 @@ def parse_assignments(items: list[str], option: str = "--set") -> dict[str, str]
                              "each name once")
         out[name] = value.strip()
     return out
+
+
+def parse_range(name: str, text: str, centre: float) -> tuple[float, float]:
+    """``"LO:HI"`` (absolute) or ``"P%"`` (± P per cent around ``centre``) as (lo, hi).
+
+    Raises:
+        ValueError: naming the parameter for a malformed or empty range.
+    """
+    t = text.strip()
+    try:
+        if t.endswith("%"):
+            frac = float(t[:-1]) / 100.0
+            lo, hi = sorted((centre * (1 - frac), centre * (1 + frac)))
+        else:
+            lo_s, sep, hi_s = t.partition(":")
+            if not sep:
+                raise ValueError
+            lo, hi = float(lo_s), float(hi_s)
+    except ValueError:
+        raise ValueError(f"--uncertain {name}={text!r} is malformed: expected LO:HI or P% (e.g. R2=1.5:2.5, "
+                         "k_c=10%)") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
+        raise ValueError(f"--uncertain {name}={text!r} is out of range: need LO < HI")
+    return lo, hi
 
 
 def params_from_args(args: argparse.Namespace) -> VentricleParams:

@@ -29,7 +29,6 @@ from softventricle.models.design import isometric as iso
 from softventricle.models.design.uncertainty import (
     DEFAULT_SAMPLES,
     lognormal_draws,
-    parse_range,
     propagate,
     uniform_draws,
 )
@@ -45,6 +44,7 @@ from softventricle.scripts.common import (
     make_parent,
     params_from_args,
     parse_assignments,
+    parse_range,
 )
 
 BAND_GRID = 200

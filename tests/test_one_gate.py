@@ -102,7 +102,7 @@ def test_the_samples_must_cover_the_phases_fitted():
     systole = ident.MeasuredTraces(*(x[m.t <= 9.0] for x in (m.t, m.P, m.Q_out, m.Q_in)))
     base = get_preset("tcpa")
     ident.check_coverage(systole, base, ident.SYSTOLIC)
-    with pytest.raises(ValueError, match=r"needs the whole cycle \(diastole for R3, R4, C2\).*--params R1,R2,C1,P_th"):
+    with pytest.raises(ValueError, match=r"needs the whole cycle \(diastole for R3, R4, C2\).*fit only R1,R2,C1,P_th"):
         ident.check_coverage(systole, base)
     gappy = ident.MeasuredTraces(*(x[(m.t < 10) | (m.t > 12)] for x in (m.t, m.P, m.Q_out, m.Q_in)))
     with pytest.raises(ValueError, match="jumps from 9.9 s to 12.1 s"):

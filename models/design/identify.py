@@ -37,6 +37,7 @@ from scipy.optimize import least_squares
 
 from softventricle.models.datafiles import at_least, increasing, read_csv, within, write_csv_columns
 from softventricle.models.design.uncertainty import DEFAULT_SAMPLES, Propagation, lognormal_draws, propagate
+from softventricle.models.physics import units
 from softventricle.models.physics.awk3 import stack_coefficients
 from softventricle.models.physics.parameters import PARAMETERS, VentricleParams, with_overrides
 from softventricle.models.physics.simulate import simulate
@@ -206,7 +207,7 @@ def check_coverage(measured: MeasuredTraces, base: VentricleParams, names: Seque
     if t[0] > margin or t[-1] < end - margin:
         what = (f"the whole cycle (diastole for {', '.join(diastolic)})" if diastolic
                 else f"systole, t = 0 to t_sys = {t_sys:g} s")
-        hint = f"; to fit systole alone, --params {','.join(SYSTOLIC)}" if diastolic and t[-1] >= t_sys - margin else ""
+        hint = f"; to fit systole alone, fit only {','.join(SYSTOLIC)}" if diastolic and t[-1] >= t_sys - margin else ""
         raise ValueError(f"the samples span t = {t[0]:g} to {t[-1]:g} s of the {t_cycle:g} s cycle: fitting "
                          f"{', '.join(names)} needs {what} (first sample at ≤ {margin:g} s, last at ≥ "
                          f"{end - margin:g} s){hint}")
@@ -253,7 +254,7 @@ def measured_volume(m: MeasuredTraces, edv_ml: float, A_c_m2: float | None = Non
     else from the integrated net flow (∫ Q_in − Q_out, trapezoidal).
     """
     if m.x is not None and A_c_m2 is not None:
-        return edv_ml - (m.x - m.x[0]) * A_c_m2 * 1e6
+        return edv_ml - units.displacement_to_ml(m.x - m.x[0], A_c_m2)
     net = m.Q_in - m.Q_out
     inc = np.concatenate([[0.0], np.cumsum(0.5 * (net[1:] + net[:-1]) * np.diff(m.t))])
     return edv_ml + inc

@@ -347,7 +347,7 @@ def fitted_type(fit: IsometricFit, name: str, base: TCPAType | None = None, temp
         ValueError: without a length.
     """
     if fit.length_m is None:
-        raise ValueError("--write-type needs --length L0 (m): a model type needs its stiffness in N/m")
+        raise ValueError("fit.length_m=None: a model type needs the muscle length L0 (m) for its stiffness in N/m")
     g = dict(fiber_mm=None, structure="unknown", mandrel_mm=None, spring_index=None, heating="unknown",
              wire_mm=None, T_act_C=temperature_C)
     if base is not None:

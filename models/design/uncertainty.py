@@ -77,30 +77,6 @@ def uniform_draws(ranges: dict[str, tuple[float, float]], n: int, rng: np.random
     return [{k: float(v[i]) for k, v in cols.items()} for i in range(n)]
 
 
-def parse_range(name: str, text: str, centre: float) -> tuple[float, float]:
-    """``"LO:HI"`` (absolute) or ``"P%"`` (± P per cent around ``centre``) as (lo, hi).
-
-    Raises:
-        ValueError: naming the parameter for a malformed or empty range.
-    """
-    t = text.strip()
-    try:
-        if t.endswith("%"):
-            frac = float(t[:-1]) / 100.0
-            lo, hi = sorted((centre * (1 - frac), centre * (1 + frac)))
-        else:
-            lo_s, sep, hi_s = t.partition(":")
-            if not sep:
-                raise ValueError
-            lo, hi = float(lo_s), float(hi_s)
-    except ValueError:
-        raise ValueError(f"--uncertain {name}={text!r} is malformed: expected LO:HI or P% (e.g. R2=1.5:2.5, "
-                         "k_c=10%)") from None
-    if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
-        raise ValueError(f"--uncertain {name}={text!r} is out of range: need LO < HI")
-    return lo, hi
-
-
 def propagate(
     base: VentricleParams,
     draws: Sequence[dict[str, float]],
