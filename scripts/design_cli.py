@@ -30,7 +30,6 @@ from softventricle.models.design.scaleout import MAX_CHUNK, MAX_WORKERS, check_w
 from softventricle.models.design.uncertainty import (
     DEFAULT_SAMPLES,
     lognormal_draws,
-    parse_range,
     propagate,
     uniform_draws,
 )
@@ -46,6 +45,7 @@ from softventricle.scripts.common import (
     make_parent,
     params_from_args,
     parse_assignments,
+    parse_range,
 )
 from softventricle.scripts.design_args import Progress, options_worded, parse_axis
 
