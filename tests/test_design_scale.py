@@ -26,11 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DESIGN = ["design", "--preset", "tcpa", "--target-sv", "9", "--target-pmax", "37"]
 
 NOT_YET = {
-    "models/physics/parameters.py",  # parse_values(option="--values"): the lead moves it (issue 17)
-    "models/design/uncertainty.py",  # "--uncertain": idem
-    "models/design/isometric.py",  # "--write-type": idem
-    "models/design/identify.py",  # "--params" in a coverage hint: idem
-    "models/datafiles.py",  # "--mkdir" in check_output_path: idem
+    "models/datafiles.py",  # "--mkdir" in check_output_path's message: to be moved to scripts/ (issue 17)
 }
 """Modules whose option wording is being moved to scripts/ in main; drop each once it is."""
 
