@@ -38,6 +38,27 @@ def random_tcpa_sets(n: int, seed: int = 0) -> list[VentricleParams]:
     return out
 
 
+def random_sea_sets(n: int, seed: int = 0) -> list[VentricleParams]:
+    """``n`` random SEA parameter sets around the preset (seeded).
+
+    Varied: R1, R3, R4, C1, C2 (±30 %), R2 (× 0.5–2), φ_M in 0..4, F_ext in 0–10 N, x_ED in
+    15–20 mm (Fig. 4b's range), duty 0.9–1 (PWM 232–255, Fig. S5c). Timing stays shared.
+    """
+    rng = np.random.default_rng(seed)
+    base = get_preset("sea")
+    h = base.hydraulics
+    out = []
+    for _ in range(n):
+        out.append(with_overrides(base, {
+            "R1": h.R1 * rng.uniform(0.7, 1.3), "R2": h.R2 * rng.uniform(0.5, 2.0),
+            "R3": h.R3 * rng.uniform(0.7, 1.3), "R4": h.R4 * rng.uniform(0.7, 1.3),
+            "C1": h.C1 * rng.uniform(0.7, 1.3), "C2": h.C2 * rng.uniform(0.7, 1.3),
+            "phi_M": int(rng.integers(0, 5)), "F_ext": rng.uniform(0.0, 10.0), "x_ED": rng.uniform(0.015, 0.02),
+            "duty": rng.uniform(0.9, 1.0),
+        }))
+    return out
+
+
 def _median_time(fn, repeats: int) -> tuple[float, Any]:
     times, out = [], None
     for _ in range(repeats):

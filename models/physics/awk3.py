@@ -323,21 +323,43 @@ def drive_systole(tau: float, z, c: Coefficients, advancing: bool):
     """Actuator-imposed compression x_drive (m) and dz/dt in systole at cycle time tau.
 
     ``advancing`` says whether the SEA motor is in its advance (0 ≤ tau < t_adv); the
-    caller decides it per integration segment so that no step straddles t_adv.
+    caller decides it per integration segment so that no step straddles t_adv. Dispatches
+    on the actuator to :func:`sea_drive_systole`, :func:`thermal_drive_systole` or the Eq. F8
+    template (:func:`template_compression`).
     """
     if c.kind == "sea":
-        z = np.minimum(z, c.x_stop)  # an integrator's trial state past the end stop sits on it
-        x_c = actuation.sea_compression_from_position(z, c.F_ext, c.k_s, c.k_par)
-        if advancing:
-            F_m = actuation.sea_motor_force(z, x_c, c.k_s)
-            dz = np.where(z < c.x_stop, actuation.sea_motor_speed(F_m, c.duty, c.v_free, c.F_stall), 0.0)
-        else:
-            dz = 0.0 * z
-        return x_c, dz
+        return sea_drive_systole(z, c, advancing)
     if c.thermal:
-        dz = (c.u_on - z) / c.tau_h
-        return thermal_drive(z, dz, c)[0], dz
-    return c.dx * actuation.thermal_heating(tau, c.t_sys, c.tau_h), 0.0  # z plays no part (Eq. F8)
+        return thermal_drive_systole(z, c)
+    return template_compression(actuation.thermal_heating(tau, c.t_sys, c.tau_h), c), 0.0  # z plays no part
+
+
+def sea_drive_systole(z, c: Coefficients, advancing: bool):
+    """SEA in systole: (x_c (m), dx_act/dt (m/s)), Eqs. 16–18 and App. E's motor law."""
+    z = np.minimum(z, c.x_stop)  # an integrator's trial state past the end stop sits on it
+    x_c = actuation.sea_compression_from_position(z, c.F_ext, c.k_s, c.k_par)
+    if advancing:
+        F_m = actuation.sea_motor_force(z, x_c, c.k_s)
+        dz = np.where(z < c.x_stop, actuation.sea_motor_speed(F_m, c.duty, c.v_free, c.F_stall), 0.0)
+    else:
+        dz = 0.0 * z
+    return x_c, dz
+
+
+def thermal_drive_systole(z, c: Coefficients):
+    """TCPA thermal state with the current on: (x_drive (m), dθ/dt (1/s)), dθ/dt = (u − θ)/τ_h."""
+    dz = (c.u_on - z) / c.tau_h
+    return thermal_drive(z, dz, c)[0], dz
+
+
+def template_compression(T, c: Coefficients):
+    """x_drive = Δx(γ_I)·T (m) of Eq. 24 for the Eq. F8 template's value T (or its rate, giving m/s)."""
+    return c.dx * T
+
+
+def sea_end_stop(z, c: Coefficients, systole: bool):
+    """The motor position (m) held within its travel: at most the end stop in systole, at least home after."""
+    return np.minimum(z, c.x_stop) if systole else np.maximum(z, 0.0)
 
 
 def thermal_drive(theta, dtheta, c: Coefficients, maximum=np.maximum, where=np.where):
@@ -363,18 +385,29 @@ def drive_diastole(tau: float, z, c: Coefficients, release=(0.0, 0.0, 1.0)):
     :func:`sea_release` at the end of systole; TCPAs ignore it.
     """
     if c.kind == "sea":
-        v_motor, x_offset, t_release = release
-        dz = np.where(z > 0.0, -v_motor, 0.0)
-        x_c = actuation.sea_compression_from_position(z, c.F_ext, c.k_s, c.k_par)
-        dx_c = actuation.sea_compression_rate(z, dz, c.F_ext, c.k_s, c.k_par)
-        off, doff = release_offset(x_offset, t_release, tau - c.t_sys)
-        return x_c - off, dx_c + doff, dz
+        return sea_drive_diastole(tau, z, c, release)
     if c.thermal:
-        dz = -z / c.tau_c
-        return (*thermal_drive(z, dz, c), dz)
-    x = c.dx * actuation.thermal_cooling(tau, c.t_sys, c.t_cycle, c.tau_c)
-    rate = c.dx * actuation.thermal_cooling_rate(tau, c.t_sys, c.t_cycle, c.tau_c)
+        return thermal_drive_diastole(z, c)
+    x = template_compression(actuation.thermal_cooling(tau, c.t_sys, c.t_cycle, c.tau_c), c)
+    rate = template_compression(actuation.thermal_cooling_rate(tau, c.t_sys, c.t_cycle, c.tau_c), c)
     return x, rate, 0.0
+
+
+def sea_drive_diastole(tau: float, z, c: Coefficients, release):
+    """SEA in its E7 release: (x_drive (m), its rate (m/s), dx_act/dt (m/s)); see :func:`sea_release`."""
+    v_motor, x_offset, t_release = release
+    dz = np.where(z > 0.0, -v_motor, 0.0)
+    x_c = actuation.sea_compression_from_position(z, c.F_ext, c.k_s, c.k_par)
+    dx_c = actuation.sea_compression_rate(z, dz, c.F_ext, c.k_s, c.k_par)
+    off, doff = release_offset(x_offset, t_release, tau - c.t_sys)
+    return x_c - off, dx_c + doff, dz
+
+
+def thermal_drive_diastole(z, c: Coefficients):
+    """TCPA thermal state with the current off: (x_drive (m), its rate (m/s), dθ/dt = −θ/τ_c (1/s))."""
+    dz = -z / c.tau_c
+    x, dx = thermal_drive(z, dz, c)
+    return x, dx, dz
 
 
 def release_offset(x_offset, t_release, t_since, maximum=np.maximum, where=np.where):
@@ -385,7 +418,7 @@ def release_offset(x_offset, t_release, t_since, maximum=np.maximum, where=np.wh
     arrays; ``maximum`` and ``where`` are numpy's, or the physics interface's scalar stand-ins.
     """
     left = maximum(0.0, 1.0 - t_since / t_release)
-    if np.ndim(left) == 0:
+    if isinstance(left, float):  # a float (numpy's float64 is one; so is a compiled kernel's)
         return (x_offset * left, x_offset / t_release) if left > 0.0 else (0.0, 0.0)
     return x_offset * left, where(left > 0.0, x_offset / t_release, 0.0)
 

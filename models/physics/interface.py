@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from softventricle.models.physics import actuation, awk3
+from softventricle.models.physics import actuation, awk3, stepping
 from softventricle.models.physics.awk3 import Coefficients
 from softventricle.models.physics.parameters import TCPAActuator, VentricleParams
 from softventricle.models.physics.solvers import fastest_rate
@@ -153,17 +153,20 @@ def _rates(c: Coefficients, kind: str, xp, st: dict, P, V, z, t):
     return dP, dV, dz, P_wall, Q_in, Q_out
 
 
+def _step_rates(ctx, t, P, V, z):
+    c, kind, xp, st = ctx
+    return _rates(c, kind, xp, st, P, V, z, t)
+
+
 def _rk4(c: Coefficients, kind: str, xp, st: dict, n: int, h: float) -> dict:
-    """``n`` RK4 steps of size h with the action held; returns the new (t, P, V, z)."""
+    """``n`` RK4 steps of size h with the action held; returns the new (t, P, V, z).
+
+    The step is :func:`~softventricle.models.physics.stepping.rk4_step`, the batched solvers' own.
+    """
     P, V, z, t = st["P"], st["V"], st["z"], st["t"]
+    ctx = (c, kind, xp, st)
     for _ in range(n):
-        k1 = _rates(c, kind, xp, st, P, V, z, t)
-        k2 = _rates(c, kind, xp, st, P + 0.5 * h * k1[0], V + 0.5 * h * k1[1], z + 0.5 * h * k1[2], t + 0.5 * h)
-        k3 = _rates(c, kind, xp, st, P + 0.5 * h * k2[0], V + 0.5 * h * k2[1], z + 0.5 * h * k2[2], t + 0.5 * h)
-        k4 = _rates(c, kind, xp, st, P + h * k3[0], V + h * k3[1], z + h * k3[2], t + h)
-        P = P + h / 6.0 * (k1[0] + 2.0 * (k2[0] + k3[0]) + k4[0])
-        V = V + h / 6.0 * (k1[1] + 2.0 * (k2[1] + k3[1]) + k4[1])
-        z = z + h / 6.0 * (k1[2] + 2.0 * (k2[2] + k3[2]) + k4[2])
+        P, V, z = stepping.rk4_step(_step_rates, ctx, t, P, V, z, h, t + h)
         if kind == "sea":
             z = xp.minimum(xp.maximum(z, 0.0), c.x_stop)
         t = t + h

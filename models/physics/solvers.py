@@ -21,7 +21,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from softventricle.models.physics import awk3, units
+from softventricle.models.physics import actuation, awk3, stepping, units
 from softventricle.models.physics.awk3 import Coefficients
 
 
@@ -298,11 +298,19 @@ def ejected(t, P, Q_out, tol: float) -> bool:
 def _outlet_quiet(c: Coefficients, P, tol: float) -> bool:
     """Whether pressures of a cycle that include its every valve switch show no outflow worth a volume.
 
-    If the outlet opened, its opening is among the points (P = P_th); twice the largest excess
-    over P_th, through R2 for a whole cycle, bounds what it can have passed.
+    If the outlet opened, its opening is among the points (P = P_th); twice the outlet's flow at
+    the highest pressure, for a whole cycle, bounds what it can have passed (:func:`outflow_bound`).
     """
-    excess = float(np.max(P)) - float(c.P_th)
-    return excess <= 0.0 or 2.0 * excess / float(c.R2) * float(c.t_cycle) <= 1e-3 * tol
+    return 2.0 * float(outflow_bound(c, np.max(P))) <= 1e-3 * tol
+
+
+def outflow_bound(c: Coefficients, P_peak):
+    """The most the outlet can pass in a cycle (mL) whose pressure never exceeds P_peak (mmHg).
+
+    The outlet valve's flow (:func:`~softventricle.models.physics.awk3.outlet_flow`, Eq. 6) at the
+    peak pressure, for the whole cycle.
+    """
+    return awk3.outlet_flow(P_peak, c) * c.t_cycle
 
 
 def closed_valves(c: Coefficients) -> Coefficients:
@@ -330,8 +338,7 @@ def _fill_reference(c: Coefficients, y, filled: float, t, Y, tol: float, rtol: f
     in (``filled``, mL): a cycle that still fills is below the limit whatever the shut-valve
     estimate says. Returns None if no step is due (``|E·ΔV| ≤ tol``).
     """
-    Q_out = np.maximum(0.0, (Y[0] - c.P_th) / c.R2)
-    if ejected(t, Y[0], Q_out, tol):
+    if ejected(t, Y[0], awk3.outlet_flow(Y[0], c), tol):
         return None
     shut = closed_valves(c)
     grid = np.linspace(0.0, c.t_cycle, FILL_SAMPLES)
@@ -504,60 +511,44 @@ def _take(c: Coefficients, idx: np.ndarray) -> Coefficients:
     return Coefficients(**out)
 
 
-def _rk4_combine(y, k1, k2, k3, k4, sixth):
-    """The RK4 update y + sixth·(k1 + 2·(k2 + k3) + k4), in place on a temporary for arrays."""
-    if isinstance(k2, np.ndarray) and k2.ndim and isinstance(y, np.ndarray):
-        acc = k2 + k3
-        acc *= 2.0
-        acc += k1
-        acc += k4
-        acc *= sixth
-        acc += y
-        return acc
-    return y + sixth * (k1 + 2.0 * (k2 + k3) + k4)
+def _rk4_segment(rate, state: tuple, t0, h, n: int, clamp, on_step) -> tuple:
+    """``n`` steps of :func:`~softventricle.models.physics.stepping.rk4_step` of size h (s) from t0.
 
-
-def _rk4_segment(rate, state: list, t0: float, h: float, n: int, clamp, on_step) -> list:
-    """``n`` classical RK4 steps of size h for a list of state arrays.
-
-    ``rate(tau, state)`` returns the list of their rates, ``clamp`` projects a state back
-    onto its bounds and ``on_step(t, state)`` sees every step.
+    ``rate(ctx, tau, P, V, z)`` gives the rates, ``clamp(P, V, z)`` projects a state back onto
+    its bounds and ``on_step(t, P, V, z)`` sees every step point.
     """
-    half, sixth = 0.5 * h, h / 6.0
+    P, V, z = state
     tau = t0
     for k in range(n):
-        mid, tau_next = tau + half, t0 + (k + 1) * h  # tau_next: bit for bit the next step's tau
-        k1 = rate(tau, state)
-        k2 = rate(mid, [y + half * d for y, d in zip(state, k1, strict=True)])
-        k3 = rate(mid, [y + half * d for y, d in zip(state, k2, strict=True)])
-        k4 = rate(tau_next, [y + h * d for y, d in zip(state, k3, strict=True)])
-        state = [_rk4_combine(y, a, b, cc, d, sixth) for y, a, b, cc, d in zip(state, k1, k2, k3, k4, strict=True)]
-        state = clamp(state)
+        tau_next = t0 + (k + 1) * h  # bit for bit the next step's tau
+        P, V, z = clamp(*stepping.rk4_step(rate, None, tau, P, V, z, h, tau_next))
         tau = tau_next
-        on_step(tau, state)
-    return state
+        on_step(tau, P, V, z)
+    return P, V, z
 
 
 def _refine_peak(P_max: np.ndarray, last: list, P: np.ndarray) -> None:
     """Update the running peak pressure with the step's new sample ``P`` (in place).
 
     A sample that is a local maximum of its neighbours (equal steps, no kink between them) is
-    replaced by the vertex of the parabola through the three, so the peak between step points
-    is found to O(h³) rather than O(h²). ``last`` holds the two previous samples and whether
-    the pressure fell into the previous one (None at the start of a run of equal steps).
+    replaced by the vertex of the parabola through the three
+    (:func:`~softventricle.models.physics.stepping.parabola_peak`), so the peak between step
+    points is found to O(h³) rather than O(h²). ``last`` holds the two previous samples and
+    whether the pressure fell into the previous one (None at the start of a run of equal steps).
     """
     p1, p2, fell = last
     falling = p1 > P
     if fell is not None:
         peak = falling > fell  # rose (or held) into p1, falls after it
         if peak.any():
-            curv = np.where(peak, 2.0 * p1 - p2 - P, 1.0)
-            np.maximum(P_max, np.where(peak, p1 + (P - p2) ** 2 / (8.0 * curv), P_max), out=P_max)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                vertex = stepping.parabola_peak(p2, p1, P)
+            np.maximum(P_max, np.where(peak, vertex, P_max), out=P_max)
     np.maximum(P_max, P, out=P_max)
     last[0], last[1], last[2] = P, p1, falling
 
 
-def _template_drive(c: Coefficients, z, systole: bool):
+def _template_drive(c: Coefficients, systole: bool):
     """The Eq. F8 template's drive pressure as a function of time alone, each time once.
 
     Returns ``drive(tau)``: P_drive (mmHg) in systole, (P_drive, dP_drive/dt) in diastole.
@@ -572,9 +563,9 @@ def _template_drive(c: Coefficients, z, systole: bool):
             if len(memo) > 2:
                 memo.clear()
             if systole:
-                d = c.K * awk3.drive_systole(tau, z, c, False)[0]
+                d = c.K * awk3.drive_systole(tau, None, c, False)[0]
             else:
-                x, dx, _ = awk3.drive_diastole(tau, z, c)
+                x, dx, _ = awk3.drive_diastole(tau, None, c)
                 d = (c.K * x, c.K * dx)
             memo[tau] = d
         return d
@@ -582,7 +573,38 @@ def _template_drive(c: Coefficients, z, systole: bool):
     return drive
 
 
-def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bool = False):
+def _template_table(c: Coefficients, systole: bool, t0: float, h: float, n: int) -> np.ndarray:
+    """The Eq. F8 template at the step points and midpoints of n steps, rows (tau, T, dT/dt).
+
+    Rows 2k, 2k + 1, 2k + 2 are step k's start, midpoint and end, at the times RK4 evaluates
+    them (t0 + k·h, that plus h/2); the compiled kernel reads the drive there.
+    """
+    k = np.arange(n + 1)
+    starts = t0 + k * h
+    times = np.empty(2 * n + 1)
+    times[0::2] = starts
+    times[1::2] = starts[:-1] + 0.5 * h
+    times[0] = t0
+    if systole:
+        T, dT = actuation.thermal_heating(times, c.t_sys, c.tau_h), np.zeros_like(times)
+    else:
+        T = actuation.thermal_cooling(times, c.t_sys, c.t_cycle, c.tau_c)
+        dT = actuation.thermal_cooling_rate(times, c.t_sys, c.t_cycle, c.tau_c)
+    return np.ascontiguousarray(np.stack([times, T, dT], axis=1))
+
+
+BACKENDS = ("numba", "numpy")
+"""The batched solver's backends: the compiled kernel (:mod:`~softventricle.models.physics.kernel`)
+and the numpy array path it is tested against."""
+
+
+def _check_backend(backend: str) -> None:
+    if backend not in BACKENDS:
+        raise ValueError(f"backend={backend!r} is not valid; valid: {', '.join(BACKENDS)}")
+
+
+def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bool = False,
+                   backend: str = "numpy"):
     """One cycle of RK4 for a batch; returns the end state, EDV, P_max, ESV, P_min and samples.
 
     EDV and ESV are the largest and the smallest volume at the step points, the volumes at the
@@ -595,6 +617,9 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bo
     the cycle would be. P_min is, with ``stages``, the lowest pressure at every RK4 stage and
     step point (where the inlet valve may open within a step); without, None (nothing is
     tracked: the hot path).
+
+    ``backend`` integrates each segment with numpy array operations or the compiled kernel
+    (the same steps; ``record`` always takes numpy's, which keeps the samples).
     """
     P_max = P.copy()
     V_max = V.copy()
@@ -602,56 +627,22 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bo
     P_min = P.copy() if stages else None
     rows = [(0.0, P.copy(), V.copy(), z.copy())] if record else None
     z_static = c.kind == "tcpa" and not c.thermal  # the Eq. F8 template: z plays no part
+    compiled = backend == "numba" and not (record or stages)  # the rare top-up's stage minima: numpy's
+    if compiled:
+        from softventricle.models.physics import kernel
+
+        M = kernel.pack(c)
+        mode = kernel.TEMPLATE if z_static else (kernel.SEA if c.kind == "sea" else kernel.THERMAL)
+        P, V, z = P.copy(), V.copy(), z.copy()
+        m = P.shape[0]
+        no_release = np.zeros((3, m))
+        no_table = np.zeros((1, 3))
 
     for t0, t1, systole, advancing in segments(c):
         release = awk3.NO_RELEASE if systole else awk3.sea_release(P, V, z, c)
         if not systole and V_min is None:
             V_min = V.copy()
         extreme, keep = (V_max, np.maximum) if systole else (V_min, np.minimum)
-
-        if z_static:
-            drive = _template_drive(c, z, systole)
-
-            def rate(tau, y, systole=systole, drive=drive):
-                if stages:
-                    np.minimum(P_min, y[0], out=P_min)
-                if systole:
-                    r = awk3.systole_rates_from_drive(y[0], y[1], drive(tau), c, flows=awk3.node_flows_batched)
-                else:
-                    r = awk3.diastole_rates_from_drive(y[0], y[1], *drive(tau), c, flows=awk3.node_flows_batched)
-                return [r[0], r[1]]
-
-            state = [P, V]
-        else:
-
-            def rate(tau, y, systole=systole, advancing=advancing, release=release):
-                if stages:
-                    np.minimum(P_min, y[0], out=P_min)
-                r = _eval(tau, y, c, systole, advancing, release, awk3.node_flows_batched)
-                return [r[0], r[1], r[2]]
-
-            state = [P, V, z]
-
-        if c.kind == "sea":
-
-            def clamp(y, systole=systole):
-                y[2] = np.minimum(y[2], c.x_stop) if systole else np.maximum(y[2], 0.0)
-                return y
-        else:
-
-            def clamp(y):
-                return y
-
-        last = [P, None, None]  # P one and two steps back, within one run of equal steps
-
-        def on_step(t, y, z=z, last=last, extreme=extreme, keep=keep):
-            _refine_peak(P_max, last, y[0])
-            keep(extreme, y[1], out=extreme)
-            if stages:
-                np.minimum(P_min, y[0], out=P_min)
-            if record:
-                rows.append((t, y[0].copy(), y[1].copy(), (y[2] if len(y) > 2 else z).copy()))
-
         # the SEA's E7 release ends (drive rate jumps) at t_sys + t_release, a time of its own
         # for each set: a segment boundary per set, with per-set steps on either side of it
         if c.kind == "sea" and not systole:
@@ -660,13 +651,67 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bo
         else:
             parts = [(t0, t1)]
         for a, b in parts:
-            last[0], last[1], last[2] = state[0], None, None
             n = _steps(0.0, float(np.max(b - a)), dt)
-            state = _rk4_segment(rate, state, a, (b - a) / n, n, clamp, on_step)
-        P, V = state[0], state[1]
-        if not z_static:
-            z = state[2]
+            h = (b - a) / n
+            if compiled:
+                rel = no_release if release is awk3.NO_RELEASE else np.ascontiguousarray(
+                    np.stack([np.broadcast_to(np.asarray(r, dtype=float), (m,)) for r in release]))
+                table = _template_table(c, systole, t0, h, n) if z_static else no_table
+                kernel.segment(mode, systole, advancing, M, P, V, z,
+                               np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=float), (m,))),
+                               np.ascontiguousarray(np.broadcast_to(np.asarray(h, dtype=float), (m,))), n, table,
+                               P_max, extreme, systole, rel)
+                continue
+            P, V, z = _numpy_part(c, P, V, z, a, h, n, systole, advancing, release, z_static, P_max, extreme,
+                                  keep, P_min, rows)
     return P, V, z, V_max, P_max, V_min, P_min, rows
+
+
+def _numpy_part(c: Coefficients, P, V, z, a, h, n: int, systole: bool, advancing: bool, release, z_static: bool,
+                P_max, extreme, keep, P_min, rows):
+    """``n`` RK4 steps of one segment part with numpy arrays; updates P_max, extreme, P_min, rows."""
+    stages = P_min is not None
+    if z_static:
+        drive = _template_drive(c, systole)
+
+        def rate(ctx, tau, P, V, z):
+            if stages:
+                np.minimum(P_min, P, out=P_min)
+            if systole:
+                r = awk3.systole_rates_from_drive(P, V, drive(tau), c, flows=awk3.node_flows_batched)
+            else:
+                r = awk3.diastole_rates_from_drive(P, V, *drive(tau), c, flows=awk3.node_flows_batched)
+            return r[0], r[1], 0.0
+    else:
+
+        def rate(ctx, tau, P, V, z):
+            if stages:
+                np.minimum(P_min, P, out=P_min)
+            r = _eval(tau, (P, V, z), c, systole, advancing, release, awk3.node_flows_batched)
+            return r[0], r[1], r[2]
+
+    if c.kind == "sea":
+
+        def clamp(P, V, z):
+            return P, V, awk3.sea_end_stop(z, c, systole)
+    else:
+
+        def clamp(P, V, z):
+            return P, V, z
+
+    last = [P, None, None]  # P one and two steps back, within one run of equal steps
+    z_held = z
+
+    def on_step(t, P, V, z):
+        _refine_peak(P_max, last, P)
+        keep(extreme, V, out=extreme)
+        if stages:
+            np.minimum(P_min, P, out=P_min)
+        if rows is not None:
+            rows.append((t, P.copy(), V.copy(), (z_held if z_static else z).copy()))
+
+    P, V, z = _rk4_segment(rate, (P, V, 0.0 if z_static else z), a, h, n, clamp, on_step)
+    return P, V, z_held if z_static else z
 
 
 def set_rates(c: Coefficients) -> np.ndarray:
@@ -799,7 +844,8 @@ def check_work(c: Coefficients, solver: str, dt: float = 0.1) -> None:
         raise stiffness_error(c, solver, dt=dt)
 
 
-def _fill_batched(c: Coefficients, quiet: np.ndarray, P, V, z, filled, dt: float, tol: float) -> np.ndarray:
+def _fill_batched(c: Coefficients, quiet: np.ndarray, P, V, z, filled, dt: float, tol: float,
+                  backend: str = "numpy") -> np.ndarray:
     """Top the sets ``quiet`` (that ejected nothing) up to their periodic volume, in place on P, V, z.
 
     ``filled`` is the volume (mL) each set of the batch drew in over its last cycle.
@@ -812,7 +858,8 @@ def _fill_batched(c: Coefficients, quiet: np.ndarray, P, V, z, filled, dt: float
     Pq, Vq, zq = P[quiet], V[quiet], z[quiet]
     lowest = np.full(quiet.size, -np.inf)
     for _ in range(CLOSED_MAX_CYCLES):
-        Pn, _, zn, _, _, _, P_min, _ = _cycle_batched(cq, Pq.copy(), Vq.copy(), zq.copy(), dt, False, stages=True)
+        Pn, _, zn, _, _, _, P_min, _ = _cycle_batched(cq, Pq.copy(), Vq.copy(), zq.copy(), dt, False, stages=True,
+                                                         backend=backend)
         settled = np.max(np.abs(Pn - Pq)) <= 0.1 * tol
         Pq, zq, lowest, P_min = Pn, zn, P_min, np.maximum(P_min, lowest)
         if settled:
@@ -830,7 +877,8 @@ def _fill_batched(c: Coefficients, quiet: np.ndarray, P, V, z, filled, dt: float
     return mask
 
 
-def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycles: int, fill: bool = True):
+def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycles: int, fill: bool = True,
+                      backend: str = "numpy"):
     """Iterate whole cycles of a batch (in place on P, V, z) until each set is periodic.
 
     Converged sets drop out, and every two cycles the slow sets are extrapolated with
@@ -852,15 +900,15 @@ def _iterate_periodic(c: Coefficients, P, V, z, dt: float, tol: float, max_cycle
     for _ in range(max_cycles):
         ca = _take(c, active)
         P0, V0 = P[active], V[active]
-        P1, V1, z1, EDV, P_max, V_min, _, _ = _cycle_batched(ca, P0, V0, z[active], dt, False)
+        P1, V1, z1, EDV, P_max, V_min, _, _ = _cycle_batched(ca, P0, V0, z[active], dt, False, backend=backend)
         err = np.maximum(np.abs(P1 - P0), np.abs(V1 - V0))
         keep = err >= tol
         # sets that ejected nothing: add (or, after a top-up, take back) the volume that brings
         # P_min to P_ref; such a set has not converged until that is done
         if fill:
-            quiet = np.flatnonzero(np.maximum(0.0, P_max - ca.P_th) / ca.R2 * ca.t_cycle <= 1e-3 * tol)
+            quiet = np.flatnonzero(outflow_bound(ca, P_max) <= 1e-3 * tol)
             if quiet.size:
-                step = _fill_batched(ca, quiet, P1, V1, z1, V1 - V0, dt, tol)
+                step = _fill_batched(ca, quiet, P1, V1, z1, V1 - V0, dt, tol, backend)
                 fresh[active[step]] = True
                 keep = keep | step
         done = active[~keep]
@@ -896,6 +944,7 @@ def solve_batched(
     max_cycles: int = 100,
     record: bool = False,
     warm_dt: float = 0.5,
+    backend: str = "numba",
 ) -> BatchResult:
     """Periodic cycles of a batch of parameter sets with fixed-step RK4 (step ``dt`` in s).
 
@@ -906,6 +955,11 @@ def solve_batched(
     The reported metrics are those of the converged (last) cycle; with ``record`` that
     cycle is integrated once more and kept as one :class:`CycleTrace` per set, sampled at
     the step points.
+
+    ``backend`` (:data:`BACKENDS`): ``"numba"`` integrates with the compiled kernel
+    (:mod:`~softventricle.models.physics.kernel`), ``"numpy"`` with numpy array operations, the
+    reference the kernel is tested against; both take the same steps and give the same results
+    to rounding.
 
     Raises:
         ValueError: if ``c`` is a single parameter set; for a bad argument; before
@@ -919,6 +973,7 @@ def solve_batched(
     if c.size is None:
         raise ValueError("solve_batched takes a batch; build one with stack_coefficients")
     _check_iteration(tol, max_cycles)
+    _check_backend(backend)
     if not (isinstance(dt, int | float) and math.isfinite(dt) and 0 < dt <= c.t_cycle):
         raise ValueError(f"dt={dt!r} is out of range: must be in (0, t_cycle = {c.t_cycle:g}] s")
     if not (isinstance(warm_dt, int | float) and math.isfinite(warm_dt) and 0 <= warm_dt <= c.t_cycle):
@@ -939,7 +994,7 @@ def solve_batched(
         sub = c if idx.size == n_sets else _take(c, idx)
         sub_dt = float(np.min(set_dt[idx]))  # the largest step the group's stiffest set allows
         r = _solve_group(sub, sub_dt, min(warm_dt, 2.5 / float(np.max(rates[idx]))) if warm_dt else 0.0,
-                         tol, max_cycles, record)
+                         tol, max_cycles, record, backend)
         EDV[idx], ESV[idx], P_max[idx], EDP[idx], err[idx] = r.EDV, r.ESV, r.P_max, r.EDP, r.periodic_error
         cycles = max(cycles, r.cycles)
         for j, i in enumerate(idx):
@@ -985,13 +1040,13 @@ def _step_groups(level: np.ndarray, min_size: int) -> list[tuple[int, np.ndarray
 
 
 def _solve_group(c: Coefficients, dt: float, warm_dt: float, tol: float, max_cycles: int,
-                 record: bool) -> BatchResult:
+                 record: bool, backend: str = "numpy") -> BatchResult:
     """:func:`solve_batched` for sets that share the step ``dt`` (s)."""
     P, V, z = (np.array(a, dtype=float) for a in awk3.initial_state(c))
     cycles = np.zeros(P.shape[0], dtype=int)
     if warm_dt and warm_dt > dt:
-        cycles += _iterate_periodic(c, P, V, z, warm_dt, 100 * tol, max_cycles, fill=False)[0]
-    fine, err, (EDV, P_max, V_min) = _iterate_periodic(c, P, V, z, dt, tol, max_cycles)
+        cycles += _iterate_periodic(c, P, V, z, warm_dt, 100 * tol, max_cycles, fill=False, backend=backend)[0]
+    fine, err, (EDV, P_max, V_min) = _iterate_periodic(c, P, V, z, dt, tol, max_cycles, backend=backend)
     cycles += fine
     if not (np.all(np.isfinite(P)) and np.all(np.isfinite(V))):
         raise stiffness_error(c, "batched", "the state became non-finite", dt=dt)
