@@ -93,9 +93,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     base = params_from_args(args)
     points = sweep_points(base, args.param, args.values)
     plot = check_plot(args)
-    results = []
-    for v, p in tqdm(points, desc=f"sweep {args.param}", disable=args.quiet or not sys.stderr.isatty()):
-        results.append((v, _run(p, args)))
+    if getattr(args, "solver", None) == "batched":
+        # every value in one batched solve (a sweep shares the cycle's timing, drive and kind)
+        from softventricle.models.physics.simulate import simulate_batch
+
+        results = list(zip([v for v, _ in points], simulate_batch([p for _, p in points]), strict=True))
+    else:
+        results = []
+        for v, p in tqdm(points, desc=f"sweep {args.param}", disable=args.quiet or not sys.stderr.isatty()):
+            results.append((v, _run(p, args)))
     if plot:
         from softventricle.scripts import plots
 

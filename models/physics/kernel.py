@@ -252,19 +252,29 @@ def _template_at(drive, tau):
 
 
 # The right-hand side of each phase and drive, rate(ctx, tau, P, V, z) -> (dP/dt, dV/dt, dz/dt),
-# ctx = (coefficients, SEA release, template drive): one drive formula of awk3, then Eq. 7 or 13.
+# ctx = (coefficients, SEA release, template drive, lowest pressures, set): one drive formula of awk3,
+# then Eq. 7 or 13.
+
+
+@numba.njit(error_model="numpy")  # not inlined by numba: its None test is resolved on its own types
+def _note(low, j, P):
+    """Keep set j's lowest stage pressure in low[j] (a top-up's cycle; low is None otherwise, compiled away)."""
+    if low is not None:
+        low[j] = min(low[j], P)
 
 
 @_inline
 def _template_systole(ctx, tau, P, V, z):
-    c, _, drive = ctx
+    _note(ctx[3], ctx[4], P)
+    c, _, drive, _, _ = ctx
     r = _rates_systole(P, V, _template_compression(_template_at(drive, tau)[0], c), c)
     return r[0], r[1], 0.0
 
 
 @_inline
 def _template_diastole(ctx, tau, P, V, z):
-    c, _, drive = ctx
+    _note(ctx[3], ctx[4], P)
+    c, _, drive, _, _ = ctx
     T, dT = _template_at(drive, tau)
     r = _rates_diastole(P, V, _template_compression(T, c), _template_compression(dT, c), c)
     return r[0], r[1], 0.0
@@ -272,6 +282,7 @@ def _template_diastole(ctx, tau, P, V, z):
 
 @_inline
 def _sea_advance(ctx, tau, P, V, z):
+    _note(ctx[3], ctx[4], P)
     c = ctx[0]
     x, dz = _sea_systole(z, c, True)
     r = _rates_systole(P, V, x, c)
@@ -280,6 +291,7 @@ def _sea_advance(ctx, tau, P, V, z):
 
 @_inline
 def _sea_hold(ctx, tau, P, V, z):
+    _note(ctx[3], ctx[4], P)
     c = ctx[0]
     x, dz = _sea_systole(z, c, False)
     r = _rates_systole(P, V, x, c)
@@ -288,7 +300,8 @@ def _sea_hold(ctx, tau, P, V, z):
 
 @_inline
 def _sea_release(ctx, tau, P, V, z):
-    c, release, _ = ctx
+    _note(ctx[3], ctx[4], P)
+    c, release, _, _, _ = ctx
     x, dx, dz = _sea_diastole(tau, z, c, release)
     r = _rates_diastole(P, V, x, dx, c)
     return r[0], r[1], dz
@@ -296,6 +309,7 @@ def _sea_release(ctx, tau, P, V, z):
 
 @_inline
 def _thermal_on(ctx, tau, P, V, z):
+    _note(ctx[3], ctx[4], P)
     c = ctx[0]
     x, dz = _thermal_systole(z, c)
     r = _rates_systole(P, V, x, c)
@@ -304,6 +318,7 @@ def _thermal_on(ctx, tau, P, V, z):
 
 @_inline
 def _thermal_off(ctx, tau, P, V, z):
+    _note(ctx[3], ctx[4], P)
     c = ctx[0]
     x, dx, dz = _thermal_diastole(z, c)
     r = _rates_diastole(P, V, x, dx, c)
@@ -319,9 +334,10 @@ def _chunk(rate, lo, hi, args):
     is (3, N): the SEA's (v_motor, x_offset, t_release). At every step point the peak pressure
     is refined where the previous point was a local maximum (p1, p2, fell: the last two
     pressures and whether the pressure fell into the last), and the volume extreme kept.
-    ``args`` = (sea, systole, keep_max, M, P, V, z, a, h, n, table, P_max, V_ext, release, p1, p2, fell).
+    With P_min an array (else None) it also keeps each set's lowest pressure at every RK4 stage.
+    ``args`` = (sea, systole, keep_max, M, P, V, z, a, h, n, table, P_max, V_ext, release, p1, p2, fell, P_min).
     """
-    sea, systole, keep_max, M, P, V, z, a, h, n, table, P_max, V_ext, release, p1, p2, fell = args
+    sea, systole, keep_max, M, P, V, z, a, h, n, table, P_max, V_ext, release, p1, p2, fell, P_min = args
     lo, hi = np.uintp(lo), np.uintp(hi)  # unsigned indices: no wraparound test, so the loop vectorises
     for j in range(lo, hi):
         p1[j] = P[j]
@@ -334,9 +350,10 @@ def _chunk(rate, lo, hi, args):
             ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
         for j in range(lo, hi):
             c = _column(M, j)
-            ctx = (c, (release[0, j], release[1, j], release[2, j]), tab)
+            ctx = (c, (release[0, j], release[1, j], release[2, j]), tab, P_min, j)
             tau = a[j] + k * h[j] if k else a[j]
             Pn, Vn, zn = _rk4_step(rate, ctx, tau, P[j], V[j], z[j], h[j], a[j] + (k + 1) * h[j])
+            _note(P_min, j, Pn)
             if sea:
                 zn = _sea_end_stop(zn, c, systole)
             falling = p1[j] > Pn
@@ -408,21 +425,23 @@ def chunk_size(m: int, n_threads: int) -> int:
 
 
 def segment(mode: int, systole: bool, advancing: bool, M: np.ndarray, P, V, z, a, h, n: int, table,
-            P_max, V_ext, keep_max: bool, release) -> None:
+            P_max, V_ext, keep_max: bool, release, P_min: np.ndarray | None = None) -> None:
     """``n`` RK4 steps of a batch, in place on P, V, z (and the peak P_max, the volume extreme V_ext).
 
     ``mode`` is the drive (:data:`TEMPLATE`, :data:`THERMAL`, :data:`SEA`); M the packed
     coefficients (:func:`pack`); a, h each set's start time and step (s); table the template's
     drive (:func:`~softventricle.models.physics.solvers._template_table`); release (3, N) the
-    SEA's E7 release. Threads (:func:`threads`) run over chunks of sets; the sets are
-    independent within a segment, so the result does not depend on the chunking. Compiled on
-    first call, then cached on disk.
+    SEA's E7 release; P_min, if given, takes each set's lowest pressure at every RK4 stage.
+    Threads (:func:`threads`) run over chunks of sets; the sets are independent within a
+    segment, so the result does not depend on the chunking. Compiled on first call, then
+    cached on disk.
     """
     global _pool
     run = RUNNERS[(mode, systole, advancing)]
     m = P.shape[0]
     p1, p2, fell = np.empty(m), np.empty(m), np.empty(m, dtype=np.bool_)
-    args = (mode == SEA, systole, keep_max, M, P, V, z, a, h, n, table, P_max, V_ext, release, p1, p2, fell)
+    args = (mode == SEA, systole, keep_max, M, P, V, z, a, h, n, table, P_max, V_ext, release, p1, p2, fell,
+            P_min)
     n_threads = threads()
     size = chunk_size(m, n_threads)
     bounds = [(lo, min(m, lo + size)) for lo in range(0, m, size)]

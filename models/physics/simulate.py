@@ -82,6 +82,17 @@ def simulate(params: VentricleParams, solver: str = "reference", samples: int = 
     return CycleResult(params, trace, compute_metrics(trace), solver)
 
 
+def simulate_batch(batch: list[VentricleParams], backend: str = "numba") -> list[CycleResult]:
+    """The periodic cycles of many parameter sets in one batched solve, each with its trace and metrics.
+
+    What :func:`simulate` with ``solver="batched"`` gives each set, from one
+    :func:`~softventricle.models.physics.solvers.solve_batched` call for all of them (a batch
+    shares its timing, drive and kind; see ``stack_coefficients``).
+    """
+    traces = solve_batched(stack_coefficients(batch), record=True, backend=backend).traces
+    return [CycleResult(p, tr, compute_metrics(tr), "batched") for p, tr in zip(batch, traces, strict=True)]
+
+
 def simulate_many(batch: list[VentricleParams], dt: float = 0.05) -> dict[str, np.ndarray]:
     """SV, P_max, EDV, ESV and EDP of many parameter sets at once (batched solver)."""
     r = solve_batched(stack_coefficients(batch), dt=dt)

@@ -458,15 +458,22 @@ def _check_finite(c: Coefficients, y, cycle: int) -> None:
 
 
 def _trace(c: Coefficients, t, Y, cycles: int, err: float) -> CycleTrace:
+    """A :class:`CycleTrace` from the samples (t, Y) of one set, the rates evaluated on arrays.
+
+    The samples of each segment (motor advancing, systole, diastole) go through the right-hand
+    side at once, as the batched solver's sets do.
+    """
     P, V, z = Y
     at_es = (np.interp(c.t_sys, t, Y[k]) for k in range(3))
     release = awk3.sea_release(*at_es, c)
     out = np.empty((4, t.size))
-    for k, tk in enumerate(t):
-        systole = tk < c.t_sys
-        advancing = c.kind == "sea" and tk < c.t_adv
-        dP, _, _, P_wall, Q_in, Q_out = _eval(tk, (P[k], V[k], z[k]), c, systole, advancing, release)
-        out[:, k] = dP, P_wall, Q_in, Q_out
+    systole = t < c.t_sys
+    advancing = systole & (t < c.t_adv) if c.kind == "sea" else np.zeros(t.size, dtype=bool)
+    for mask, in_systole, adv in ((advancing, True, True), (systole & ~advancing, True, False),
+                                  (~systole, False, False)):
+        if mask.any():
+            dP, _, _, P_wall, Q_in, Q_out = _eval(t[mask], (P[mask], V[mask], z[mask]), c, in_systole, adv, release)
+            out[:, mask] = np.broadcast_arrays(dP, P_wall, Q_in, Q_out)
     dPdt, P_wall, Q_in, Q_out = out
     return trace_from_samples(c, t, P, V, z, dPdt, P_wall, Q_in, Q_out, cycles, err)
 
@@ -627,7 +634,7 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bo
     P_min = P.copy() if stages else None
     rows = [(0.0, P.copy(), V.copy(), z.copy())] if record else None
     z_static = c.kind == "tcpa" and not c.thermal  # the Eq. F8 template: z plays no part
-    compiled = backend == "numba" and not (record or stages)  # the rare top-up's stage minima: numpy's
+    compiled = backend == "numba" and not record
     if compiled:
         from softventricle.models.physics import kernel
 
@@ -660,7 +667,7 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bo
                 kernel.segment(mode, systole, advancing, M, P, V, z,
                                np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=float), (m,))),
                                np.ascontiguousarray(np.broadcast_to(np.asarray(h, dtype=float), (m,))), n, table,
-                               P_max, extreme, systole, rel)
+                               P_max, extreme, systole, rel, P_min)
                 continue
             P, V, z = _numpy_part(c, P, V, z, a, h, n, systole, advancing, release, z_static, P_max, extreme,
                                   keep, P_min, rows)
@@ -1053,7 +1060,8 @@ def _solve_group(c: Coefficients, dt: float, warm_dt: float, tol: float, max_cyc
     traces = None
     if record:
         rows = _cycle_batched(c, P, V, z, dt, True)[-1]
-        traces = [_batched_trace(c, rows, i, int(cycles[i]), float(err[i])) for i in range(P.shape[0])]
+        samples = _row_samples(rows, P.shape[0])
+        traces = [_batched_trace(c, samples, i, int(cycles[i]), float(err[i])) for i in range(P.shape[0])]
     return BatchResult(
         EDV=EDV,
         ESV=V_min,
@@ -1066,8 +1074,14 @@ def _solve_group(c: Coefficients, dt: float, warm_dt: float, tol: float, max_cyc
     )
 
 
-def _batched_trace(c: Coefficients, rows, i: int, cycles: int, err: float) -> CycleTrace:
-    one = _one(c, i)
-    t = np.array([r[0][i] if np.ndim(r[0]) else r[0] for r in rows])
-    Y = np.array([[r[1][i], r[2][i], r[3][i]] for r in rows]).T
-    return _trace(one, t, Y, cycles, err)
+def _row_samples(rows, n_sets: int) -> np.ndarray:
+    """The recorded step points as one (4, samples, sets) array: t, P, V, z."""
+    out = np.empty((4, len(rows), n_sets))
+    for k, row in enumerate(rows):
+        for q in range(4):
+            out[q, k] = row[q]  # t is a float, or per set where the SEA's release splits the steps
+    return out
+
+
+def _batched_trace(c: Coefficients, samples: np.ndarray, i: int, cycles: int, err: float) -> CycleTrace:
+    return _trace(_one(c, i), samples[0, :, i].copy(), samples[1:, :, i].copy(), cycles, err)
