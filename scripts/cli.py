@@ -133,8 +133,12 @@ def cmd_figures(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     """``ventricle bench``: solver speed and accuracy."""
-    from softventricle.scripts.bench import format_bench, run_bench
+    from softventricle.scripts.bench import format_bench, format_million, run_bench, run_million
 
+    if args.million:
+        r = run_million(n_sets=100_000 if args.quick else 1_000_000)
+        print(json.dumps(r) if args.json else format_million(r))
+        return 0
     r = run_bench(quick=args.quick)
     print(json.dumps(r) if args.json else format_bench(r))
     return 0
@@ -193,6 +197,8 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="solver speed and accuracy")
     add_output_options(b, plot=False, mkdir=False)
     b.add_argument("--quick", action="store_true", help="1,000 sets instead of 10,000 (smoke run)")
+    b.add_argument("--million", action="store_true",
+                   help="only 10^6 periodic TCPA sets in chunks of 20,000 (bounded memory): wall time, peak RSS")
     b.set_defaults(func=cmd_bench)
 
     d = sub.add_parser("demo", help="TCPA baseline and SEA preload sweep, table and PNGs")

@@ -398,7 +398,8 @@ def run_rigid_bench(repeats: int = 5, render_frames: int = 120, preset: str = "t
     the coupled cycle's own trajectory, restored at every control step, no coupling),
     ``bare_mj_step_per_s`` (the same from rest with nothing driven), ``coupled_step_per_s``,
     ``coupling_overhead`` (coupled / bare-trajectory time per step; what the coupling adds to
-    the same mechanics) and ``coupling_overhead_vs_rest`` (coupled / bare from rest),
+    the same mechanics) and ``coupling_overhead_vs_rest`` = ``rigid_cycle_vs_bare_mj_step``
+    (the coupled cycle / bare mj_step from rest for the same number of steps; goal ≤ 1.35),
     ``render_fps`` (the video path: 480x480 view of the rig plus the 480x480 P-V panel, 960x480),
     ``bare_render_fps`` and ``render_cost_ratio`` (MuJoCo's bare render of the physics model
     at the same view size, measured side by side), and ``cycle_wall_s``,
@@ -456,13 +457,16 @@ def run_rigid_bench(repeats: int = 5, render_frames: int = 120, preset: str = "t
         "coupled_step_per_s": n / t_cyc,
         "coupling_overhead": t_cyc / med(replay),
         "coupling_overhead_vs_rest": t_cyc / med(bare),
+        # the rigid backend's cycle against bare mj_step on the same model, the same number of
+        # steps, measured side by side (the absolute cycle time depends on the machine's load)
+        "rigid_cycle_vs_bare_mj_step": t_cyc / med(bare),
         "sea_realtime_factor": sea.c.t_cycle / med(sea_t),
         "render_size": [480, 960],
     }
     out.update(measure_render_fps(params, 480, 480, frames=render_frames, repeats=max(1, min(3, repeats))))
     out["goals"] = {
         "coupling_overhead<=2": out["coupling_overhead"] <= 2.0,
-        "cycle_wall_s<0.1": out["cycle_wall_s"] < 0.1,
+        "rigid_cycle_vs_bare_mj_step<=1.35": out["rigid_cycle_vs_bare_mj_step"] <= 1.35,
         "render_fps>=60": out["render_fps"] >= 60.0,
     }
     return out
@@ -480,7 +484,8 @@ def format_bench(result: dict[str, Any]) -> str:
             f"from rest {r['bare_mj_step_per_s'] / 1e3:.0f} k/s "
             f"(C loop {r['bare_mj_step_nstep_per_s'] / 1e3:.0f} k/s), "
             f"coupled {r['coupled_step_per_s'] / 1e3:.0f} k/s: coupling overhead {r['coupling_overhead']:.2f}x "
-            f"({r['coupling_overhead_vs_rest']:.2f}x against the bare step from rest)",
+            f"({r['rigid_cycle_vs_bare_mj_step']:.2f}x against the bare step from rest: rigid_cycle_vs_bare_mj_step, "
+            "goal ≤ 1.35)",
             f"  SEA real-time factor {r['sea_realtime_factor']:.0f}",
             f"  render {r['render_size'][1]}x{r['render_size'][0]} (480x480 view of the rig + P-V panel): "
             f"{r['render_fps']:.0f} frames/s; bare MuJoCo render of the physics model "

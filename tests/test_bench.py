@@ -24,15 +24,29 @@ def test_random_sets_are_seeded_and_span_the_documented_ranges():
 
 
 def test_reduced_bench_measures_every_key_and_its_accuracy_holds():
-    r = run_reduced_bench(n_sets=200, n_check=3, repeats=1)
-    for key in ("batched_s_10000", "plain_rk4_one_cycle_s", "reference_s_per_cycle", "reference_s_per_periodic_set"):
+    r = run_reduced_bench(n_sets=200, n_check=3, repeats=1, n_sea=16)
+    for key in ("batched_s_10000", "plain_rk4_one_cycle_s", "reference_s_per_cycle", "reference_s_per_periodic_set",
+                "batched_numpy_s_10000", "batched_speedup_vs_numpy", "batched_s_10000_sea"):
         assert math.isfinite(r[key]) and r[key] > 0, key  # a skipped measurement would read 0 or nan
+    # the kernel and the numpy path on the same sets: the same results
+    assert r["kernel_vs_numpy_max_rel_diff"] <= 1e-12 and r["n_sea"] == 16
     assert r["n_checked"] == 3 and r["batched_cycles_max"] >= 2
     # the batched solver against the reference on the checked sets: the accuracy the bench reports
     assert 0 < r["max_rel_err_SV"] < r["goal_max_rel_err"] and 0 < r["max_rel_err_P_max"] < r["goal_max_rel_err"]
     text = format_bench(r)
     assert f"{r['speedup']:.0f}x" in text and f"{r['max_rel_err_SV']:.2e}" in text
-    assert "[scaled from 200 sets" in text
+    assert "[scaled from 200 sets" in text and "[scaled from 16 sets]" in text
+
+
+def test_million_chunks_are_distinct_seeded_batches_of_bounded_size():
+    from softventricle.scripts.bench import million_chunks
+
+    a = list(million_chunks(250, 100, seed=0))
+    b = list(million_chunks(250, 100, seed=0))
+    assert [c.size for c in a] == [100, 100, 50]
+    assert all(np.array_equal(x.R2, y.R2) for x, y in zip(a, b, strict=True))
+    r2 = np.concatenate([c.R2 for c in a])
+    assert np.unique(r2).size == 250  # every set differs
 
 
 @pytest.mark.slow

@@ -499,7 +499,7 @@ def test_rigid_bench_reports_every_key():
                 "bare_render_fps", "cycle_wall_s"):
         assert math.isfinite(r[key]) and r[key] > 0, key
     assert r["steps_per_cycle"] == 30_000 and r["render_size"] == [480, 960]
-    assert set(r["goals"]) == {"coupling_overhead<=2", "cycle_wall_s<0.1", "render_fps>=60"}
+    assert set(r["goals"]) == {"coupling_overhead<=2", "rigid_cycle_vs_bare_mj_step<=1.35", "render_fps>=60"}
     # the overheads are ratios of the rates reported beside them, against the same trajectory and at rest
     assert r["coupling_overhead"] == pytest.approx(r["bare_mj_step_trajectory_per_s"] / r["coupled_step_per_s"])
     assert r["coupling_overhead_vs_rest"] == pytest.approx(r["bare_mj_step_per_s"] / r["coupled_step_per_s"])
