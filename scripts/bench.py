@@ -20,24 +20,28 @@ from softventricle.models.physics.parameters import VentricleParams, get_preset,
 from softventricle.models.physics.solvers import _cycle_batched, _one, _take, solve_batched, solve_reference
 
 
+def _random_sets(preset: str, n: int, seed: int, actuator) -> list[VentricleParams]:
+    """``n`` seeded sets around a preset: R1, R3, R4, C1, C2 × 0.7–1.3, R2 × 0.5–2, then ``actuator(rng)``."""
+    rng = np.random.default_rng(seed)
+    base = get_preset(preset)
+    h = base.hydraulics
+    out = []
+    for _ in range(n):
+        circuit = {"R1": h.R1 * rng.uniform(0.7, 1.3), "R2": h.R2 * rng.uniform(0.5, 2.0),
+                   "R3": h.R3 * rng.uniform(0.7, 1.3), "R4": h.R4 * rng.uniform(0.7, 1.3),
+                   "C1": h.C1 * rng.uniform(0.7, 1.3), "C2": h.C2 * rng.uniform(0.7, 1.3)}
+        out.append(with_overrides(base, {**circuit, **actuator(rng)}))
+    return out
+
+
 def random_tcpa_sets(n: int, seed: int = 0) -> list[VentricleParams]:
     """``n`` random TCPA parameter sets around the preset (seeded).
 
     Varied: R1, R2, R3, R4, C1, C2 (±30–50 %), φ_M in 3..8, F_ext in 0–10 N, I in
     0.40–0.47 A. Timing and thermal constants stay shared, as a batch requires.
     """
-    rng = np.random.default_rng(seed)
-    base = get_preset("tcpa")
-    h = base.hydraulics
-    out = []
-    for _ in range(n):
-        out.append(with_overrides(base, {
-            "R1": h.R1 * rng.uniform(0.7, 1.3), "R2": h.R2 * rng.uniform(0.5, 2.0),
-            "R3": h.R3 * rng.uniform(0.7, 1.3), "R4": h.R4 * rng.uniform(0.7, 1.3),
-            "C1": h.C1 * rng.uniform(0.7, 1.3), "C2": h.C2 * rng.uniform(0.7, 1.3),
-            "phi_M": int(rng.integers(3, 9)), "F_ext": rng.uniform(0.0, 10.0), "I": rng.uniform(0.40, 0.47),
-        }))
-    return out
+    return _random_sets("tcpa", n, seed, lambda rng: {
+        "phi_M": int(rng.integers(3, 9)), "F_ext": rng.uniform(0.0, 10.0), "I": rng.uniform(0.40, 0.47)})
 
 
 def random_sea_sets(n: int, seed: int = 0) -> list[VentricleParams]:
@@ -46,19 +50,9 @@ def random_sea_sets(n: int, seed: int = 0) -> list[VentricleParams]:
     Varied: R1, R3, R4, C1, C2 (±30 %), R2 (× 0.5–2), φ_M in 0..4, F_ext in 0–10 N, x_ED in
     15–20 mm (Fig. 4b's range), duty 0.9–1 (PWM 232–255, Fig. S5c). Timing stays shared.
     """
-    rng = np.random.default_rng(seed)
-    base = get_preset("sea")
-    h = base.hydraulics
-    out = []
-    for _ in range(n):
-        out.append(with_overrides(base, {
-            "R1": h.R1 * rng.uniform(0.7, 1.3), "R2": h.R2 * rng.uniform(0.5, 2.0),
-            "R3": h.R3 * rng.uniform(0.7, 1.3), "R4": h.R4 * rng.uniform(0.7, 1.3),
-            "C1": h.C1 * rng.uniform(0.7, 1.3), "C2": h.C2 * rng.uniform(0.7, 1.3),
-            "phi_M": int(rng.integers(0, 5)), "F_ext": rng.uniform(0.0, 10.0), "x_ED": rng.uniform(0.015, 0.02),
-            "duty": rng.uniform(0.9, 1.0),
-        }))
-    return out
+    return _random_sets("sea", n, seed, lambda rng: {
+        "phi_M": int(rng.integers(0, 5)), "F_ext": rng.uniform(0.0, 10.0), "x_ED": rng.uniform(0.015, 0.02),
+        "duty": rng.uniform(0.9, 1.0)})
 
 
 def _median_time(fn, repeats: int) -> tuple[float, Any]:
