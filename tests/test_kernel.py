@@ -87,3 +87,15 @@ def test_the_cache_folder_falls_back_when_one_is_not_writable(tmp_path):
 
 def test_the_cache_is_keyed_by_the_formula_sources():
     assert kernel.CACHE_DIR is None or kernel.CACHE_DIR.name == f"kernel-{kernel.formula_hash()}"
+
+
+def test_simulate_batch_gives_each_set_what_simulate_gives_it():
+    from softventricle.models.physics.simulate import simulate, simulate_batch
+
+    sets = random_tcpa_sets(3, seed=9)
+    together = simulate_batch(sets)  # one solve; the batch's step is its stiffest set's
+    for p, many in zip(sets, together, strict=True):
+        one, alone = simulate(p, solver="batched"), simulate_batch([p])[0]
+        for key in ("SV", "P_max", "EDV", "ESV", "EDP"):
+            assert alone.metrics[key] == one.metrics[key], key
+            assert many.metrics[key] == pytest.approx(one.metrics[key], rel=1e-3, abs=1e-3), key

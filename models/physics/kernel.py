@@ -7,7 +7,9 @@ results equal the numpy path's (``backend="numpy"``, the reference) to rounding 
 1e-12 relative on both presets). Threads run over chunks of sets (compiled with ``nogil``, a pool
 of numba's thread count); within a chunk the loop over sets is innermost, one step at a time, so
 it vectorises (4 doubles a lane on AVX2). Each right-hand side has its own compiled entry point,
-compiled on first use: a run of the TCPA template compiles only the template's two.
+compiled on first use: a run of the TCPA template compiles only the template's two. (Not
+numba's ``prange``: its parallel region would hold the right-hand side as a run-time value,
+which keeps numba's disk cache from loading in a new process.)
 
 *Each formula once.* Nothing here writes physics. The right-hand side is the Python source of
 :mod:`~softventricle.models.physics.awk3` and :mod:`~softventricle.models.physics.actuation`,
