@@ -236,6 +236,18 @@ def _writable(directory: Path, name: str, path: Path) -> None:
     os.unlink(probe)
 
 
+class MissingDirectoryError(ValueError):
+    """An output's directory does not exist and may not be created (``mkdir`` false).
+
+    ``base`` names the output and the directory; the message adds how a caller of the library
+    allows the directory to be made (``mkdir=True``), and the CLI words it with its option.
+    """
+
+    def __init__(self, base: str) -> None:
+        super().__init__(f"{base} (create it or pass mkdir=True)")
+        self.base = base
+
+
 def check_output_path(path: str | Path, suffixes: Sequence[str] | None, mkdir: bool = False,
                       name: str = "out") -> Path:
     """Check an output path before anything is computed; nothing is created.
@@ -249,6 +261,7 @@ def check_output_path(path: str | Path, suffixes: Sequence[str] | None, mkdir: b
     just before writing).
 
     Raises:
+        MissingDirectoryError: a missing directory without ``mkdir``.
         ValueError: ``"NAME='PATH': ..."`` for the first problem.
     """
     path = Path(path)
@@ -268,8 +281,7 @@ def check_output_path(path: str | Path, suffixes: Sequence[str] | None, mkdir: b
     if directory.exists():
         raise ValueError(f"{name}={str(path)!r}: {str(directory)!r} is not a directory")
     if not mkdir:
-        raise ValueError(f"{name}={str(path)!r}: directory {str(directory)!r} does not exist "
-                         "(create it or pass --mkdir)")
+        raise MissingDirectoryError(f"{name}={str(path)!r}: directory {str(directory)!r} does not exist")
     ancestor = directory.parent
     while not ancestor.exists() and ancestor != ancestor.parent:
         ancestor = ancestor.parent

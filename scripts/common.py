@@ -27,14 +27,13 @@ import os
 from pathlib import Path
 from typing import Any
 
-from softventricle.models.datafiles import check_output_path
+from softventricle.models.datafiles import MissingDirectoryError, check_output_path
 from softventricle.models.physics.metrics import METRIC_UNITS
 from softventricle.models.physics.parameters import (
     PARAMETERS,
     VentricleParams,
     get_preset,
     parameter_set_by,
-    parse_values,
     with_overrides,
 )
 
@@ -111,6 +110,20 @@ def parse_assignments(items: list[str], option: str = "--set") -> dict[str, str]
     return out
 
 
+def parse_values(text: str, option: str = "--values") -> list[str]:
+    """``"1, 2,4"`` -> ``["1", "2", "4"]``: a comma-separated list with no empty item.
+
+    Raises:
+        ValueError: naming ``option`` for an empty list or an empty item (``1,,2``).
+    """
+    items = [v.strip() for v in str(text).split(",")]
+    if not any(items):
+        raise ValueError(f"{option} {text!r} is malformed: expected a comma-separated list, e.g. 1,2,4")
+    if not all(items):
+        raise ValueError(f"{option} {text!r} is malformed: item {items.index('') + 1} is empty (expected e.g. 1,2,4)")
+    return items
+
+
 def parse_range(name: str, text: str, centre: float) -> tuple[float, float]:
     """``"LO:HI"`` (absolute) or ``"P%"`` (± P per cent around ``centre``) as (lo, hi).
 
@@ -162,17 +175,32 @@ def sweep_points(base: VentricleParams, param: str, text: str) -> list[tuple[str
     return [(v, with_overrides(base, {param: v})) for v in parse_values(text)]
 
 
+@contextlib.contextmanager
+def mkdir_worded():
+    """A missing output directory refused with the CLI's way to allow it (``--mkdir``)."""
+    try:
+        yield
+    except MissingDirectoryError as exc:
+        raise ValueError(f"{exc.base} (create it or pass --mkdir)") from None
+
+
+def check_output_option(path: str | Path, suffixes: tuple[str, ...] | None, mkdir: bool, option: str) -> Path:
+    """:func:`~softventricle.models.datafiles.check_output_path` for a command-line ``option``."""
+    with mkdir_worded():
+        return check_output_path(path, suffixes, mkdir, option)
+
+
 def check_plot(args: argparse.Namespace, attr: str = "plot") -> Path | None:
     """The checked ``--plot`` path (suffix, directory, writable), or None; nothing is created."""
     path = getattr(args, attr, None)
     if path is None:
         return None
-    return check_output_path(path, PLOT_SUFFIXES, getattr(args, "mkdir", False), f"--{attr}")
+    return check_output_option(path, PLOT_SUFFIXES, getattr(args, "mkdir", False), f"--{attr}")
 
 
 def check_out_dir(args: argparse.Namespace, attr: str = "out") -> Path:
     """The checked output directory of ``--out`` (it must exist unless ``--mkdir``); nothing is created."""
-    return check_output_path(getattr(args, attr), None, getattr(args, "mkdir", False), f"--{attr}")
+    return check_output_option(getattr(args, attr), None, getattr(args, "mkdir", False), f"--{attr}")
 
 
 def make_parent(path: Path | None, args: argparse.Namespace, is_dir: bool = False) -> None:

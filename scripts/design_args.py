@@ -15,7 +15,8 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 from softventricle.models.design.design import MAX_AXIS_VALUES, check_axis
-from softventricle.models.physics.parameters import PARAMETERS, parse_values
+from softventricle.models.physics.parameters import PARAMETERS
+from softventricle.scripts.common import parse_values
 
 OPTIONS: dict[str, str] = {
     "target_sv": "--target-sv",

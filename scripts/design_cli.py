@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from softventricle.models.datafiles import check_output_path, read_json
+from softventricle.models.datafiles import read_json
 from softventricle.models.design import design as design_mod
 from softventricle.models.design import identify as ident
 from softventricle.models.design import isometric as iso
@@ -41,6 +41,7 @@ from softventricle.scripts.common import (
     UsageError,
     add_model_options,
     add_output_options,
+    check_output_option,
     check_plot,
     make_parent,
     params_from_args,
@@ -224,7 +225,7 @@ def cmd_isometric(args: argparse.Namespace) -> int:
     iso.check_options(args.length, args.coils, args.shear_modulus, args.prestrain)
     plot = check_plot(args)
     if args.write_type and args.types_file:
-        check_output_path(args.types_file, (".json",), args.mkdir, "--types-file")
+        check_output_option(args.types_file, (".json",), args.mkdir, "--types-file")
     with types_file(args.types_file):
         data = iso.read_isometric_csv(args.data)
         fit = iso.fit_isometric(data, args.length)

@@ -24,7 +24,7 @@ import numpy as np
 from softventricle.models.physics import mjcf
 from softventricle.models.physics.metrics import METRIC_UNITS
 from softventricle.models.physics.mjcf import RigidConfig
-from softventricle.models.physics.parameters import get_preset, parse_values, with_overrides
+from softventricle.models.physics.parameters import get_preset, with_overrides
 from softventricle.models.physics.rigid import MODE_EFFECTS, RigidVentricle, run_cycle, simulate_rigid
 from softventricle.models.physics.simulate import simulate
 from softventricle.scripts.common import (
@@ -35,8 +35,10 @@ from softventricle.scripts.common import (
     add_sweep_options,
     check_plot,
     make_parent,
+    mkdir_worded,
     not_with,
     params_from_args,
+    parse_values,
     resolve_backend,
 )
 
@@ -306,7 +308,9 @@ def cmd_render(args: argparse.Namespace) -> int:
     if args.stills is not None:
         not_with(args, "--stills", {"preset": None, "set": [], "cycles": None, "camera": None, "traces": False,
                                     "fps": None, "speed": None})
-        make_parent(check_stills_dir(args.stills, args.mkdir), args, is_dir=True)  # undone if interrupted
+        with mkdir_worded():
+            stills_dir = check_stills_dir(args.stills, args.mkdir)
+        make_parent(stills_dir, args, is_dir=True)  # undone if interrupted
         paths = render_stills(args.stills, width=args.width, height=args.height, mode=args.coupling, mkdir=args.mkdir)
         if args.json:
             json.dump({"stills": [str(p) for p in paths]}, sys.stdout)
@@ -315,7 +319,8 @@ def cmd_render(args: argparse.Namespace) -> int:
             for path in paths:
                 print(f"wrote {path}")
         return 0
-    out = check_output(args.out, args.mkdir)  # before anything is simulated
+    with mkdir_worded():
+        out = check_output(args.out, args.mkdir)  # before anything is simulated
     params = params_from_args(args)
     make_parent(out, args)  # undone if interrupted
     info = render_video(

@@ -25,10 +25,8 @@ from softventricle.scripts.design_args import Progress, as_option
 ROOT = Path(__file__).resolve().parents[1]
 DESIGN = ["design", "--preset", "tcpa", "--target-sv", "9", "--target-pmax", "37"]
 
-NOT_YET = {
-    "models/datafiles.py",  # "--mkdir" in check_output_path's message: to be moved to scripts/ (issue 17)
-}
-"""Modules whose option wording is being moved to scripts/ in main; drop each once it is."""
+NOT_YET: set[str] = set()
+"""Modules whose option wording is still to be moved to scripts/ (none left)."""
 
 
 def _option_literals(path: Path):

@@ -470,3 +470,15 @@ def test_render_writes_no_progress_bar_into_a_redirected_stderr(tmp_path, capsys
     assert main(argv) == 0
     captured = capsys.readouterr()
     assert captured.err == "" and captured.out.startswith(f"wrote {out}")
+
+
+def test_a_missing_output_directory_is_worded_for_its_caller(tmp_path, capsys):
+    """The library says how a caller allows the directory (mkdir=True); the CLI says --mkdir."""
+    from softventricle.models.datafiles import MissingDirectoryError, check_output_path
+
+    missing = tmp_path / "nowhere" / "loop.png"
+    with pytest.raises(MissingDirectoryError, match=r"does not exist \(create it or pass mkdir=True\)"):
+        check_output_path(missing, (".png",), name="plot")
+    assert main(["simulate", "--preset", "tcpa", "--plot", str(missing)]) == 2
+    line = _one_line(capsys, "does not exist (create it or pass --mkdir)")
+    assert "mkdir=True" not in line and not (tmp_path / "nowhere").exists()

@@ -557,20 +557,6 @@ def _preload_setting(params: VentricleParams, edv_ml: float, groups: dict) -> tu
     return "F_ext", dx * parallel_stiffness(c, a)
 
 
-def parse_values(text: str, option: str = "--values") -> list[str]:
-    """``"1, 2,4"`` -> ``["1", "2", "4"]``: a comma-separated list with no empty item.
-
-    Raises:
-        ValueError: naming ``option`` for an empty list or an empty item (``1,,2``).
-    """
-    items = [v.strip() for v in str(text).split(",")]
-    if not any(items):
-        raise ValueError(f"{option} {text!r} is malformed: expected a comma-separated list, e.g. 1,2,4")
-    if not all(items):
-        raise ValueError(f"{option} {text!r} is malformed: item {items.index('') + 1} is empty (expected e.g. 1,2,4)")
-    return items
-
-
 # --------------------------------------------------------------------------- validation
 
 
