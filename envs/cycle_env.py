@@ -26,6 +26,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from softventricle.envs import CYCLE_EPISODE
 from softventricle.envs import targets as targets_mod
 from softventricle.envs.schedules import KNOBS, BatchSchedule
 from softventricle.envs.targets import TargetLoop
@@ -59,9 +60,6 @@ t_on/30 s), the target's SV/10 mL, P_max/50 mmHg and peak time/30 s, and the cyc
 
 REWARD_SCALE = 100.0
 """Reward per unit of loop error improved on the nominal schedule's twin."""
-
-CYCLE_EPISODE = 10
-"""Cycles per training episode: the evaluation's ten (the tenth is scored)."""
 
 U0_NOISE = np.array([0.002, 0.05])
 """Half-widths of the uniform error added to u₀ in training (duty 1, s): the nominal

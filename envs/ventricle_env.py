@@ -12,6 +12,7 @@ from gymnasium import spaces
 
 from softventricle.envs import targets as targets_mod
 from softventricle.envs.arguments import check_env_arguments
+from softventricle.envs.residual import DEFAULT_SCALE, RESIDUAL_OBS, ResidualAction, baseline_knobs, check_residual
 from softventricle.envs.task import CYCLE_METRICS, OBS_BOUND, REWARD_TERMS, TASK_READOUTS, TrackingTask
 from softventricle.models.physics import ReducedPhysics
 from softventricle.models.physics.parameters import PARAMETERS, VentricleParams, get_preset, with_overrides
@@ -104,6 +105,16 @@ def target_base(base: VentricleParams, target: targets_mod.TargetLoop) -> Ventri
     return with_overrides(base, plant) if plant else base
 
 
+def target_panel(target: targets_mod.TargetLoop, size: int, title: str):
+    """A live P–V panel (:class:`~softventricle.envs.rendering.PVPanel`, ``size`` pixels square) around ``target``."""
+    from softventricle.envs.rendering import PVPanel
+
+    pad_v, pad_p = 0.3 * target.V_span + 1.0, 0.3 * target.P_span + 5.0
+    return PVPanel(size, size, (target.V.min() - pad_v, target.V.max() + pad_v),
+                   (target.P.min() - pad_p, target.P.max() + pad_p), (target.V, target.P),
+                   f"{title} vs target {target.name}")
+
+
 def native_command(kind: str, tcpa_action: str, I_max: float, action):
     """The physical command of actions in [−1, 1] (floats or arrays; the class docstring's table)."""
     if kind == "sea":
@@ -186,6 +197,7 @@ class VentricleEnv(gym.Env):
     | 9 + 2k | target volume there | (V* − mean V*)/10 | mL |
     | + 0, 1 (``feedback_obs``) | (P − P*)/ΔP*, (V − V*)/ΔV* now, spans of the target | 1 | 1 |
     | + 2, 3, 4 (``feedback_obs``) | last cycle's (SV − SV*)/SV*, (P_max − P_max*)/P_max*, loop error | 1 | 1 |
+    | last 4 (``baseline``) | the baseline's command b_k now; its level, t_on/t_cycle, t_hold/t_cycle | 1 | native; 1 |
 
     ## Rewards
 
@@ -234,6 +246,11 @@ class VentricleEnv(gym.Env):
     * ``control_dt`` (0.1 s), ``physics_dt`` (1 ms rigid, 10 ms reduced), ``tcpa_action``,
       ``I_max`` (A), ``weights``, ``lookahead`` (4), ``lookahead_dt`` (0.5 s), ``feedback_obs``
       (False; True appends the five error observations of the table).
+    * ``baseline`` — None (default: the action is the command) or ``"schedule"``: the action
+      corrects, at every control step, the command of the episode's baseline schedule (the
+      target's generating schedule, or ``reset(options={"baseline": {knobs}})``) by up to
+      ``residual_scale`` (0.1) of the command's range, with a dead zone where the baseline
+      is neutral; a = 0 is the baseline schedule exactly (:mod:`softventricle.envs.residual`).
     * ``render_mode="rgb_array"`` — the rigid model's 3-D view beside the live P–V panel
       (``camera``, ``width``, ``height``); the reduced backend renders the panel alone.
 
@@ -242,7 +259,8 @@ class VentricleEnv(gym.Env):
     * v0: initial version. Revised in place (issue 15): the rigid backend's fluid is the AWK3
       circuit (it was a one-node fluid of its own), ``gymnasium.make`` defaults to the reduced
       backend as ``gymnasium.make_vec`` does, library targets are scored against the loop of
-      the backend driven, and the environment pickles and deep-copies.
+      the backend driven, and the environment pickles and deep-copies. Revised in place
+      (issue 19): the optional residual action (``baseline``), off by default.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
@@ -270,6 +288,8 @@ class VentricleEnv(gym.Env):
         targets_file: str | None = None,
         target_plant: bool = False,
         feedback_obs: bool = False,
+        baseline: str | None = None,
+        residual_scale: float = DEFAULT_SCALE,
     ) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend={backend!r} is not valid; valid: {', '.join(BACKENDS)}")
@@ -278,6 +298,7 @@ class VentricleEnv(gym.Env):
                             weights=weights, lookahead=lookahead, lookahead_dt=lookahead_dt,
                             targets_file=targets_file, target_plant=target_plant, feedback_obs=feedback_obs,
                             render_mode=render_mode, camera=camera, width=width, height=height)
+        check_residual(baseline, residual_scale)
         if target_set not in targets_mod.TARGET_SETS:
             raise ValueError(f"target_set={target_set!r} is not valid; valid: {', '.join(targets_mod.TARGET_SETS)}")
         self.base = build_params(preset, params)
@@ -300,8 +321,13 @@ class VentricleEnv(gym.Env):
         if self.task.steps_per_cycle * self.control_dt != self.t_cycle and abs(
                 self.task.steps_per_cycle * self.control_dt - self.t_cycle) > 1e-9 * self.t_cycle:
             raise ValueError(f"control_dt={control_dt} does not divide t_cycle={self.t_cycle} s into whole steps")
+        self.baseline, self.residual_scale = baseline, float(residual_scale)
+        self.residual = None if baseline is None else ResidualAction(
+            1, self.kind, self.control_dt, self.residual_scale, tcpa_action, self.I_max, native_command, env_action)
+        self.observation_names = self.task.names + (RESIDUAL_OBS if self.residual is not None else ())
+        """The names of the observation's entries, in order."""
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
-        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (len(self.task.names),), np.float32)
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (len(self.observation_names),), np.float32)
         self._params = self.base
         self._steps = 0
         self._view = None
@@ -331,14 +357,19 @@ class VentricleEnv(gym.Env):
             raise ValueError(f"action={x} is not finite: must be in [-1, 1]")
         if not -1.0 <= x <= 1.0:
             raise ValueError(f"action={x} is out of range: must be in [-1, 1]")
+        if self.residual is not None:
+            return float(self.residual.native(np.array([x]))[0])
         return float(native_command(self.kind, self.tcpa_action, self.I_max, x))
 
     # ------------------------------------------------------------------ gym API
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        """Start an episode at rest; see the class docstring (options: ``target``)."""
+        """Start an episode at rest; see the class docstring (options: ``target``, ``baseline``)."""
         super().reset(seed=seed)
         params, target = draw_episode(self, options or {}, self.np_random)
+        if self.residual is not None:
+            self.residual.set(np.ones(1, dtype=bool), [params],
+                              [baseline_knobs(target, (options or {}).get("baseline"), self.kind)])
         if params is not self._params or self.physics is None:
             self.physics = self._make_physics(params)
         self._params = params
@@ -348,7 +379,7 @@ class VentricleEnv(gym.Env):
         self.task.restart(np.ones(1, dtype=bool))
         self._steps = 0
         r = self.physics.readouts()
-        self._last_obs = self.task.observe(self._arrays(r), np.zeros(1, dtype=int))[0]
+        self._last_obs = self._observe(r, np.zeros(1, dtype=int))
         if self._panel is not None:
             self._panel.reset()
             self._panel.add(r["V"], r["P"])
@@ -384,9 +415,7 @@ class VentricleEnv(gym.Env):
         steps = np.array([self._steps])
         arrays = self._arrays(r)
         reward, terms, done, metrics = self.task.reward(arrays, steps, np.array([failed]))
-        obs = self.task.observe(arrays, steps)[0]
-        if failed:
-            obs = self._last_obs
+        obs = self._last_obs if failed else self._observe(r, steps)
         self._last_obs = obs
         info: dict[str, Any] = {f"reward_{k}": float(terms[k][0]) for k in REWARD_TERMS}
         info["phase"] = (self._steps % self.task.steps_per_cycle) / self.task.steps_per_cycle
@@ -397,6 +426,14 @@ class VentricleEnv(gym.Env):
         if self._panel is not None:
             self._panel.add(r["V"], r["P"])
         return obs.copy(), float(reward[0]), bool(failed), False, info
+
+    def _observe(self, r: dict[str, float], steps: np.ndarray) -> np.ndarray:
+        """The observation after ``steps`` steps (with a baseline, its command for the coming step)."""
+        obs = self.task.observe(self._arrays(r), steps)[0]
+        if self.residual is None:
+            return obs
+        self.residual.baseline({k: np.array([v]) for k, v in r.items()})
+        return np.concatenate([obs, self.residual.observe()[0].astype(np.float32)])
 
     def _breach(self, r: dict[str, float]) -> str | None:
         """Why the state is physically unacceptable, or None."""
@@ -419,7 +456,8 @@ class VentricleEnv(gym.Env):
         t = self.task
         return {"physics": self.physics.get_state(), "steps": self._steps, "target": self.target,
                 "acc": {k: v.copy() for k, v in vars(t.acc).items()}, "last": t.last.copy(), "params": self._params,
-                "rng": self.np_random.bit_generator.state, "obs": self._last_obs.copy()}
+                "rng": self.np_random.bit_generator.state, "obs": self._last_obs.copy(),
+                "residual": None if self.residual is None else self.residual.get_state()}
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore a snapshot from :meth:`get_state`."""
@@ -435,6 +473,8 @@ class VentricleEnv(gym.Env):
         self.task.last[:] = state["last"]
         self.np_random.bit_generator.state = state["rng"]
         self._last_obs = state["obs"].copy()
+        if self.residual is not None:
+            self.residual.set_state(state["residual"])
 
     # ------------------------------------------------------------------ pickling
 
@@ -451,13 +491,7 @@ class VentricleEnv(gym.Env):
         if self.render_mode != "rgb_array":
             return None
         if self._panel is None:
-            from softventricle.envs.rendering import PVPanel
-
-            tgt = self.target
-            pad_v, pad_p = 0.3 * tgt.V_span + 1.0, 0.3 * tgt.P_span + 5.0
-            self._panel = PVPanel(self.height, self.height, (tgt.V.min() - pad_v, tgt.V.max() + pad_v),
-                                  (tgt.P.min() - pad_p, tgt.P.max() + pad_p), (tgt.V, tgt.P),
-                                  f"{self.preset.upper()} ({self.backend}) vs target {tgt.name}")
+            self._panel = target_panel(self.target, self.height, f"{self.preset.upper()} ({self.backend})")
             r = self.physics.readouts()
             self._panel.add(r["V"], r["P"])
         if self.backend == "reduced":
