@@ -1,11 +1,10 @@
-"""Open-loop cycle controllers: the paper's protocol and the clocked schedules.
+"""Open-loop cycle controllers: the paper's protocol and clocked schedules.
 
-They live in :mod:`softventricle.envs.schedules` (the environments and the target library are
-built from them); this module keeps the controllers' names for them.
+They are model inputs as well as controllers, so they are defined in
+:mod:`softventricle.models.physics.protocols` (the layers point down: models ← envs ←
+controllers ← scripts) and offered here under the controllers' names.
 """
 
-from __future__ import annotations
-
-from softventricle.envs.schedules import BatchSchedule, PaperProtocol, Schedule
+from softventricle.models.physics.protocols import BatchSchedule, PaperProtocol, Schedule
 
 __all__ = ["BatchSchedule", "PaperProtocol", "Schedule"]

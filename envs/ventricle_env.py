@@ -14,7 +14,7 @@ from softventricle.envs import targets as targets_mod
 from softventricle.envs.arguments import check_env_arguments
 from softventricle.envs.residual import DEFAULT_SCALE, RESIDUAL_OBS, ResidualAction, baseline_knobs, check_residual
 from softventricle.envs.task import CYCLE_METRICS, OBS_BOUND, REWARD_TERMS, TASK_READOUTS, TrackingTask
-from softventricle.models.physics import ReducedPhysics
+from softventricle.models.physics import PhysicalRangeError, ReducedPhysics
 from softventricle.models.physics.parameters import PARAMETERS, VentricleParams, get_preset, with_overrides
 
 BACKENDS: tuple[str, ...] = ("reduced", "rigid")
@@ -106,8 +106,8 @@ def target_base(base: VentricleParams, target: targets_mod.TargetLoop) -> Ventri
 
 
 def target_panel(target: targets_mod.TargetLoop, size: int, title: str):
-    """A live P–V panel (:class:`~softventricle.envs.rendering.PVPanel`, ``size`` pixels square) around ``target``."""
-    from softventricle.envs.rendering import PVPanel
+    """A live P–V panel (:class:`~softventricle.envs.panel.PVPanel`, ``size`` pixels square) around ``target``."""
+    from softventricle.envs.panel import PVPanel
 
     pad_v, pad_p = 0.3 * target.V_span + 1.0, 0.3 * target.P_span + 5.0
     return PVPanel(size, size, (target.V.min() - pad_v, target.V.max() + pad_v),
@@ -402,9 +402,7 @@ class VentricleEnv(gym.Env):
         failed = False
         try:
             self.physics.step(native)
-        except ValueError as exc:
-            if "action" in str(exc).split("=")[0]:
-                raise
+        except PhysicalRangeError as exc:  # a physical failure ends the episode; a bad action is raised
             failed = True
             reason = str(exc)
         r = self.physics.readouts()
@@ -497,7 +495,7 @@ class VentricleEnv(gym.Env):
         if self.backend == "reduced":
             return self._panel.frame()
         if self._view is None or self._view.sim is not self.physics:
-            from softventricle.envs.rendering import VentricleRenderer
+            from softventricle.envs.view import VentricleRenderer
 
             if self._view is not None:
                 self._view.close()

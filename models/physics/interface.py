@@ -31,7 +31,7 @@ it releases (u < 0; heating off). A zero SEA command holds the circuit it is in 
 the hold at the end stop belongs to systole, the rest at home to diastole). At the switch to
 diastole the SEA's Eq. E7 release bookkeeping is taken from the state
 (:func:`softventricle.models.physics.awk3.sea_release`). The paper's clocked protocol is one
-controller among others (:class:`softventricle.controllers.open_loop.PaperProtocol`).
+controller among others (:class:`softventricle.models.physics.protocols.PaperProtocol`).
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from softventricle.models.physics import awk3
+from softventricle.models.physics import actuation, awk3
 from softventricle.models.physics.awk3 import Coefficients
 from softventricle.models.physics.parameters import TCPAActuator, VentricleParams
 from softventricle.models.physics.solvers import fastest_rate
@@ -70,6 +70,15 @@ READOUTS: tuple[str, ...] = tuple(READOUT_UNITS)
 
 P_LIMIT_MMHG = 1.0e4
 """Largest |pressure| (mmHg) a state may reach before a step is refused as unphysical."""
+
+class PhysicalRangeError(ValueError):
+    """A step left the state's physical range: a physical failure of the plant, not a bad argument.
+
+    Non-finite, V < 0, |P| > :data:`P_LIMIT_MMHG`, or the rigid model's physics warnings. Both
+    backends raise it from ``step``; an environment ends the episode on it (``terminated``) and
+    lets every other ``ValueError`` (a bad action) through.
+    """
+
 
 TCPA_ACTIONS = ("duty", "current")
 """Action conventions for TCPAs: PWM duty of the supply, or the current itself."""
@@ -122,12 +131,12 @@ def _drive(c: Coefficients, kind: str, xp, action, u, z):
     """(x_drive (m), its rate (m/s), dz/dt) of the actuator under the held action."""
     where, maximum = xp.where, xp.maximum
     if kind == "sea":
-        x = maximum(0.0, (c.k_s * z - c.F_ext) / (c.k_s + c.k_par))
-        advance = c.v_free * maximum(0.0, action - c.k_s * (z - x) / c.F_stall)
+        x = actuation.sea_compression_from_position(z, c.F_ext, c.k_s, c.k_par, maximum)
+        F_motor = actuation.sea_motor_force(z, x, c.k_s)
+        advance = actuation.sea_motor_speed(F_motor, action, c.v_free, c.F_stall, maximum)
         dz = where(action > 0.0, where(z < c.x_stop, advance, 0.0),
                    where(action < 0.0, where(z > 0.0, action * c.v_free, 0.0), 0.0))
-        dx = where(c.k_s * z > c.F_ext, c.k_s / (c.k_s + c.k_par) * dz, 0.0)
-        return x, dx, dz
+        return x, actuation.sea_compression_rate(z, dz, c.F_ext, c.k_s, c.k_par, where), dz
     dz = where(action > 0.0, (u - z) / c.tau_h, -z / c.tau_c)
     x, dx = awk3.thermal_drive(z, dz, c, maximum, where)
     return x, dx, dz
@@ -190,7 +199,8 @@ def _readouts(c: Coefficients, kind: str, xp, st: dict, duty, current, R_heater)
     dP, dV, dz, P_wall, Q_in, Q_out = _rates(c, kind, xp, st, st["P"], st["V"], st["z"], st["t"])
     z = st["z"]
     if kind == "sea":
-        spring = c.k_s * (z - maximum(0.0, (c.k_s * z - c.F_ext) / (c.k_s + c.k_par)))
+        spring = actuation.sea_motor_force(z, actuation.sea_compression_from_position(z, c.F_ext, c.k_s, c.k_par,
+                                                                                       maximum), c.k_s)
         power = maximum(0.0, spring * dz)
     else:
         power = duty * current**2 * R_heater
@@ -364,7 +374,7 @@ class ReducedPhysics(_ReducedBase):
         new = _rk4(self.c, self.kind, _ScalarOps, st, self.n_sub, self.physics_dt)
         P, V, z, t = new["P"], new["V"], new["z"], new["t"]
         if not (math.isfinite(P) and math.isfinite(V) and math.isfinite(z) and V >= 0.0 and abs(P) <= P_LIMIT_MMHG):
-            raise ValueError(f"state left its physical range at t={t:.4g} s (P={P:.4g} mmHg, V={V:.4g} mL): "
+            raise PhysicalRangeError(f"state left its physical range at t={t:.4g} s (P={P:.4g} mmHg, V={V:.4g} mL): "
                              "check the parameters (|P| ≤ 1e4 mmHg, V ≥ 0 mL)")
         st.update(new)
         self._s = ReducedState(**{f: st[f] for f in _STATE_FIELDS})
