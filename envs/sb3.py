@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 import numpy as np
+from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
 from softventricle.envs.vector_env import VectorVentricleEnv
@@ -44,19 +46,33 @@ class SB3VecEnv(BatchedVecEnv):
     SB3 resets finished sub-envs in the step that ends them, returns a list of per-env info
     dicts with ``terminal_observation`` and ``TimeLimit.truncated``, and seeds through
     :meth:`seed`. The per-step reward terms and the per-cycle metrics are copied into each
-    info dict (``reward_<name>``, ``cycle``).
+    info dict (``reward_<name>``, ``cycle``). At an episode's end the info holds
+    ``episode = {"r": return, "l": length, "t": seconds since the wrapper began}``, as SB3's
+    ``Monitor`` writes it, so ``ep_rew_mean`` and ``ep_len_mean`` are logged without a
+    ``VecMonitor``.
+
+    Raises:
+        ValueError: for a vector env whose autoreset mode is not ``SAME_STEP`` (SB3's own).
     """
 
     def __init__(self, env: VectorVentricleEnv) -> None:
+        if env.autoreset_mode != AutoresetMode.SAME_STEP:
+            raise ValueError(f"env.autoreset_mode={env.autoreset_mode!r} is not valid for SB3VecEnv: stable-baselines3 "
+                             "resets a sub-env in the step that ends it (AutoresetMode.SAME_STEP)")
         self.env = env
         super().__init__(env.num_envs, env.single_observation_space, env.single_action_space)
         self._actions: np.ndarray | None = None
         self._seed: int | None = None
+        self._returns = np.zeros(env.num_envs)
+        self._lengths = np.zeros(env.num_envs, dtype=int)
+        self._t0 = time.perf_counter()
 
     def reset(self) -> np.ndarray:
         """Reset every sub-env (with the seed of :meth:`seed`, once)."""
         obs, _ = self.env.reset(seed=self._seed)
         self._seed = None
+        self._returns[:] = 0.0
+        self._lengths[:] = 0
         return obs
 
     def seed(self, seed: int | None = None):
@@ -72,6 +88,8 @@ class SB3VecEnv(BatchedVecEnv):
         """Step every sub-env; SB3's (obs, rewards, dones, infos)."""
         obs, rewards, terminated, truncated, info = self.env.step(self._actions)
         dones = terminated | truncated
+        self._returns += rewards
+        self._lengths += 1
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         for i, d in enumerate(infos):
             for k, v in info.items():
@@ -82,6 +100,10 @@ class SB3VecEnv(BatchedVecEnv):
             if dones[i]:
                 d["terminal_observation"] = info["final_obs"][i]
                 d["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+                d["episode"] = {"r": float(self._returns[i]), "l": int(self._lengths[i]),
+                                "t": round(time.perf_counter() - self._t0, 6)}
+        self._returns[dones] = 0.0
+        self._lengths[dones] = 0
         return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:

@@ -50,7 +50,10 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--checkpoint-every", type=int, help="steps between checkpoints and evaluations (default "
                    "25,600 at the cycle level, 100,000 at the step level)")
-    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument("--quiet", action="store_true", help="no progress report (a bar on a terminal, else a line "
+                   "per tenth of the run on stderr)")
+    t.add_argument("--tensorboard", metavar="DIR", help="also write SB3's TensorBoard logs to DIR (needs the "
+                   "optional extra: pip install 'softventricle[tensorboard]')")
     t.set_defaults(func=cmd_train)
 
     e = subparsers.add_parser(
@@ -77,6 +80,13 @@ def _progress(args: argparse.Namespace) -> bool:
     return not getattr(args, "quiet", False) and sys.stderr.isatty()
 
 
+def _train_progress(args: argparse.Namespace) -> str | None:
+    """A bar on a terminal, periodic log lines off one, nothing with ``--quiet``."""
+    if getattr(args, "quiet", False):
+        return None
+    return "bar" if sys.stderr.isatty() else "log"
+
+
 # --------------------------------------------------------------------------- train
 
 
@@ -93,24 +103,44 @@ def cmd_train(args: argparse.Namespace) -> int:
                             eval_every=args.checkpoint_every)
     out = Path(args.out or f"runs/{args.preset}-{args.algo}-seed{args.seed}")
     check_output_path(out, None, mkdir=True, name="--out")
+    if args.tensorboard is not None:
+        from softventricle.controllers.rl.training import check_tensorboard
+
+        check_tensorboard()
+        check_output_path(Path(args.tensorboard), None, mkdir=True, name="--tensorboard")
     missing = [d for d in (out, *out.parents) if not d.exists()]  # deepest first
     before = set(os.listdir(out)) if out.is_dir() else set()
     command = rl.reproduce_command(cfg)
     try:
-        policy = rl.train(cfg, out, resume=args.resume, progress=_progress(args), command=command)
+        policy = rl.train(cfg, out, resume=args.resume, progress=_train_progress(args), command=command,
+                          tensorboard=args.tensorboard)
     except BaseException as exc:
         entry = _checkpoint_or_none(out)
         if entry is not None:
-            exc.add_note(f"the run in {out} is kept at its checkpoint of step {entry['steps']:,} (continue with "
-                         "--resume)")
+            exc.add_note(f"kept: the run folder {out} at its checkpoint of step {entry['steps']:,} of "
+                         f"{cfg.steps:,} (checkpoints/, progress.csv, config.json); no policy.zip written; continue "
+                         f"with: ventricle train {_train_args(args)} --out {out} --resume")
         elif not args.resume:
             _remove_new(out, before, missing)
+            exc.add_note(f"nothing kept: the run had reached no checkpoint, and what it wrote in {out} is "
+                         "removed")
         raise
     meta = json.loads(policy.with_suffix(".json").read_text())
     best = out / "best.json"
     note = f"; best training-set loop error {json.loads(best.read_text())['loop_error']:.4g}" if best.is_file() else ""
     print(f"wrote {policy} ({meta['steps']:,} steps, {meta['train_wall_s'] / 60:.1f} min of training{note})")
     return 0
+
+
+def _train_args(args: argparse.Namespace) -> str:
+    """The settings of a ``train`` command line (to repeat with ``--resume``)."""
+    parts = [f"--preset {args.preset}", f"--algo {args.algo}", f"--level {args.level}", f"--seed {args.seed}",
+             f"--backend {args.backend}"]
+    if args.steps is not None:
+        parts.append(f"--steps {args.steps}")
+    if args.checkpoint_every is not None:
+        parts.append(f"--checkpoint-every {args.checkpoint_every}")
+    return " ".join(parts)
 
 
 def _checkpoint_or_none(out: Path) -> dict[str, Any] | None:

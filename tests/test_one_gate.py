@@ -379,7 +379,7 @@ def test_fit_recovers_the_circulation_from_noisy_traces_with_negative_flows(tmp_
 
 
 def test_an_interrupted_fresh_training_leaves_no_run_folder(tmp_path, monkeypatch, capsys):
-    """`train`, interrupted at 25 s, said 'no file written' and left config.json."""
+    """`train`, interrupted at 25 s, said 'no file written' and left config.json; now it says nothing is kept."""
     from softventricle.controllers.rl import training
 
     def interrupted(*args, **kwargs):
@@ -388,7 +388,8 @@ def test_an_interrupted_fresh_training_leaves_no_run_folder(tmp_path, monkeypatc
     monkeypatch.setattr(training, "training_pool", interrupted)
     out = tmp_path / "runs" / "first"
     assert main(["train", "--preset", "tcpa", "--algo", "ppo", "--out", str(out)]) == 130
-    assert capsys.readouterr().err == "ventricle train: interrupted; no file written\n"
+    assert capsys.readouterr().err == (f"ventricle train: interrupted; nothing kept: the run had reached no "
+                                       f"checkpoint, and what it wrote in {out} is removed\n")
     assert list(tmp_path.iterdir()) == []
 
 
@@ -405,7 +406,11 @@ def test_an_interrupted_resume_keeps_the_run_and_says_so(tmp_path, monkeypatch, 
     assert main(["train", "--preset", "tcpa", "--algo", "ppo", "--out", str(tmp_path / "run-missing"),
                  "--resume"]) == 130
     err = capsys.readouterr().err
-    assert err.startswith("ventricle train: interrupted; the run in ") and "step 25,600 (continue with --resume)" in err
+    assert err.startswith(f"ventricle train: interrupted; kept: the run folder {tmp_path / 'run-missing'} at its "
+                          "checkpoint of step 25,600 of 256,000 (checkpoints/, progress.csv, config.json); no "
+                          "policy.zip written; continue with: ventricle train --preset tcpa --algo ppo --level cycle "
+                          "--seed 0 --backend reduced --out "), err
+    assert err.rstrip().endswith("--resume") and err.count("\n") == 1, err
     assert set(snapshot(tmp_path)) >= set(before)
 
 

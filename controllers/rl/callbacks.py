@@ -120,24 +120,59 @@ class Evaluate(_Every):
             write_json(best, {"loop_error": err, "steps": int(self.num_timesteps)})
 
 
-class Progress(BaseCallback):
-    """A tqdm bar over the run's total steps (on stderr)."""
+PROGRESS_MODES: tuple[str | None, ...] = (None, "bar", "log")
+"""How training reports progress: not at all, a tqdm bar (a terminal), or log lines (a log file)."""
 
-    def __init__(self, cfg: TrainConfig, show: bool) -> None:
+LOG_EVERY = 0.1
+"""Off a terminal, one progress line per tenth of the run (and at its end)."""
+
+
+class Progress(BaseCallback):
+    """Progress on stderr: a tqdm bar on a terminal (``"bar"``), else periodic log lines (``"log"``).
+
+    A log line reads ``ppo tcpa: 12,800/25,600 steps (50 %), 41 s, 312 steps/s``, one per
+    :data:`LOG_EVERY` of the run and one at its end, so a job's log file shows where a run is
+    without a bar's carriage returns.
+    """
+
+    def __init__(self, cfg: TrainConfig, show: bool | str | None) -> None:
         super().__init__()
-        self.cfg, self.show, self.bar = cfg, show, None
+        mode = "bar" if show is True else (None if show is False else show)
+        if mode not in PROGRESS_MODES:
+            raise ValueError(f"progress={show!r} is not valid; valid: None, 'bar', 'log' (or True, False)")
+        self.cfg, self.mode, self.bar = cfg, mode, None
 
     def _on_training_start(self) -> None:
+        import time
+
         from tqdm import tqdm
 
         self.bar = tqdm(total=self.cfg.steps, initial=self.num_timesteps, unit="step",
-                        desc=f"{self.cfg.algo} {self.cfg.preset}", disable=not self.show, smoothing=0.05)
+                        desc=f"{self.cfg.algo} {self.cfg.preset}", disable=self.mode != "bar", smoothing=0.05)
         self.shown = self.num_timesteps  # counted here: a disabled bar of tqdm's floor release keeps no count
+        self.start_steps, self.t0, self.clock = self.num_timesteps, time.perf_counter(), time.perf_counter
+        self.every = max(1, int(LOG_EVERY * self.cfg.steps))
+        self.next_line = (self.num_timesteps // self.every + 1) * self.every
 
     def _on_step(self) -> bool:
         self.bar.update(self.num_timesteps - self.shown)
         self.shown = self.num_timesteps
+        if self.mode == "log" and self.num_timesteps >= self.next_line:
+            self.next_line = (self.num_timesteps // self.every + 1) * self.every
+            self.log_line()
         return True
+
+    def log_line(self) -> None:
+        """One progress line on stderr (flushed)."""
+        import sys
+
+        dt = self.clock() - self.t0
+        rate = (self.num_timesteps - self.start_steps) / dt if dt > 0 else 0.0
+        print(f"{self.cfg.algo} {self.cfg.preset}: {self.num_timesteps:,}/{self.cfg.steps:,} steps "
+              f"({100.0 * self.num_timesteps / self.cfg.steps:.0f} %), {dt:.0f} s, {rate:.0f} steps/s",
+              file=sys.stderr, flush=True)
 
     def _on_training_end(self) -> None:
         self.bar.close()
+        if self.mode == "log" and self.num_timesteps != self.next_line - self.every:
+            self.log_line()

@@ -44,8 +44,25 @@ def check_run_folder(cfg: TrainConfig, out: Path, resume: bool) -> dict | None:
     return entry
 
 
-def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: bool = True,
-          command: str | None = None) -> Path:
+TENSORBOARD_EXTRA = "tensorboard"
+"""The optional extra that ``--tensorboard`` needs (``pip install 'softventricle[tensorboard]'``)."""
+
+
+def check_tensorboard() -> None:
+    """Check that TensorBoard's writer is installed (before anything is built).
+
+    Raises:
+        ValueError: naming the extra to install.
+    """
+    import importlib.util
+
+    if importlib.util.find_spec("tensorboard") is None:
+        raise ValueError(f"--tensorboard needs the optional extra {TENSORBOARD_EXTRA!r}, which is not installed: "
+                         f"pip install 'softventricle[{TENSORBOARD_EXTRA}]'")
+
+
+def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: bool | str | None = True,
+          command: str | None = None, tensorboard: str | Path | None = None) -> Path:
     """Train (or, with ``resume``, continue) and write ``policy.zip`` + ``policy.json`` in ``out``.
 
     Args:
@@ -53,8 +70,11 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
         out: the run folder (config, training targets, checkpoints, ``progress.csv``, policy).
         resume: continue from the newest complete checkpoint in ``out``; the config must be
             the one saved there (``steps`` may grow).
-        progress: show the progress bar.
+        progress: ``"bar"`` (or True) a tqdm bar, ``"log"`` periodic lines on stderr, None (or
+            False) nothing (:class:`~softventricle.controllers.rl.callbacks.Progress`).
         command: the command line to record in the policy's metadata.
+        tensorboard: a folder for SB3's TensorBoard logs besides ``progress.csv`` (needs the
+            ``tensorboard`` extra; :func:`check_tensorboard`).
 
     Returns:
         The path of ``policy.zip``.
@@ -67,6 +87,8 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
 
     cfg = cfg.validate()
     out = Path(out)
+    if tensorboard is not None:
+        check_tensorboard()
     entry = check_run_folder(cfg, out, resume)  # before anything is set up or written
     out.mkdir(parents=True, exist_ok=True)
     for part in out.glob("**/.*.tmp*"):  # leftovers of a killed write (models.datafiles.atomic_write)
@@ -100,7 +122,12 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
 
     from softventricle.controllers.rl.callbacks import Checkpoints, CSVLog, Evaluate, Progress
 
-    model.set_logger(Logger(str(out), [CSVLog(out / "progress.csv", keep_until=done if resume else None)]))
+    writers = [CSVLog(out / "progress.csv", keep_until=done if resume else None)]
+    if tensorboard is not None:
+        from stable_baselines3.common.logger import TensorBoardOutputFormat
+
+        writers.append(TensorBoardOutputFormat(str(tensorboard)))
+    model.set_logger(Logger(str(out), writers))
     callbacks = CallbackList([Checkpoints(cfg, out, clock),
                               Evaluate(cfg, out, list(library_targets(cfg.preset, "train"))),
                               Progress(cfg, progress)])
