@@ -11,12 +11,14 @@ P_max errors and actuator energy (``info["cycle"]``). docs/controllers.md §2 sa
 
 Controllers (:data:`CONTROLLERS`):
 
+* ``random`` — uniform actions in [−1, 1] every step (seeded with the plant's seed);
+* ``off`` — the actuator's neutral command throughout (TCPA heater off, SEA hold);
 * ``open_loop`` — the paper's protocol (:class:`~softventricle.controllers.open_loop.PaperProtocol`);
 * ``feedback`` — :class:`~softventricle.controllers.feedback.CycleFeedback` from the paper's
   protocol, with the nominal model's sensitivity;
 * ``optimised`` — the Schedule optimised on the nominal plant (the target's plant, R2 as made);
 * ``oracle`` — the Schedule optimised on the evaluation plant itself (it knows the drawn R2);
-* ``ppo``, ``sac`` — a trained policy (:mod:`softventricle.controllers.rl`).
+* ``ppo``, ``sac``, ``td3`` — a trained policy (:mod:`softventricle.controllers.rl`).
 
 Offline are optimised on the reduced-order model (:mod:`softventricle.controllers.optimise`)
 whichever backend they then drive.
@@ -37,7 +39,10 @@ from softventricle.envs.targets import TargetLoop
 from softventricle.envs.task import loop_error
 from softventricle.envs.ventricle_env import VentricleEnv, env_action, target_base
 
-CONTROLLERS: tuple[str, ...] = ("open_loop", "feedback", "optimised", "oracle", "ppo", "sac")
+POLICY_CONTROLLERS: tuple[str, ...] = ("ppo", "sac", "td3")
+"""The controllers that run a trained policy (one per algorithm of :mod:`softventricle.controllers.rl`)."""
+
+CONTROLLERS: tuple[str, ...] = ("random", "off", "open_loop", "feedback", "optimised", "oracle", *POLICY_CONTROLLERS)
 """Controller names of ``ventricle evaluate``."""
 
 EVAL_SEED = 1000
@@ -231,7 +236,7 @@ def evaluate(setup: EvalSetup, controllers: list[str], backend: str, policies: d
     rows, episodes = [], {}
     for name in controllers:
         policy = policies.get(name)
-        if name in ("ppo", "sac") and policy is None:
+        if name in POLICY_CONTROLLERS and policy is None:
             raise ValueError(f"controller {name!r} needs a policy (--policy FILE)")
         env = setup.env(backend, **(policy.env_kwargs if policy is not None else {}))
         driver = policy.controller(env) if policy is not None else None
@@ -255,7 +260,13 @@ def _controller(name: str, setup: EvalSetup, offline: Offline, i: int, driver, e
     on its plant, whichever backend runs them.
     """
     dt, kind = setup.control_dt, env.kind
-    if name in ("ppo", "sac"):
+    if name == "random":  # uniform actions, seeded by the plant's seed
+        rng = np.random.default_rng(setup.seed + i)
+        return lambda obs, r: rng.uniform(-1.0, 1.0, 1).astype(np.float32)
+    if name == "off":  # the actuator's neutral command throughout: TCPA heater off, SEA hold
+        neutral = np.array([-1.0 if kind == "tcpa" else 0.0], np.float32)
+        return lambda obs, r: neutral
+    if name in POLICY_CONTROLLERS:
         if not hasattr(driver, "bind"):  # a per-step policy acts on the observation
             driver.reset()
             return lambda obs, r: driver(obs)

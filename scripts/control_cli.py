@@ -75,6 +75,29 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     add_output_options(e, quiet=True)
     e.set_defaults(func=cmd_evaluate)
 
+    from softventricle.controllers import leaderboard as lb
+
+    b = subparsers.add_parser(
+        "leaderboard", help="PPO, SAC, TD3 at the step level × seeds beside the reference controllers (resumable)",
+        description="Train each algorithm with each seed for the same budget of environment steps (the residual "
+        "step level), evaluate it on the held-out targets (each on its own plant, R2 within ±30 %), evaluate the "
+        "references on the same plants, and print the mean and spread of the loop error and the energy per cycle. "
+        "Finished runs (keyed by algorithm, seed, preset, budget and code version) are reused.")
+    b.add_argument("--preset", required=True, choices=PRESETS)
+    b.add_argument("--algos", default=",".join(rl.ALGOS), help=f"comma-separated, from {','.join(rl.ALGOS)} "
+                   "(default: all)")
+    b.add_argument("--seeds", default=",".join(map(str, lb.SEEDS)), help="comma-separated seeds (default 0,1,2)")
+    b.add_argument("--budget", type=int, default=lb.BUDGET, help=f"environment steps per run (default "
+                   f"{lb.BUDGET:,})")
+    b.add_argument("--references", default=",".join(lb.REFERENCES),
+                   help=f"comma-separated, from {','.join(lb.REFERENCES)} (default: all; '' for none)")
+    b.add_argument("--n-targets", type=int, help="the first N held-out targets only (default: all 8)")
+    b.add_argument("--out", default="runs/leaderboard", help="folder of the runs and results (default "
+                   "runs/leaderboard)")
+    b.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
+    b.add_argument("--quiet", action="store_true", help="no progress report")
+    b.set_defaults(func=cmd_leaderboard)
+
 
 def _progress(args: argparse.Namespace) -> bool:
     return not getattr(args, "quiet", False) and sys.stderr.isatty()
@@ -164,6 +187,45 @@ def _remove_new(out: Path, before: set[str], missing: list[Path]) -> None:
             d.rmdir()
         except OSError:
             break
+
+
+# --------------------------------------------------------------------------- leaderboard
+
+
+def _names(value: str) -> tuple[str, ...]:
+    return tuple(dict.fromkeys(v.strip() for v in value.split(",") if v.strip()))
+
+
+def cmd_leaderboard(args: argparse.Namespace) -> int:
+    """``ventricle leaderboard``: every argument is checked before anything is trained."""
+    from softventricle.controllers import leaderboard as lb
+
+    seeds = []
+    for v in _names(args.seeds):
+        try:
+            seeds.append(int(v))
+        except ValueError:
+            raise ValueError(f"--seeds {args.seeds!r} is not valid: must be comma-separated whole numbers") from None
+    plan = lb.Plan(args.preset, algos=_names(args.algos), seeds=tuple(seeds), budget=args.budget,
+                   references=_names(args.references), out=Path(args.out), n_targets=args.n_targets)
+    try:
+        plan = plan.check()
+    except ValueError as exc:  # the plan's field names as the CLI spells them
+        msg = str(exc)
+        for field in ("algos", "seeds", "budget", "references", "out", "n_targets"):
+            if msg.startswith(field):
+                msg = f"--{field.replace('_', '-')}{msg[len(field):]}"
+                break
+        raise ValueError(msg) from None
+    try:
+        doc = lb.run_leaderboard(plan, log=lambda line: print(line, file=sys.stderr, flush=True),
+                                 progress=_train_progress(args))
+    except BaseException as exc:
+        exc.add_note(f"kept: every finished run's result in {plan.out} (and the run under way at its last "
+                     "checkpoint); the same command continues from there")
+        raise
+    print(json.dumps(_finite(doc)) if args.json else lb.format_table(doc))
+    return 0
 
 
 # --------------------------------------------------------------------------- evaluate

@@ -103,17 +103,25 @@ class Evaluate(_Every):
     """Every ``eval_every`` steps: the deterministic policy's loop error on the training targets.
 
     Logged as ``eval/loop_error``; the best so far is kept as ``best.zip`` (with ``best.json``).
-    Only training targets are used, so nothing of the held-out set steers the run.
+    Only training targets are used, so nothing of the held-out set steers the run. Where a
+    zero action has a meaning — the cycle level's zero correction (the nominal knobs) and the
+    residual level's baseline schedule — the same measurement of that zero policy is logged
+    beside it as ``eval/baseline_loop_error``, so the log shows whether the policy beats it.
     """
 
     def __init__(self, cfg: TrainConfig, out: Path, targets: list[TargetLoop]) -> None:
         super().__init__(cfg.eval_every)
         self.cfg, self.out, self.targets = cfg, out, targets
+        self.baseline: float | None = None
 
     def fire(self) -> None:
         """Evaluate, log, keep the best."""
         err = quick_loop_error(self.model, self.cfg, self.targets)
         self.logger.record("eval/loop_error", err)
+        if self.cfg.cycle_level or self.cfg.residual:
+            if self.baseline is None:
+                self.baseline = quick_loop_error(ZeroPolicy(self.model.action_space.shape), self.cfg, self.targets)
+            self.logger.record("eval/baseline_loop_error", self.baseline)
         best = self.out / "best.json"
         if not best.is_file() or err < json.loads(best.read_text())["loop_error"]:
             save_model(self.model, self.out / "best.zip")
@@ -125,6 +133,18 @@ PROGRESS_MODES: tuple[str | None, ...] = (None, "bar", "log")
 
 LOG_EVERY = 0.1
 """Off a terminal, one progress line per tenth of the run (and at its end)."""
+
+
+class ZeroPolicy:
+    """The policy that always answers zero (``predict`` as SB3's): the zero correction, the baseline."""
+
+    def __init__(self, shape: tuple[int, ...]) -> None:
+        self.shape = tuple(shape)
+
+    def predict(self, obs, deterministic: bool = True):
+        """Zeros, one row per observation row."""
+        obs = np.asarray(obs)
+        return np.zeros((obs.shape[0], *self.shape) if obs.ndim > 1 else self.shape, np.float32), None
 
 
 class Progress(BaseCallback):
@@ -153,6 +173,7 @@ class Progress(BaseCallback):
         self.start_steps, self.t0, self.clock = self.num_timesteps, time.perf_counter(), time.perf_counter
         self.every = max(1, int(LOG_EVERY * self.cfg.steps))
         self.next_line = (self.num_timesteps // self.every + 1) * self.every
+        self.logged = self.num_timesteps
 
     def _on_step(self) -> bool:
         self.bar.update(self.num_timesteps - self.shown)
@@ -171,8 +192,9 @@ class Progress(BaseCallback):
         print(f"{self.cfg.algo} {self.cfg.preset}: {self.num_timesteps:,}/{self.cfg.steps:,} steps "
               f"({100.0 * self.num_timesteps / self.cfg.steps:.0f} %), {dt:.0f} s, {rate:.0f} steps/s",
               file=sys.stderr, flush=True)
+        self.logged = self.num_timesteps
 
     def _on_training_end(self) -> None:
         self.bar.close()
-        if self.mode == "log" and self.num_timesteps != self.next_line - self.every:
+        if self.mode == "log" and self.num_timesteps != self.logged:
             self.log_line()

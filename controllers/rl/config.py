@@ -15,10 +15,10 @@ import numpy as np
 
 from softventricle.models.physics.parameters import get_preset
 
-ALGOS: tuple[str, ...] = ("ppo", "sac")
+ALGOS: tuple[str, ...] = ("ppo", "sac", "td3")
 """The reinforcement-learning algorithms (stable-baselines3)."""
 
-OFF_POLICY: tuple[str, ...] = ("sac",)
+OFF_POLICY: tuple[str, ...] = ("sac", "td3")
 """The algorithms with a replay buffer (saved with each checkpoint)."""
 
 POLICY_FORMAT = 1
@@ -55,40 +55,80 @@ one decision per cycle, the schedule's knobs as a correction of the nominal opti
 each decision moves by at most a quarter of its range (``incremental``, an integrating law), each
 target on its own plant with R2 randomised ±30 %, the physics at the evaluation's 0.1 s."""
 
-LEVELS: tuple[str, ...] = ("cycle", "step")
+RESIDUAL_TRAIN_ENV: dict[str, Any] = {
+    "control_dt": 0.1,
+    "lookahead": 4,
+    "lookahead_dt": 0.5,
+    "feedback_obs": True,
+    "target_plant": True,
+    "randomize": {"R2": 0.3},
+    "weights": {"energy": 0.0},
+    "baseline": "schedule",
+    "residual_scale": 0.02,
+}
+"""The residual step level's training environment: the registered env's own observation and
+0.1 s control step, the action a correction of the episode's baseline schedule (the target's
+generating schedule, :mod:`softventricle.envs.residual`) by up to 0.02 of the command's
+range at every step (the evaluation plants' optimal duties lie within 0.013 of the nominal
+ones; a first run with 0.1 drifted to 2–6× the baseline's loop error within 2.2M steps);
+the tracking errors observed; each target on its own plant with R2 randomised ±30 %; the
+energy term off."""
+
+RESIDUAL_EXTRA_TARGETS = {"tcpa": 1024, "sea": 256}
+"""Extra training targets at the residual level: the SEA's generator (seed 1) draws a loop
+that is not periodic after 12 cycles at its 302nd target, so the SEA trains on the first 256."""
+
+LEVELS: tuple[str, ...] = ("cycle", "step", "residual")
 """What a policy decides: the schedule's knobs once per cycle (``cycle``, the shipped
-policy's) or the actuator command every 0.5 s (``step``)."""
+cycle-level policy's), the actuator command every 0.5 s (``step``), or a correction of a
+baseline schedule's command every 0.1 s control step (``residual``, the registered env's
+own action with ``baseline="schedule"``)."""
 
 HYPER: dict[str, dict[str, Any]] = {
     "ppo": {"n_steps": 64, "batch_size": 1024, "n_epochs": 5, "gamma": 0.98, "gae_lambda": 0.95,
             "learning_rate": 3e-4},
     "sac": {"buffer_size": 200_000, "batch_size": 256, "learning_starts": 2_000, "train_freq": 1,
             "gradient_steps": 2, "gamma": 0.98, "learning_rate": 3e-4},
+    "td3": {"buffer_size": 200_000, "batch_size": 256, "learning_starts": 2_000, "train_freq": 1,
+            "gradient_steps": 2, "gamma": 0.98, "learning_rate": 1e-3, "action_noise_sigma": 0.1},
 }
-"""Hyperparameters of each algorithm (stable-baselines3 keyword arguments), per-step level."""
+"""Hyperparameters of each algorithm (stable-baselines3 keyword arguments), per-step level.
+``action_noise_sigma`` (TD3) is the standard deviation of SB3's Gaussian exploration noise
+(``NormalActionNoise``), which TD3 has none of by default."""
+
+RESIDUAL_HYPER: dict[str, dict[str, Any]] = {
+    "ppo": {"n_steps": 256, "batch_size": 1024, "n_epochs": 5, "gamma": 0.98, "gae_lambda": 0.95,
+            "learning_rate": 3e-4, "policy_kwargs": {"log_std_init": -0.5}},
+    "sac": {**HYPER["sac"], "policy_kwargs": {"log_std_init": -0.5}},
+    "td3": HYPER["td3"],
+}
+"""Hyperparameters at the residual step level: as :data:`HYPER`, with a small initial
+exploration (a correction of a few hundredths of the command is what the plants need)."""
 
 CYCLE_HYPER: dict[str, dict[str, Any]] = {
     "ppo": {"n_steps": 10, "batch_size": 512, "n_epochs": 10, "gamma": 0.9, "gae_lambda": 0.9,
             "learning_rate": "linear:3e-4", "policy_kwargs": {"log_std_init": -0.5}},
     "sac": {"buffer_size": 100_000, "batch_size": 256, "learning_starts": 2_560, "train_freq": 1,
             "gradient_steps": 4, "gamma": 0.9, "learning_rate": 3e-4},
+    "td3": {"buffer_size": 100_000, "batch_size": 256, "learning_starts": 2_560, "train_freq": 1,
+            "gradient_steps": 4, "gamma": 0.9, "learning_rate": 1e-3, "action_noise_sigma": 0.1},
 }
 """Hyperparameters at the cycle level: one rollout is one 10-cycle episode of every sub-env,
 a short horizon (γ = 0.9), a small initial exploration (the knobs' corrections are small), and
 a learning rate decaying linearly to zero over the run (``"linear:LR"``; the last updates
 then refine rather than move the policy)."""
 
-NUM_ENVS = {"ppo": 32, "sac": 8}
+NUM_ENVS = {"ppo": 32, "sac": 8, "td3": 8}
 """Sub-environments per algorithm (per-step level)."""
 
 CYCLE_NUM_ENVS = 256
 """Sub-environments at the cycle level (one batched call steps them all; 256 is where the
 numpy calls stop dominating)."""
 
-DEFAULT_STEPS = {"ppo": 3_000_000, "sac": 300_000}
+DEFAULT_STEPS = {"ppo": 3_000_000, "sac": 300_000, "td3": 300_000}
 """Training steps of ``ventricle train --level step`` without ``--steps``."""
 
-CYCLE_STEPS = {"ppo": 256_000, "sac": 51_200}
+CYCLE_STEPS = {"ppo": 256_000, "sac": 51_200, "td3": 51_200}
 """Training steps (cycles) of ``ventricle train`` (cycle level) without ``--steps``."""
 
 MAX_SEED = 2**32
@@ -119,7 +159,7 @@ class TrainConfig:
 
     Attributes:
         preset: ``"tcpa"`` or ``"sea"``.
-        algo: ``"ppo"`` or ``"sac"``.
+        algo: ``"ppo"``, ``"sac"`` or ``"td3"``.
         steps: total environment steps (decisions), summed over the sub-environments.
         seed: the seed of the networks, the sub-environments (k gets seed + k) and the sampling.
         backend: ``"reduced"`` (the native vector env) or ``"rigid"`` (sub-envs stepped in turn).
@@ -178,13 +218,24 @@ class TrainConfig:
             if self.backend != "reduced":
                 raise ValueError(f"backend={self.backend!r}: the cycle level trains on the reduced model only "
                                  "(its policies then drive either backend; --level step trains on the rigid one)")
-        hyper = {**(CYCLE_HYPER if self.cycle_level else HYPER)[self.algo], **self.hyper}
+        table = CYCLE_HYPER if self.cycle_level else (RESIDUAL_HYPER if self.residual else HYPER)
+        hyper = {**table[self.algo], **self.hyper}
         return replace(self, hyper=hyper, net_arch=tuple(self.net_arch))
 
     @property
     def cycle_level(self) -> bool:
         """Whether the policy decides once per cycle (:mod:`~softventricle.controllers.cycle_policy`)."""
         return bool(self.env.get("cycle", False))
+
+    @property
+    def residual(self) -> bool:
+        """Whether the policy corrects a baseline schedule (:data:`RESIDUAL_TRAIN_ENV`)."""
+        return self.env.get("baseline") is not None
+
+    @property
+    def level(self) -> str:
+        """The run's level (:data:`LEVELS`)."""
+        return "cycle" if self.cycle_level else ("residual" if self.residual else "step")
 
     @property
     def off_policy(self) -> bool:
@@ -203,7 +254,9 @@ def default_config(preset: str, algo: str, level: str = "cycle", **overrides) ->
 
     Cycle level: :data:`CYCLE_TRAIN_ENV`, :data:`CYCLE_HYPER`, :data:`CYCLE_NUM_ENVS`,
     :data:`CYCLE_STEPS`, checkpoints and evaluations every 25,600 cycles. Step level:
-    :data:`TRAIN_ENV`, :data:`HYPER`, :data:`NUM_ENVS`, :data:`DEFAULT_STEPS`.
+    :data:`TRAIN_ENV`, :data:`HYPER`, :data:`NUM_ENVS`, :data:`DEFAULT_STEPS`. Residual:
+    :data:`RESIDUAL_TRAIN_ENV`, :data:`RESIDUAL_HYPER`, no dead band (the residual's own dead
+    zone keeps the neutral command).
     """
     if algo not in ALGOS:
         raise ValueError(f"algo={algo!r} is not valid; valid: {', '.join(ALGOS)}")
@@ -211,6 +264,9 @@ def default_config(preset: str, algo: str, level: str = "cycle", **overrides) ->
         raise ValueError(f"level={level!r} is not valid; valid: {', '.join(LEVELS)}")
     if level == "step":
         base = {"num_envs": NUM_ENVS[algo], "steps": DEFAULT_STEPS[algo]}
+    elif level == "residual":
+        base = {"num_envs": NUM_ENVS[algo], "steps": DEFAULT_STEPS[algo], "env": dict(RESIDUAL_TRAIN_ENV),
+                "dead_band": 0.0, "extra_targets": RESIDUAL_EXTRA_TARGETS[get_preset(preset).kind]}
     else:
         base = {"num_envs": CYCLE_NUM_ENVS, "steps": CYCLE_STEPS[algo], "env": dict(CYCLE_TRAIN_ENV),
                 "hyper": dict(CYCLE_HYPER[algo]), "checkpoint_every": 25_600, "eval_every": 25_600,
@@ -221,6 +277,6 @@ def default_config(preset: str, algo: str, level: str = "cycle", **overrides) ->
 
 def algo_class(algo: str):
     """The stable-baselines3 class of ``algo`` (imports torch)."""
-    from stable_baselines3 import PPO, SAC
+    from stable_baselines3 import PPO, SAC, TD3
 
-    return {"ppo": PPO, "sac": SAC}[algo]
+    return {"ppo": PPO, "sac": SAC, "td3": TD3}[algo]

@@ -29,7 +29,12 @@ def policy_observation_names(cfg: TrainConfig) -> tuple[str, ...]:
         from softventricle.envs.cycle_env import OBS_NAMES
 
         return OBS_NAMES
-    return observation_names(cfg.env.get("lookahead", 4), cfg.env.get("feedback_obs", False))
+    names = observation_names(cfg.env.get("lookahead", 4), cfg.env.get("feedback_obs", False))
+    if cfg.env.get("baseline") is not None:
+        from softventricle.envs.residual import RESIDUAL_OBS
+
+        names = names + RESIDUAL_OBS
+    return names
 
 
 @dataclass
@@ -49,7 +54,8 @@ class Policy:
     def env_kwargs(self) -> dict[str, Any]:
         """The observation-defining arguments of the environment it was trained in."""
         env = self.meta["env"]
-        return {k: env[k] for k in ("lookahead", "lookahead_dt", "feedback_obs") if k in env}
+        return {k: env[k] for k in ("lookahead", "lookahead_dt", "feedback_obs", "baseline", "residual_scale")
+                if k in env}
 
     @property
     def cycle_level(self) -> bool:
@@ -74,9 +80,10 @@ class Policy:
                 raise ValueError(f"policy {self.path.name} expects the cycle observation layout "
                                  f"{','.join(m['observation'])}; this version has {','.join(OBS_NAMES)}")
             return round(env.task.steps_per_cycle)
-        if list(env.task.names) != list(m["observation"]):
+        names = getattr(env, "observation_names", env.task.names)
+        if list(names) != list(m["observation"]):
             raise ValueError(f"policy {self.path.name} expects the observation layout "
-                             f"{','.join(m['observation'])}; the environment has {','.join(env.task.names)}")
+                             f"{','.join(m['observation'])}; the environment has {','.join(names)}")
         dt = float(m["env"].get("control_dt", 0.1))
         ratio = round(dt / env.control_dt)
         if ratio < 1 or not math.isclose(ratio * env.control_dt, dt, rel_tol=1e-9):

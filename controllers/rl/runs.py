@@ -149,7 +149,7 @@ def check_archive(path: Path, what: str = "policy") -> None:
 
 def reproduce_command(cfg: TrainConfig) -> str:
     """The ``ventricle train`` command that reproduces a run of ``cfg`` (with the shipped defaults)."""
-    return (f"ventricle train --preset {cfg.preset} --algo {cfg.algo} --level {'cycle' if cfg.cycle_level else 'step'} "
+    return (f"ventricle train --preset {cfg.preset} --algo {cfg.algo} --level {cfg.level} "
             f"--steps {cfg.steps} --backend {cfg.backend} --seed {cfg.seed}")
 
 

@@ -115,6 +115,13 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
             lr0 = float(lr.split(":", 1)[1])
             hyper["learning_rate"] = lambda remaining, lr0=lr0: lr0 * remaining
         policy_kwargs = {"net_arch": list(cfg.net_arch), **hyper.pop("policy_kwargs", {})}
+        sigma = hyper.pop("action_noise_sigma", None)
+        if sigma is not None:  # TD3's exploration: Gaussian noise on the deterministic action
+            import numpy as np
+            from stable_baselines3.common.noise import NormalActionNoise
+
+            dim = env.action_space.shape[0]
+            hyper["action_noise"] = NormalActionNoise(np.zeros(dim), float(sigma) * np.ones(dim))
         model = Algo("MlpPolicy", env, seed=cfg.seed, device="cpu", verbose=0, policy_kwargs=policy_kwargs, **hyper)
         done = 0
     from stable_baselines3.common.callbacks import CallbackList
