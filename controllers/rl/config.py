@@ -105,6 +105,13 @@ RESIDUAL_HYPER: dict[str, dict[str, Any]] = {
 """Hyperparameters at the residual step level: as :data:`HYPER`, with a small initial
 exploration (a correction of a few hundredths of the command is what the plants need)."""
 
+RESIDUAL_LOG_STD = {"tcpa": -1.5, "sea": -0.5}
+"""The initial log-std of PPO's and SAC's Gaussian at the residual level, per actuator. The
+TCPA's is smaller: while its heater is off an action beyond the dead zone (|a| > 0.5) heats
+the filling chamber, which a standard deviation of 0.6 (log-std −0.5, the SEA's) does at 40 %
+of the off-phase steps; with it a 3M-step TCPA run never came back to its baseline's loop
+error (0.020–0.037 against 0.0102 on the training targets), where the SEA's beat its own."""
+
 CYCLE_HYPER: dict[str, dict[str, Any]] = {
     "ppo": {"n_steps": 10, "batch_size": 512, "n_epochs": 10, "gamma": 0.9, "gae_lambda": 0.9,
             "learning_rate": "linear:3e-4", "policy_kwargs": {"log_std_init": -0.5}},
@@ -265,8 +272,11 @@ def default_config(preset: str, algo: str, level: str = "cycle", **overrides) ->
     if level == "step":
         base = {"num_envs": NUM_ENVS[algo], "steps": DEFAULT_STEPS[algo]}
     elif level == "residual":
+        kind = get_preset(preset).kind
         base = {"num_envs": NUM_ENVS[algo], "steps": DEFAULT_STEPS[algo], "env": dict(RESIDUAL_TRAIN_ENV),
-                "dead_band": 0.0, "extra_targets": RESIDUAL_EXTRA_TARGETS[get_preset(preset).kind]}
+                "dead_band": 0.0, "extra_targets": RESIDUAL_EXTRA_TARGETS[kind]}
+        if algo in ("ppo", "sac"):
+            base["hyper"] = {"policy_kwargs": {"log_std_init": RESIDUAL_LOG_STD[kind]}}
     else:
         base = {"num_envs": CYCLE_NUM_ENVS, "steps": CYCLE_STEPS[algo], "env": dict(CYCLE_TRAIN_ENV),
                 "hyper": dict(CYCLE_HYPER[algo]), "checkpoint_every": 25_600, "eval_every": 25_600,
