@@ -51,7 +51,8 @@ def test_the_shipped_step_policy_ratios_are_those_documented(preset):
     from softventricle.controllers.rl import load_policy
     from softventricle.envs.targets import library_targets
 
-    documented = {"sea": {"oracle": 0.713, "optimised": 0.526, "open_loop": 0.0388}}[preset]
+    documented = {"tcpa": {"oracle": 2.433, "optimised": 1.216, "open_loop": 0.02312},
+                  "sea": {"oracle": 0.713, "optimised": 0.526, "open_loop": 0.0388}}[preset]
     setup = ev.EvalSetup(preset, list(library_targets(preset, "held_out")))
     rows, _ = ev.evaluate(setup, ["oracle", "optimised", "open_loop", "ppo"], "reduced",
                           {"ppo": load_policy(POLICY_DIR / f"{preset}-step.zip")})
