@@ -50,7 +50,10 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--checkpoint-every", type=int, help="steps between checkpoints and evaluations (default "
                    "25,600 at the cycle level, 100,000 at the step level)")
-    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.add_argument("--quiet", action="store_true", help="no progress report (a bar on a terminal, else a line "
+                   "per tenth of the run on stderr)")
+    t.add_argument("--tensorboard", metavar="DIR", help="also write SB3's TensorBoard logs to DIR (needs the "
+                   "optional extra: pip install 'softventricle[tensorboard]')")
     t.set_defaults(func=cmd_train)
 
     e = subparsers.add_parser(
@@ -72,9 +75,39 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     add_output_options(e, quiet=True)
     e.set_defaults(func=cmd_evaluate)
 
+    from softventricle.controllers import leaderboard as lb
+
+    b = subparsers.add_parser(
+        "leaderboard", help="PPO, SAC, TD3 at the step level × seeds beside the reference controllers (resumable)",
+        description="Train each algorithm with each seed for the same budget of environment steps (the residual "
+        "step level), evaluate it on the held-out targets (each on its own plant, R2 within ±30 %), evaluate the "
+        "references on the same plants, and print the mean and spread of the loop error and the energy per cycle. "
+        "Finished runs (keyed by algorithm, seed, preset, budget and code version) are reused.")
+    b.add_argument("--preset", required=True, choices=PRESETS)
+    b.add_argument("--algos", default=",".join(rl.ALGOS), help=f"comma-separated, from {','.join(rl.ALGOS)} "
+                   "(default: all)")
+    b.add_argument("--seeds", default=",".join(map(str, lb.SEEDS)), help="comma-separated seeds (default 0,1,2)")
+    b.add_argument("--budget", type=int, default=lb.BUDGET, help=f"environment steps per run (default "
+                   f"{lb.BUDGET:,})")
+    b.add_argument("--references", default=",".join(lb.REFERENCES),
+                   help=f"comma-separated, from {','.join(lb.REFERENCES)} (default: all; '' for none)")
+    b.add_argument("--n-targets", type=int, help="the first N held-out targets only (default: all 8)")
+    b.add_argument("--out", default="runs/leaderboard", help="folder of the runs and results (default "
+                   "runs/leaderboard)")
+    b.add_argument("--json", action="store_true", help="print one JSON document instead of the table")
+    b.add_argument("--quiet", action="store_true", help="no progress report")
+    b.set_defaults(func=cmd_leaderboard)
+
 
 def _progress(args: argparse.Namespace) -> bool:
     return not getattr(args, "quiet", False) and sys.stderr.isatty()
+
+
+def _train_progress(args: argparse.Namespace) -> str | None:
+    """A bar on a terminal, periodic log lines off one, nothing with ``--quiet``."""
+    if getattr(args, "quiet", False):
+        return None
+    return "bar" if sys.stderr.isatty() else "log"
 
 
 # --------------------------------------------------------------------------- train
@@ -93,24 +126,44 @@ def cmd_train(args: argparse.Namespace) -> int:
                             eval_every=args.checkpoint_every)
     out = Path(args.out or f"runs/{args.preset}-{args.algo}-seed{args.seed}")
     check_output_path(out, None, mkdir=True, name="--out")
+    if args.tensorboard is not None:
+        from softventricle.controllers.rl.training import check_tensorboard
+
+        check_tensorboard()
+        check_output_path(Path(args.tensorboard), None, mkdir=True, name="--tensorboard")
     missing = [d for d in (out, *out.parents) if not d.exists()]  # deepest first
     before = set(os.listdir(out)) if out.is_dir() else set()
     command = rl.reproduce_command(cfg)
     try:
-        policy = rl.train(cfg, out, resume=args.resume, progress=_progress(args), command=command)
+        policy = rl.train(cfg, out, resume=args.resume, progress=_train_progress(args), command=command,
+                          tensorboard=args.tensorboard)
     except BaseException as exc:
         entry = _checkpoint_or_none(out)
         if entry is not None:
-            exc.add_note(f"the run in {out} is kept at its checkpoint of step {entry['steps']:,} (continue with "
-                         "--resume)")
+            exc.add_note(f"kept: the run folder {out} at its checkpoint of step {entry['steps']:,} of "
+                         f"{cfg.steps:,} (checkpoints/, progress.csv, config.json); no policy.zip written; continue "
+                         f"with: ventricle train {_train_args(args)} --out {out} --resume")
         elif not args.resume:
             _remove_new(out, before, missing)
+            exc.add_note(f"nothing kept: the run had reached no checkpoint, and what it wrote in {out} is "
+                         "removed")
         raise
     meta = json.loads(policy.with_suffix(".json").read_text())
     best = out / "best.json"
     note = f"; best training-set loop error {json.loads(best.read_text())['loop_error']:.4g}" if best.is_file() else ""
     print(f"wrote {policy} ({meta['steps']:,} steps, {meta['train_wall_s'] / 60:.1f} min of training{note})")
     return 0
+
+
+def _train_args(args: argparse.Namespace) -> str:
+    """The settings of a ``train`` command line (to repeat with ``--resume``)."""
+    parts = [f"--preset {args.preset}", f"--algo {args.algo}", f"--level {args.level}", f"--seed {args.seed}",
+             f"--backend {args.backend}"]
+    if args.steps is not None:
+        parts.append(f"--steps {args.steps}")
+    if args.checkpoint_every is not None:
+        parts.append(f"--checkpoint-every {args.checkpoint_every}")
+    return " ".join(parts)
 
 
 def _checkpoint_or_none(out: Path) -> dict[str, Any] | None:
@@ -134,6 +187,45 @@ def _remove_new(out: Path, before: set[str], missing: list[Path]) -> None:
             d.rmdir()
         except OSError:
             break
+
+
+# --------------------------------------------------------------------------- leaderboard
+
+
+def _names(value: str) -> tuple[str, ...]:
+    return tuple(dict.fromkeys(v.strip() for v in value.split(",") if v.strip()))
+
+
+def cmd_leaderboard(args: argparse.Namespace) -> int:
+    """``ventricle leaderboard``: every argument is checked before anything is trained."""
+    from softventricle.controllers import leaderboard as lb
+
+    seeds = []
+    for v in _names(args.seeds):
+        try:
+            seeds.append(int(v))
+        except ValueError:
+            raise ValueError(f"--seeds {args.seeds!r} is not valid: must be comma-separated whole numbers") from None
+    plan = lb.Plan(args.preset, algos=_names(args.algos), seeds=tuple(seeds), budget=args.budget,
+                   references=_names(args.references), out=Path(args.out), n_targets=args.n_targets)
+    try:
+        plan = plan.check()
+    except ValueError as exc:  # the plan's field names as the CLI spells them
+        msg = str(exc)
+        for field in ("algos", "seeds", "budget", "references", "out", "n_targets"):
+            if msg.startswith(field):
+                msg = f"--{field.replace('_', '-')}{msg[len(field):]}"
+                break
+        raise ValueError(msg) from None
+    try:
+        doc = lb.run_leaderboard(plan, log=lambda line: print(line, file=sys.stderr, flush=True),
+                                 progress=_train_progress(args))
+    except BaseException as exc:
+        exc.add_note(f"kept: every finished run's result in {plan.out} (and the run under way at its last "
+                     "checkpoint); the same command continues from there")
+        raise
+    print(json.dumps(_finite(doc)) if args.json else lb.format_table(doc))
+    return 0
 
 
 # --------------------------------------------------------------------------- evaluate
