@@ -1,5 +1,7 @@
 """The compiled batched kernel: the numpy path's numbers, from the numpy path's formulas."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -99,3 +101,36 @@ def test_simulate_batch_gives_each_set_what_simulate_gives_it():
         for key in ("SV", "P_max", "EDV", "ESV", "EDP"):
             assert alone.metrics[key] == one.metrics[key], key
             assert many.metrics[key] == pytest.approx(one.metrics[key], rel=1e-3, abs=1e-3), key
+
+
+def _shut_valve_cycles(backend):
+    """One shut-valve cycle of bench set 91 of random_sea_sets(500) from 41 start pressures."""
+    n = 41
+    c = stack_coefficients([random_sea_sets(92, seed=0)[91]] * n)
+    P0 = np.linspace(5.16, 5.45, n)
+    P1, _, _, _, _, _, P_min, _ = solvers._cycle_batched(
+        solvers.closed_valves(c), P0.copy(), np.full(n, 52.0), np.zeros(n), solvers.batched_step(c, 0.1), False,
+        stages=True, backend=backend)
+    return P0, P1, P_min
+
+
+@pytest.mark.parametrize("backend", solvers.BACKENDS)
+def test_the_sea_shut_valve_cycle_is_smooth_in_its_start_pressure(backend):
+    # issue 18: an RK4 stage on the E7 release's end took the switch's one side or the other by
+    # the rounding of tau and x_act, so the shut-valve cycle's lowest pressure (the top-up's
+    # estimate) jumped by 0.29 mmHg between starts 0.008 mmHg apart; each part now sees its side
+    P0, P1, P_min = _shut_valve_cycles(backend)
+    dP0 = np.diff(P0)
+    assert np.all(np.abs(np.diff(P_min)) <= 1.01 * dP0)
+    assert np.all(np.abs(np.diff(P1)) <= dP0)  # the shut-valve cycle contracts
+
+
+def test_the_sea_bench_sets_reach_their_periodic_state_within_a_few_cycles():
+    # with the release's end one-sided the top-up no longer cycles between two volumes: the sets
+    # that eject nothing converge as fast as the others (before: 110 cycles, a set at the cap)
+    c = stack_coefficients(random_sea_sets(500, seed=0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        r = solvers.solve_batched(c)
+    assert r.cycles <= 8
+    assert np.all(r.periodic_error < 1e-4)

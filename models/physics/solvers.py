@@ -321,8 +321,9 @@ def closed_valves(c: Coefficients) -> Coefficients:
 
 CLOSED_MAX_CYCLES = 4
 """Most cycles :func:`_fill_reference` and the batched top-up spend on the shut-valve periodic pressure
-(it contracts by 10⁻² or more a cycle; the batched SEA can instead alternate between two
-cycles, whose higher lowest pressure is then taken: the step falls short rather than beyond)."""
+(it contracts by 10⁻² or more a cycle; should it alternate between two cycles, their higher
+lowest pressure is taken: the step falls short rather than beyond. The batched SEA did, until
+its release's end was made one-sided, :func:`_release_parts`)."""
 
 
 def _fill_reference(c: Coefficients, y, filled: float, t, Y, tol: float, rtol: float, atol: float,
@@ -653,11 +654,12 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bo
         # the SEA's E7 release ends (drive rate jumps) at t_sys + t_release, a time of its own
         # for each set: a segment boundary per set, with per-set steps on either side of it
         if c.kind == "sea" and not systole:
-            t_split = t0 + np.clip(release[2], 0.0, t1 - t0)
-            parts = [(t0 + 0.0 * t_split, t_split), (t_split, t1 + 0.0 * t_split)]
+            parts = _release_parts(c, release, t0, t1)
         else:
-            parts = [(t0, t1)]
-        for a, b in parts:
+            parts = [(t0, t1, release, None)]
+        for a, b, release, snap in parts:
+            if snap is not None:  # the release is over: the motor sits on the plate's side of the kink
+                z = np.minimum(z, snap)
             n = _steps(0.0, float(np.max(b - a)), dt)
             h = (b - a) / n
             if compiled:
@@ -672,6 +674,39 @@ def _cycle_batched(c: Coefficients, P, V, z, dt: float, record: bool, stages: bo
             P, V, z = _numpy_part(c, P, V, z, a, h, n, systole, advancing, release, z_static, P_max, extreme,
                                   keep, P_min, rows)
     return P, V, z, V_max, P_max, V_min, P_min, rows
+
+
+RELEASE_SIDE = 1e-10
+"""Relative margin by which :func:`_release_parts` keeps the release's last RK4 stage inside it."""
+
+
+def _release_parts(c: Coefficients, release, t0: float, t1: float) -> list:
+    """The SEA's diastole as two parts either side of the E7 release's end: (a, b, release, snap).
+
+    The release ends at t_sys + t_release, a time of each set's own, where two rates jump: the
+    drive offset's ramp stops and the plate comes to rest (the motor passes k_s·x_act = F_ext,
+    :func:`~softventricle.models.physics.actuation.sea_compression_rate`). Both parts end or
+    begin exactly there, so an RK4 stage sits on the switch (the last step's k4, the next
+    part's k1), and which side of it the rounding of tau and x_act puts that stage on would
+    change the step by h/6 times the jump: a jump of ~0.1 mmHg between starts 0.01 mmHg
+    apart, which made the shut-valve cycle of a set that ejects nothing bistable (see
+    :func:`_fill_batched`). So each part sees its own side of the switch: the release part a
+    ramp longer and a motor slower by :data:`RELEASE_SIDE` (relative; its last stage then lies
+    inside the ramp and the plate's travel, 1e-12 m of which is left), the rest no offset and,
+    where the release has ended, the motor put on the resting plate's side of the kink
+    (``snap``: the largest x_act with k_s·x_act ≤ F_ext; None for the release part). Both
+    backends take these parts, so they stay equal; the reference solver stops at the switch.
+    """
+    v_motor, x_offset, t_release = (np.asarray(r, dtype=float) for r in release)
+    t_split = t0 + np.clip(t_release, 0.0, t1 - t0)
+    inside = (v_motor * (1.0 - RELEASE_SIDE), x_offset, t_release * (1.0 + RELEASE_SIDE))
+    after = (v_motor, 0.0 * x_offset, t_release)
+    kink = c.F_ext / c.k_s
+    for _ in range(4):  # down to the last x_act with k_s·x_act ≤ F_ext (an ulp or two below kink)
+        kink = np.where(c.k_s * kink > c.F_ext, np.nextafter(kink, -np.inf), kink)
+    ended = t_release <= t1 - t0
+    snap = np.where(ended, kink, np.inf)
+    return [(t0 + 0.0 * t_split, t_split, inside, None), (t_split, t1 + 0.0 * t_split, after, snap)]
 
 
 def _numpy_part(c: Coefficients, P, V, z, a, h, n: int, systole: bool, advancing: bool, release, z_static: bool,
