@@ -50,7 +50,7 @@ CYCLE_TRAIN_ENV: dict[str, Any] = {
     "target_plant": True,
     "randomize": {"R2": 0.3},
 }
-"""The cycle-level training environment (:class:`~softventricle.controllers.cycle_policy.CycleVecEnv`):
+"""The cycle-level training environment (:class:`~softventricle.envs.sb3.CycleVecEnv`):
 one decision per cycle, the schedule's knobs as a correction of the nominal optimum that
 each decision moves by at most a quarter of its range (``incremental``, an integrating law), each
 target on its own plant with R2 randomised ±30 %, the physics at the evaluation's 0.1 s."""
