@@ -9,6 +9,7 @@ of docs/rigid.md and their manifest (the loops they show, for a test that finds 
 
 from __future__ import annotations
 
+import contextlib
 import time
 from pathlib import Path
 
@@ -171,8 +172,13 @@ def render_video(
                     bar.update(1)
             finally:
                 bar.close()
-    finally:
-        view.close()
+    except BaseException:
+        # what is in flight (an interrupt, an error) is what the caller sees, not a failure to
+        # free the GL context after it
+        with contextlib.suppress(Exception):
+            view.close()
+        raise
+    view.close()
     wall = time.perf_counter() - t0
     return {
         "path": str(out),

@@ -429,7 +429,7 @@ def test_killed_render_leaves_no_file(tmp_path, sig, code):
     time.sleep(0.3)
     proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == code
+    assert proc.returncode == code, (stdout, stderr)
     assert len(stderr.strip().splitlines()) == 1 and "no file written" in stderr
     assert list(tmp_path.iterdir()) == []
 
