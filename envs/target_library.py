@@ -97,26 +97,55 @@ def periodic_loop(preset: str, knobs: dict[str, float], plant: dict[str, float] 
     return periodic_loops(preset, [knobs], [plant or {}], cycles)[0]
 
 
-def draw_set(preset: str, which: str, count: int, rng: np.random.Generator, rigid: bool = True) -> list[dict]:
-    """``count`` targets of one preset drawn from ``rng`` (schedule knobs, then plant, per target).
+CLOSURE_TOL = 1e-3
+"""A target loop's largest closure error, |P_end − P_start| (mmHg) or |V_end − V_start| (mL)."""
 
-    With ``rigid`` each also holds the rigid-body model's loop (:func:`rigid_loops`).
+SLOW_CYCLES = 48
+"""Cycles from rest for a plant whose loop has not closed after the usual 12."""
 
-    Raises:
-        RuntimeError: if a loop is not periodic after 12 cycles.
-    """
+
+def _closed(loops_of, preset: str, knobs: list[dict], plants: list[dict]) -> list[dict]:
+    """``loops_of``'s loops (12 cycles), those not closed to :data:`CLOSURE_TOL` replaced by :data:`SLOW_CYCLES`'."""
+    loops = loops_of(preset, knobs, plants)
+    slow = [i for i, loop in enumerate(loops) if loop["closure"] > CLOSURE_TOL]
+    if slow:
+        again = loops_of(preset, [knobs[i] for i in slow], [plants[i] for i in slow], cycles=SLOW_CYCLES)
+        for i, loop in zip(slow, again, strict=True):
+            loops[i] = loop
+    return loops
+
+
+def draw_plants(preset: str, count: int, rng: np.random.Generator) -> tuple[list[dict], list[dict]]:
+    """``count`` (schedule knobs, plant overrides) pairs drawn from ``rng``, in :func:`draw_set`'s order."""
     knobs, plants = [], []
     for _ in range(count):
         knobs.append({k: round(float(rng.uniform(lo, hi)), 2 if k == "level" else 1)
                       for k, (lo, hi) in SCHEDULE_RANGES[preset].items()})
         plants.append({k: float(f"{rng.uniform(lo, hi):.4g}") for k, (lo, hi) in PARAM_RANGES[preset].items()})
+    return knobs, plants
+
+
+def draw_set(preset: str, which: str, count: int, rng: np.random.Generator, rigid: bool = True) -> list[dict]:
+    """``count`` targets of one preset drawn from ``rng`` (schedule knobs, then plant, per target).
+
+    With ``rigid`` each also holds the rigid-body model's loop (:func:`rigid_loops`). Each
+    loop is the last of 12 cycles; a plant whose loop has not closed to 1e-3 by then (a slow
+    refill: about one draw in 300 of the SEA's ranges) is run again for :data:`SLOW_CYCLES`,
+    so every loop is periodic and every other draw is as before.
+
+    Raises:
+        RuntimeError: if a loop is not periodic after :data:`SLOW_CYCLES` cycles.
+    """
+    knobs, plants = draw_plants(preset, count, rng)
     loops = []
-    rigid_of = rigid_loops(preset, knobs, plants) if rigid else [None] * count
-    for i, (loop, rig) in enumerate(zip(periodic_loops(preset, knobs, plants), rigid_of, strict=True)):
+    reduced = _closed(periodic_loops, preset, knobs, plants)
+    rigid_of = _closed(rigid_loops, preset, knobs, plants) if rigid else [None] * count
+    for i, (loop, rig) in enumerate(zip(reduced, rigid_of, strict=True)):
         for backend, each in (("reduced", loop), ("rigid", rig)):
             closure = each.pop("closure") if each is not None else 0.0
-            if closure > 1e-3:
-                raise RuntimeError(f"{preset} {which} {i} ({backend}): not periodic after 12 cycles ({closure:.2g})")
+            if closure > CLOSURE_TOL:
+                raise RuntimeError(f"{preset} {which} {i} ({backend}): not periodic after {SLOW_CYCLES} cycles "
+                                   f"({closure:.2g})")
         entry = {"name": f"{preset}-{which.replace('_', '')}-{i:02d}", **loop,
                  "meta": {"preset": preset, "schedule": knobs[i], "params": plants[i]}}
         if rig is not None:

@@ -405,6 +405,7 @@ def run_rigid_bench(repeats: int = 5, render_frames: int = 120, preset: str = "t
     ``coupling_overhead`` (coupled / bare-trajectory time per step; what the coupling adds to
     the same mechanics) and ``coupling_overhead_vs_rest`` = ``rigid_cycle_vs_bare_mj_step``
     (the coupled cycle / bare mj_step from rest for the same number of steps; goal ≤ 1.35),
+    ``rigid_cycle_python_loop_vs_bare_mj_step`` (the same on the Python step loop, ``loop="python"``),
     ``render_fps`` (the video path: 480x480 view of the rig plus the 480x480 P-V panel, 960x480),
     ``bare_render_fps`` and ``render_cost_ratio`` (MuJoCo's bare render of the physics model
     at the same view size, measured side by side), and ``cycle_wall_s``,
@@ -417,10 +418,11 @@ def run_rigid_bench(repeats: int = 5, render_frames: int = 120, preset: str = "t
 
     params = get_preset(preset)
     sim = RigidVentricle(params, mode="two-way", physics_dt=1e-3)
+    reference = RigidVentricle(params, mode="two-way", physics_dt=1e-3, loop="python")
     protocol = PaperProtocol(params, sim.control_dt)
     m = sim.model
     n = protocol.steps_per_cycle * sim.n_sub
-    bare, bare_c, coupled, replay = [], [], [], []
+    bare, bare_c, coupled, replay, python_loop = [], [], [], [], []
     step = mujoco.mj_step
     snapshots = _cycle_snapshots(sim, protocol)  # also the warm-up
     for _ in range(repeats):
@@ -438,6 +440,10 @@ def run_rigid_bench(repeats: int = 5, render_frames: int = 120, preset: str = "t
         t0 = time.perf_counter()
         run_cycle(sim, protocol)
         coupled.append(time.perf_counter() - t0)
+        reference.reset()
+        t0 = time.perf_counter()
+        run_cycle(reference, protocol)
+        python_loop.append(time.perf_counter() - t0)
     sea_params = get_preset("sea")
     sea = RigidVentricle(sea_params, mode="two-way")
     sea_protocol = PaperProtocol(sea_params, sea.control_dt)
@@ -465,6 +471,8 @@ def run_rigid_bench(repeats: int = 5, render_frames: int = 120, preset: str = "t
         # the rigid backend's cycle against bare mj_step on the same model, the same number of
         # steps, measured side by side (the absolute cycle time depends on the machine's load)
         "rigid_cycle_vs_bare_mj_step": t_cyc / med(bare),
+        # the same cycle on the Python step loop (the reference), for what the compiled loop saves
+        "rigid_cycle_python_loop_vs_bare_mj_step": med(python_loop) / med(bare),
         "sea_realtime_factor": sea.c.t_cycle / med(sea_t),
         "render_size": [480, 960],
     }
@@ -490,7 +498,7 @@ def format_bench(result: dict[str, Any]) -> str:
             f"(C loop {r['bare_mj_step_nstep_per_s'] / 1e3:.0f} k/s), "
             f"coupled {r['coupled_step_per_s'] / 1e3:.0f} k/s: coupling overhead {r['coupling_overhead']:.2f}x "
             f"({r['rigid_cycle_vs_bare_mj_step']:.2f}x against the bare step from rest: rigid_cycle_vs_bare_mj_step, "
-            "goal ≤ 1.35)",
+            f"goal ≤ 1.35; the Python step loop {r['rigid_cycle_python_loop_vs_bare_mj_step']:.2f}x)",
             f"  SEA real-time factor {r['sea_realtime_factor']:.0f}",
             f"  render {r['render_size'][1]}x{r['render_size'][0]} (480x480 view of the rig + P-V panel): "
             f"{r['render_fps']:.0f} frames/s; bare MuJoCo render of the physics model "

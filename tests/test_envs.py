@@ -196,6 +196,23 @@ def test_library_target_is_the_periodic_loop_of_its_recorded_plant_and_schedule(
     np.testing.assert_allclose(again["V"], t.V, atol=2e-6)
 
 
+@pytest.mark.slow  # 72 SEA cycles at the targets' 10 ms control step: about 35 s
+def test_a_slowly_refilling_plant_gets_the_cycles_its_loop_needs_to_close():
+    """Draw 301 of the SEA's training targets from seed 1 refills slowly: its loop is still 5.7e-3
+    open after the usual 12 cycles. The library runs such a plant for SLOW_CYCLES instead, and its
+    loop closes (so ``training_targets("sea", 1024, 1)`` no longer raises); the plants that closed
+    in 12 keep their 12-cycle loops."""
+    from softventricle.envs import target_library as L
+
+    knobs, plants = L.draw_plants("sea", 302, np.random.default_rng(1))
+    knobs, plants = [knobs[0], knobs[301]], [plants[0], plants[301]]
+    first = L.periodic_loops("sea", knobs, plants)
+    assert first[0]["closure"] <= L.CLOSURE_TOL < first[1]["closure"]
+    closed = L._closed(L.periodic_loops, "sea", knobs, plants)
+    assert closed[0] == first[0]
+    assert closed[1]["closure"] <= L.CLOSURE_TOL
+
+
 def test_user_csv_target(tmp_path):
     good = tmp_path / "loop.csv"
     ph = np.arange(50) / 50

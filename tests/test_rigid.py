@@ -18,6 +18,7 @@ from softventricle.models.physics.parameters import get_preset, with_overrides
 from softventricle.models.physics.rigid import (
     EFFECTS,
     ENERGY_TERMS,
+    LOOPS,
     MODES,
     RigidVentricle,
     check_effects,
@@ -225,6 +226,33 @@ def test_scalar_circuit_equals_the_array_rates(params):
             assert rates(P, V, x, dx, False) == (dia[0], dia[1], dia[2])
     with pytest.raises(ValueError, match="batch"):
         awk3.scalar_circuit(awk3.stack_coefficients([params, params]))
+
+
+@pytest.mark.parametrize(("params", "mode"), [(SEA, "two-way"), (TCPA, "two-way"), (SEA, "one-way")])
+def test_compiled_loop_steps_as_the_python_loop(params, mode):
+    """The compiled coupled loop (rigid_loop, mj_step called from compiled code) is the Python loop:
+    the same plate, motor and circuit state after every control step of a whole cycle and a half
+    (valves opening and shutting, the E7 release, the SEA's lock and retraction), bit for bit."""
+    sims = [RigidVentricle(params, mode=mode, loop=loop) for loop in LOOPS]
+    assert sims[0]._compiled is not None and sims[1]._compiled is None
+    protocol = PaperProtocol(params, sims[0].control_dt)
+    for k in range(protocol.steps_per_cycle * 3 // 2):
+        rows = [s.readouts() for s in sims]
+        assert rows[0] == rows[1], k
+        action = protocol(rows[0])
+        for s in sims:
+            s.step(action)
+    assert sims[0].get_state().mj.tobytes() == sims[1].get_state().mj.tobytes()
+    assert sims[0].data.warning.number.sum() == 0
+
+
+def test_compiled_loop_is_left_where_the_python_loop_is_needed():
+    """The work books and the ideal contacts run the Python loop (their per-step projection and
+    bookkeeping), whatever ``loop`` says; an unknown loop is an error naming the valid ones."""
+    assert RigidVentricle(SEA, energy_books=True)._compiled is None
+    assert RigidVentricle(SEA, effects=("inertia", "push_back"))._compiled is None
+    with pytest.raises(ValueError, match="loop='numba' is not valid; valid: compiled, python"):
+        RigidVentricle(SEA, loop="numba")
 
 
 # slow row: the TCPA (the SEA's, with its motor brake in the state, runs fast)

@@ -190,3 +190,19 @@ def thermal_activation(theta: ArrayLike, theta_on: ArrayLike, theta_full: ArrayL
     ``maximum`` is numpy's, or the builtin ``max`` for a fast scalar path.
     """
     return maximum(0.0, theta - theta_on) / (theta_full - theta_on)
+
+
+def tcpa_muscle_activation(theta: float, theta_on: float, ds: float, d_ed: float, k1: float, F_ext: float,
+                           n0: float, n1: float) -> float:
+    """The rigid-body TCPA muscles' activation a(θ) (1) at the thermal state θ (1).
+
+    ``a = max(0, (k1·s + F_ext)/(n0 − n1·s))`` with the shortening from free length
+    s = (θ − θ_on)·ds − δ_ED above the activation onset θ_on, else −δ_ED (m): the activation
+    whose stiff-actuator static equilibrium is the reduced model's compression (see
+    :mod:`~softventricle.models.physics.rigid`); ``ds`` (m per unit θ), ``d_ed`` (m), ``k1`` (N/m),
+    ``F_ext`` (N), ``n0`` (N), ``n1`` (N/m). The ``"force"`` model passes ds = 1/span,
+    k1 = n0 = 1, n1 = d_ed = F_ext = 0. Plain floats (the coupled loop calls it every physics step).
+    """
+    s = (theta - theta_on) * ds - d_ed if theta > theta_on else -d_ed
+    a = (k1 * s + F_ext) / (n0 - n1 * s)
+    return a if a > 0.0 else 0.0

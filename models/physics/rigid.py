@@ -83,6 +83,11 @@ from softventricle.models.physics.solvers import CycleTrace, fill_deficit, trace
 MODES: tuple[str, ...] = ("two-way", "one-way")
 """Couplings: every mechanical effect (the fluid loads the plate), or all but the push-back."""
 
+LOOPS: tuple[str, ...] = ("compiled", "python")
+"""How the coupled physics steps run: compiled with ``mj_step`` called from compiled code
+(:mod:`~softventricle.models.physics.rigid_loop`, the default) or the Python loop, the reference
+(and the path of the work books and the ideal contacts, whatever ``loop`` says)."""
+
 EFFECTS: tuple[str, ...] = ("inertia", "contact", "push_back")
 """The mechanical effects the rigid model adds to the reduced one, each switchable (module docstring)."""
 
@@ -191,6 +196,10 @@ class RigidVentricle:
             1 µs per physics step).
         effects: the mechanical effects to include, a subset of :data:`EFFECTS` (instead of
             ``mode``); ``()`` is the quasi-static limit, which equals the reduced model.
+        loop: ``"compiled"`` (default) or ``"python"``, one of :data:`LOOPS`: how the physics
+            steps of a control step run. The results agree to rounding; the compiled loop takes
+            about a third of the Python loop's cost off a cycle. With the work books or without
+            the contact effect the Python loop runs either way.
 
     Raises:
         ValueError: naming the argument or parameter, before the model compiles.
@@ -210,11 +219,16 @@ class RigidVentricle:
         I_max: float = 0.6,
         energy_books: bool = False,
         effects: Iterable[str] | None = None,
+        loop: str = "compiled",
     ) -> None:
         self._init_args = dict(params=params, mode=mode, control_dt=control_dt, physics_dt=physics_dt, config=config,
                                tcpa_force=tcpa_force, tcpa_action=tcpa_action, I_max=I_max,
-                               energy_books=energy_books, effects=None if effects is None else tuple(effects))
+                               energy_books=energy_books, effects=None if effects is None else tuple(effects),
+                               loop=loop)
         self.mode, self.effects = check_effects(effects, mode)
+        if loop not in LOOPS:
+            raise ValueError(f"loop={loop!r} is not valid; valid: {', '.join(LOOPS)}")
+        self.loop = loop
         if tcpa_force not in TCPA_FORCE_MODELS:
             raise ValueError(f"tcpa_force={tcpa_force!r} is not valid; valid: {', '.join(TCPA_FORCE_MODELS)}")
         if tcpa_action not in TCPA_ACTIONS:
@@ -235,6 +249,7 @@ class RigidVentricle:
         self.c = c
         self.kind = params.kind
         self.energy_books = bool(energy_books)
+        self._law: tuple[float, ...] | None = None  # the TCPA muscles' activation law (_check_tcpa)
         if isinstance(params.actuator, TCPAActuator):
             a = params.actuator
             self.I_supply, self.I_ref, self.I_max = a.I, a.I_ref, float(I_max)
@@ -277,6 +292,13 @@ class RigidVentricle:
         self._f_act, self._f_spring = memoryview(d.qfrc_actuator), memoryview(d.qfrc_spring)
         self._f_bias, self._f_grav = memoryview(d.qfrc_bias), memoryview(d.qfrc_gravcomp)
         self._f_cons = memoryview(d.qfrc_constraint)
+        self._compiled = None
+        if self.loop == "compiled" and not (self.energy_books or self.ideal_contact):
+            from softventricle.models.physics.rigid_loop import CoupledLoop
+
+            brake = m.eq_data[self.brake_id] if self.kind == "sea" else None
+            self._compiled = CoupledLoop(m, d, self.c, (self.plate_qadr, self.plate_dadr), self.muscle_acts, brake,
+                                         self._law)
 
     # ------------------------------------------------------------------ pickling
 
@@ -303,6 +325,7 @@ class RigidVentricle:
         else:
             law = (theta_on, float(c.dx) / span, self.d_ed, float(self.k1), float(a.F_ext),
                    float(a.phi_M) * float(m.F_M0_N), float(a.phi_M) * float(m.k_t))
+        self._law = law
         self._activation = _muscle_activation_law(*law)
         i_max = self.I_supply if self.tcpa_action == "duty" else self.I_max
         s_max = float(self.c.dx1) * max(1.0, (i_max / a.I_ref) ** 2) - self.d_ed
@@ -559,6 +582,11 @@ class RigidVentricle:
         m, d, dt = self.model, self.data, self.dt
         qpos, qvel, qfrc, iq, iv = self._qpos, self._qvel, self._qfrc, self.plate_qadr, self.plate_dadr
         tcpa, u, f, retract, speed, push = self._step_setup()
+        if self._compiled is not None:
+            self.P, self.V, self.theta = self._compiled.run(
+                n, self.P, self.V, self.theta, self.time, dt, self.systole, self.x_offset, self.t_release,
+                self.t_switch, tcpa, u, f, retract, speed, push)
+            return
         rates, activation, offset = self._rates, self._activation if tcpa else None, awk3.release_offset
         extra = self._after_step if self._energy is not None or self.ideal_contact else None
         V_rest = float(self.c.V_rest)
@@ -688,9 +716,7 @@ def _muscle_activation_law(theta_on: float, ds: float, d_ed: float, k1: float, F
     """
 
     def activation(theta: float) -> float:
-        s = (theta - theta_on) * ds - d_ed if theta > theta_on else -d_ed
-        a = (k1 * s + F_ext) / (n0 - n1 * s)
-        return a if a > 0.0 else 0.0
+        return actuation.tcpa_muscle_activation(theta, theta_on, ds, d_ed, k1, F_ext, n0, n1)
 
     return activation
 
