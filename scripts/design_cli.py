@@ -526,35 +526,49 @@ def run_design_bench(quick: bool = False, repeats: int = 3, workers: int = 2) ->
     """Design evaluations per second in-process and on a local Dask cluster, same run, same designs.
 
     The workload is the million-design command's (``ventricle design --preset tcpa
-    --target-sv 9 --target-pmax 37``) at a budget of 20,000 (2,000 with ``quick``): the TCPA
-    default grid refined to the budget (11,856 designs; 1,680), in chunks of 2,048 (256), so
-    that each of the cluster's ``workers`` processes (one thread each) gets several tasks.
-    The cluster is started and warmed up before timing, and shut down with its processes
-    waited for before this returns (nothing of it runs on into a later measurement). Medians
-    of ``repeats``. ``design_evals_per_s_traced`` is the in-process rate of a search that
-    traces every design (a target loop, 500 designs; 250 with ``quick``).
+    --target-sv 9 --target-pmax 37``) at a budget of 200,000 (2,000 with ``quick``): the TCPA
+    default grid refined to the budget (171,696 designs; 1,680), in chunks of 8,192 (256), so
+    that each of the cluster's ``workers`` processes (one core each: one Dask thread, the
+    compiled kernel on one thread) gets several tasks, each worth its overhead. Three runs of
+    the same search, interleaved over ``repeats``: in-process as by default (the kernel on every
+    core), in-process with the kernel on one thread (one core: what each worker is), and on
+    the cluster. ``design_dask_local_speedup`` is the cluster against the one-core run: how the
+    search scales with the workers; ``design_dask_vs_inprocess_threaded`` against the default,
+    which already uses the cores the cluster's workers run on. The cluster is started and
+    warmed up before timing, and shut down with its processes waited for before this returns
+    (nothing of it runs on into a later measurement). Medians of ``repeats``.
+    ``design_evals_per_s_traced`` is the in-process rate of a search that traces every design
+    (a target loop, 500 designs; 250 with ``quick``).
     """
     from softventricle.models.design.scaleout import TargetLoop
 
     base = get_preset("tcpa")
-    budget, chunk = (2000, 256) if quick else (20_000, 2048)
+    from softventricle.models.physics import kernel
+
+    budget, chunk = (2000, 256) if quick else (200_000, 8192)
     target = design_mod.make_target(9.0, 37.0, None)
     axes = design_mod.design_axes("tcpa", budget)
 
-    def timed(scheduler) -> tuple[float, Any]:
-        times, out = [], None
-        for _ in range(repeats):
+    def timed(scheduler=None, one_thread: bool = False) -> tuple[float, Any]:
+        with kernel.thread_limit(1) if one_thread else contextlib.nullcontext():
             t0 = time.perf_counter()
             out = design_mod.search(base, target, axes, budget, scheduler=scheduler, chunk_size=chunk)
-            times.append(time.perf_counter() - t0)
-        return statistics.median(times), out
+            return time.perf_counter() - t0, out
 
-    t_in, res_in = timed(None)
+    times: dict[str, list[float]] = {"in": [], "one": [], "dask": []}
     with local_cluster(workers) as client:
         design_mod.search(base, target, {k: v[:2] for k, v in axes.items()}, scheduler=client)  # warm-up
-        t_dask, res_dask = timed(client)
-    equal = (_bench_rows(res_in) == _bench_rows(res_dask) and res_in.n_evaluated == res_dask.n_evaluated
-             and all(np.array_equal(a, b) for a, b in zip(res_in.front, res_dask.front, strict=True)))
+        for _ in range(repeats):
+            t, res_in = timed()
+            times["in"].append(t)
+            t, res_one = timed(one_thread=True)
+            times["one"].append(t)
+            t, res_dask = timed(client)
+            times["dask"].append(t)
+    t_in, t_one, t_dask = (statistics.median(times[k]) for k in ("in", "one", "dask"))
+    equal = all(_bench_rows(res_in) == _bench_rows(other) and res_in.n_evaluated == other.n_evaluated
+                and all(np.array_equal(a, b) for a, b in zip(res_in.front, other.front, strict=True))
+                for other in (res_one, res_dask))
     n = res_in.n_evaluated + res_in.n_infeasible
     tr = simulate(base).trace
     loop_target = design_mod.make_target(None, None, TargetLoop.from_curve(tr.V, tr.P))
@@ -564,8 +578,10 @@ def run_design_bench(quick: bool = False, repeats: int = 3, workers: int = 2) ->
     traced = design_mod.search(base, loop_target, flat_axes, budget=n_traced, seed=0)
     t_traced = time.perf_counter() - t0
     return {"design_evals": n, "design_evals_per_s_inprocess": n / t_in,
+            "design_evals_per_s_inprocess_one_thread": n / t_one, "kernel_threads": kernel.threads(),
             "design_evals_per_s_dask_local": n / t_dask, "design_dask_workers": workers,
-            "design_dask_local_speedup": t_in / t_dask, "design_dask_equals_inprocess": bool(equal),
+            "design_dask_local_speedup": t_one / t_dask, "design_dask_vs_inprocess_threaded": t_in / t_dask,
+            "design_dask_equals_inprocess": bool(equal),
             "design_chunk_size": chunk, "design_evals_traced": traced.n_evaluated + traced.n_infeasible,
             "design_evals_per_s_traced": (traced.n_evaluated + traced.n_infeasible) / t_traced,
             "goal_design_evals_per_s_inprocess": 500, "goal_design_dask_local_speedup": 1.6}
@@ -575,9 +591,12 @@ def format_bench(r: dict[str, Any]) -> str:
     """Human-readable lines for the design bench keys."""
     return (f"design search ({r['design_evals']} TCPA designs for SV and P_max, chunks of {r['design_chunk_size']})\n"
             f"  in-process             {r['design_evals_per_s_inprocess']:.0f} designs/s"
-            f"   (goal ≥ {r['goal_design_evals_per_s_inprocess']})\n"
-            f"  Dask LocalCluster ({r['design_dask_workers']} workers) {r['design_evals_per_s_dask_local']:.0f} "
-            f"designs/s (speedup {r['design_dask_local_speedup']:.2f}x, goal ≥ {r['goal_design_dask_local_speedup']}; "
+            f"   (goal ≥ {r['goal_design_evals_per_s_inprocess']}; kernel on {r['kernel_threads']} thread(s))\n"
+            f"  in-process, one core   {r['design_evals_per_s_inprocess_one_thread']:.0f} designs/s\n"
+            f"  Dask LocalCluster ({r['design_dask_workers']} workers, one core each) "
+            f"{r['design_evals_per_s_dask_local']:.0f} designs/s: {r['design_dask_local_speedup']:.2f}x one core "
+            f"(design_dask_local_speedup, goal ≥ {r['goal_design_dask_local_speedup']}), "
+            f"{r['design_dask_vs_inprocess_threaded']:.2f}x in-process on every core; "
             f"results equal: {r['design_dask_equals_inprocess']})\n"
             f"  in-process, every design traced (loop target, {r['design_evals_traced']} designs) "
             f"{r['design_evals_per_s_traced']:.0f} designs/s")

@@ -56,5 +56,11 @@ def test_design_bench_measures_both_executors_side_by_side():
 
     r = run_design_bench(quick=True, repeats=1)
     assert r["design_evals_per_s_inprocess"] > 0 and r["design_evals_per_s_dask_local"] > 0
+    assert r["design_evals_per_s_inprocess_one_thread"] > 0
+    # the scaling is against one core; the other ratio against the default in-process run
+    assert r["design_dask_local_speedup"] == pytest.approx(r["design_evals_per_s_dask_local"]
+                                                           / r["design_evals_per_s_inprocess_one_thread"])
+    assert r["design_dask_vs_inprocess_threaded"] == pytest.approx(r["design_evals_per_s_dask_local"]
+                                                                   / r["design_evals_per_s_inprocess"])
     assert r["design_dask_equals_inprocess"] is True
     assert "Dask LocalCluster" in format_design(r)

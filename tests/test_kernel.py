@@ -55,6 +55,22 @@ def test_kernel_equals_numpy_when_recording_traces():
         np.testing.assert_allclose(a.V, b.V, rtol=1e-12, atol=1e-12)
 
 
+def test_the_kernel_on_one_thread_gives_what_it_gives_on_every_thread():
+    """The sets are independent within a segment: the chunking over threads changes nothing, bit
+    for bit (thread_limit is the bench's one-core baseline)."""
+    c = stack_coefficients(random_tcpa_sets(3000, seed=7))
+    every = solvers.solve_batched(c)
+    with kernel.thread_limit(1):
+        assert kernel.threads() == 1
+        one = solvers.solve_batched(c)
+    assert kernel.threads() >= 1
+    for key in KEYS:
+        np.testing.assert_array_equal(getattr(one, key), getattr(every, key))
+    with pytest.raises(ValueError, match="n=0 is out of range"):
+        with kernel.thread_limit(0):
+            pass
+
+
 def test_a_bad_backend_is_refused_naming_it_and_the_valid_ones():
     c = stack_coefficients(random_tcpa_sets(2))
     with pytest.raises(ValueError, match=r"backend='cuda' is not valid; valid: numba, numpy"):

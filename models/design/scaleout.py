@@ -224,8 +224,9 @@ def local_cluster(n_workers: int) -> Iterator[Any]:
     from distributed import Client, LocalCluster
 
     # its logs stay quiet (a task cancelled by Ctrl-C would print warnings beside the command's one line)
+    # one core per worker: its compiled kernel on one thread too (two threads a worker would be four on two cores)
     cluster = LocalCluster(n_workers=int(n_workers), threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.CRITICAL)
+                           silence_logs=logging.CRITICAL, env={"NUMBA_NUM_THREADS": "1"})
     workers: list = []
     try:
         client = Client(cluster)

@@ -416,9 +416,33 @@ RUNNERS = {(TEMPLATE, True, False): _run_template_systole, (TEMPLATE, False, Fal
 _pool: ThreadPoolExecutor | None = None
 
 
+_thread_limit: int | None = None
+
+
 def threads() -> int:
-    """Threads the kernel runs on: numba's thread count (``NUMBA_NUM_THREADS``, default one per core)."""
-    return max(1, int(numba.config.NUMBA_NUM_THREADS))
+    """Threads the kernel runs on: numba's thread count (``NUMBA_NUM_THREADS``, default one per core).
+
+    Fewer inside :func:`thread_limit`.
+    """
+    n = max(1, int(numba.config.NUMBA_NUM_THREADS))
+    return n if _thread_limit is None else min(n, _thread_limit)
+
+
+@contextlib.contextmanager
+def thread_limit(n: int):
+    """Run the kernel on at most ``n`` threads inside the block (a benchmark's one-core baseline).
+
+    Raises:
+        ValueError: for n < 1.
+    """
+    global _thread_limit
+    if not (isinstance(n, int) and n >= 1):
+        raise ValueError(f"n={n!r} is out of range: the kernel needs at least 1 thread")
+    old, _thread_limit = _thread_limit, n
+    try:
+        yield
+    finally:
+        _thread_limit = old
 
 
 def chunk_size(m: int, n_threads: int) -> int:
