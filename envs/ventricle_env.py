@@ -413,7 +413,7 @@ class VentricleEnv(gym.Env):
         steps = np.array([self._steps])
         arrays = self._arrays(r)
         reward, terms, done, metrics = self.task.reward(arrays, steps, np.array([failed]))
-        obs = self._last_obs if failed else self._observe(r, steps)
+        obs = self._last_obs if failed else self._observe(r, steps, arrays)
         self._last_obs = obs
         info: dict[str, Any] = {f"reward_{k}": float(terms[k][0]) for k in REWARD_TERMS}
         info["phase"] = (self._steps % self.task.steps_per_cycle) / self.task.steps_per_cycle
@@ -425,9 +425,13 @@ class VentricleEnv(gym.Env):
             self._panel.add(r["V"], r["P"])
         return obs.copy(), float(reward[0]), bool(failed), False, info
 
-    def _observe(self, r: dict[str, float], steps: np.ndarray) -> np.ndarray:
-        """The observation after ``steps`` steps (with a baseline, its command for the coming step)."""
-        obs = self.task.observe(self._arrays(r), steps)[0]
+    def _observe(self, r: dict[str, float], steps: np.ndarray, arrays: dict[str, np.ndarray] | None = None
+                 ) -> np.ndarray:
+        """The observation after ``steps`` steps (with a baseline, its command for the coming step).
+
+        ``arrays`` is :meth:`_arrays` of ``r`` where the caller has it already.
+        """
+        obs = self.task.observe(self._arrays(r) if arrays is None else arrays, steps)[0]
         if self.residual is None:
             return obs
         self.residual.baseline({k: np.array([v]) for k, v in r.items()})

@@ -40,14 +40,17 @@ from pathlib import Path
 import mujoco
 import numba
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 from softventricle.models.physics import actuation, awk3, kernel
 
 __all__ = ["CoupledLoop", "available"]
 
 
-def _load_mj_step():
-    """MuJoCo's C ``mj_step`` from the library the bindings load (None where it cannot be found)."""
+def _load_mj_step() -> int | None:
+    """The address of MuJoCo's C ``mj_step`` in the library the bindings load (None where it cannot be found)."""
     here = os.path.dirname(mujoco.__file__)
     names = sorted(glob.glob(os.path.join(here, "libmujoco*.so*")) + glob.glob(os.path.join(here, "libmujoco*.dylib"))
                    + glob.glob(os.path.join(here, "mujoco*.dll")))
@@ -56,9 +59,7 @@ def _load_mj_step():
             lib = ctypes.CDLL(path)
         except OSError:
             continue
-        fn = lib.mj_step
-        fn.argtypes, fn.restype = [ctypes.c_void_p, ctypes.c_void_p], None
-        return fn
+        return ctypes.cast(lib.mj_step, ctypes.c_void_p).value
     return None
 
 
@@ -75,6 +76,26 @@ def _source_hash() -> str:
     h.update(Path(inspect.getfile(sys.modules[__name__])).read_bytes())
     h.update(mujoco.__version__.encode())
     return h.hexdigest()[:16]
+
+
+@intrinsic
+def _call_mj_step(typingctx, fn, m_ptr, d_ptr):
+    """Call ``void mj_step(const mjModel*, mjData*)`` at the address ``fn`` (integers all three).
+
+    The address is an argument, not a global, so the compiled loop caches to disk; passing the
+    ``ctypes`` function object instead would cost about 1.7 µs a call in numba's dispatcher.
+    """
+    sig = types.void(types.intp, types.intp, types.intp)
+
+    def codegen(context, builder, signature, args):
+        address, m, d = args
+        void_p = ir.IntType(8).as_pointer()
+        fn_type = ir.FunctionType(ir.VoidType(), [void_p, void_p])
+        step = builder.inttoptr(address, fn_type.as_pointer())
+        builder.call(step, [builder.inttoptr(m, void_p), builder.inttoptr(d, void_p)])
+        return context.get_dummy_value()
+
+    return sig, codegen
 
 
 _root = kernel.cache_root()
@@ -121,7 +142,7 @@ with kernel._cache_dir(CACHE_DIR):
             elif retract:
                 lock = brake_q[0] - speed
                 brake_q[0] = lock if lock > 0.0 else 0.0
-            mj_step(m_ptr, d_ptr)
+            _call_mj_step(mj_step, m_ptr, d_ptr)
             P += dt * dP
             V += dt * dV
             t += dt
