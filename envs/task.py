@@ -280,7 +280,9 @@ class TrackingTask:
             signed = np.stack([(SV - self._tgt[:, 2]) / self._tgt[:, 2],
                                (acc.P_max - self._tgt[:, 3]) / self._tgt[:, 3], metrics["loop_error"]], axis=1)
             self.last[done] = signed[done]
-        reward = terms["track"] + terms["energy"] + terms["sv"] + terms["p_max"] + terms["failure"]
+        reward = terms["track"] + terms["energy"]
+        if any_done or terms["failure"] is not zero:  # the other terms are zero on most steps
+            reward = reward + terms["sv"] + terms["p_max"] + terms["failure"]
         if any_done:
             acc.clear(done)
         return reward, terms, done, metrics
