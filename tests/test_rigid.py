@@ -246,11 +246,21 @@ def test_compiled_loop_steps_as_the_python_loop(params, mode):
     assert sims[0].data.warning.number.sum() == 0
 
 
-def test_compiled_loop_is_left_where_the_python_loop_is_needed():
+def test_compiled_loop_is_left_where_the_python_loop_is_needed(monkeypatch):
     """The work books and the ideal contacts run the Python loop (their per-step projection and
-    bookkeeping), whatever ``loop`` says; an unknown loop is an error naming the valid ones."""
+    bookkeeping), whatever ``loop`` says, and so does a MuJoCo install whose shared library is not
+    found; an unknown loop is an error naming the valid ones."""
+    from softventricle.models.physics import rigid_loop
+
     assert RigidVentricle(SEA, energy_books=True)._compiled is None
     assert RigidVentricle(SEA, effects=("inertia", "push_back"))._compiled is None
+    with monkeypatch.context() as m:
+        m.setattr(rigid_loop, "_MJ_STEP", None)
+        assert not rigid_loop.available()
+        sim = RigidVentricle(SEA)
+        assert sim._compiled is None
+        sim.step(1.0)
+        assert sim.time > 0
     with pytest.raises(ValueError, match="loop='numba' is not valid; valid: compiled, python"):
         RigidVentricle(SEA, loop="numba")
 

@@ -198,8 +198,10 @@ class RigidVentricle:
             ``mode``); ``()`` is the quasi-static limit, which equals the reduced model.
         loop: ``"compiled"`` (default) or ``"python"``, one of :data:`LOOPS`: how the physics
             steps of a control step run. The results agree to rounding; the compiled loop takes
-            about a third of the Python loop's cost off a cycle. With the work books or without
-            the contact effect the Python loop runs either way.
+            about a third of the Python loop's cost off a cycle. With the work books, without
+            the contact effect, or where MuJoCo's shared library is not found beside its
+            bindings (:func:`~softventricle.models.physics.rigid_loop.available`) the Python loop
+            runs either way.
 
     Raises:
         ValueError: naming the argument or parameter, before the model compiles.
@@ -294,8 +296,10 @@ class RigidVentricle:
         self._f_cons = memoryview(d.qfrc_constraint)
         self._compiled = None
         if self.loop == "compiled" and not (self.energy_books or self.ideal_contact):
-            from softventricle.models.physics.rigid_loop import CoupledLoop
+            from softventricle.models.physics.rigid_loop import CoupledLoop, available
 
+            if not available():  # no MuJoCo shared library beside the bindings: the Python loop
+                return
             brake = m.eq_data[self.brake_id] if self.kind == "sea" else None
             self._compiled = CoupledLoop(m, d, self.c, (self.plate_qadr, self.plate_dadr), self.muscle_acts, brake,
                                          self._law)
