@@ -4,9 +4,10 @@
 AWK3 circuit, sets the push-back load and the actuator's controls, and calls ``mj_step`` once per
 physics step. In Python that loop costs about as much again as ``mj_step`` itself (the circuit's
 rates, the muscles' activation, a dozen buffer reads and writes per step). Here the same loop is
-compiled with numba and calls MuJoCo's C ``mj_step`` directly (through :mod:`ctypes`, on the
-addresses of the very ``MjModel`` and ``MjData`` the bindings hold), so a control step of ``n_sub``
-physics steps is one call from Python.
+compiled with numba and calls MuJoCo's C ``mj_step`` directly (its address looked up with
+:mod:`ctypes` in the library the bindings load, called through a small numba intrinsic on the
+addresses of the very ``MjModel`` and ``MjData`` the bindings hold), so a control step of
+``n_sub`` physics steps is one call from Python.
 
 *Each formula once.* The circuit's rates are awk3's :func:`~softventricle.models.physics.awk3.hydraulic_rates_systole`
 and :func:`~softventricle.models.physics.awk3.hydraulic_rates_diastole`, the E7 release offset
@@ -14,13 +15,13 @@ and :func:`~softventricle.models.physics.awk3.hydraulic_rates_diastole`, the E7 
 :func:`~softventricle.models.physics.actuation.tcpa_muscle_activation`, compiled from their own
 source by :func:`~softventricle.models.physics.kernel.jit_formula` as the batched kernel compiles
 them. The Python loop stays as the reference (``RigidVentricle(..., loop="python")``, and the
-path of the work books and ideal contacts); the two agree to rounding (tested).
+path of the work books and ideal contacts); the two give the same state bit for bit (tested).
 
 *What differs from the bindings' ``mujoco.mj_step``.* The bindings turn a MuJoCo *error*
 (``mju_error``: in ``mj_step`` only an arena too small for the step's allocations; physics
 instabilities are warnings, which :meth:`RigidVentricle.step` turns into a ``ValueError`` from
 ``MjData.warning`` on either loop) into a Python exception; a call from compiled code cannot, and
-MuJoCo's own handler ends the process. The rigid models' arenas are sized by MuJoCo for their few
+the process ends instead. The rigid models' arenas are sized by MuJoCo for their few
 bodies, joints and limits, far above what a step allocates.
 
 The compiled loop is cached on disk beside the batched kernel's, in a folder named after the
