@@ -253,14 +253,14 @@ class TrackingTask:
         np.maximum(acc.P_max, P, out=acc.P_max)
         acc.energy_J += power * self.control_dt
         done = (k == 0) & (acc.steps > 0)
-        any_done = done.any()
+        any_done, any_failed = done.any(), failed.any()
         zero = np.zeros(self.n)
         terms = {
             "track": -w["track"] * np.minimum(1.0, e2),
             "energy": -w["energy"] * np.minimum(1.0, power / self.power_max),
             "sv": zero,
             "p_max": zero,
-            "failure": np.where(failed, -w["failure"], zero) if failed.any() else zero,
+            "failure": np.where(failed, -w["failure"], zero) if any_failed else zero,
         }
         metrics: dict[str, np.ndarray] = {}
         if any_done:
@@ -281,7 +281,7 @@ class TrackingTask:
                                (acc.P_max - self._tgt[:, 3]) / self._tgt[:, 3], metrics["loop_error"]], axis=1)
             self.last[done] = signed[done]
         reward = terms["track"] + terms["energy"]
-        if any_done or terms["failure"] is not zero:  # the other terms are zero on most steps
+        if any_done or any_failed:  # the other terms are zero on most steps
             reward = reward + terms["sv"] + terms["p_max"] + terms["failure"]
         if any_done:
             acc.clear(done)

@@ -197,7 +197,7 @@ class RigidVentricle:
         effects: the mechanical effects to include, a subset of :data:`EFFECTS` (instead of
             ``mode``); ``()`` is the quasi-static limit, which equals the reduced model.
         loop: ``"compiled"`` (default) or ``"python"``, one of :data:`LOOPS`: how the physics
-            steps of a control step run. The results agree to rounding; the compiled loop takes
+            steps of a control step run. The two give the same state bit for bit; the compiled loop takes
             about a third of the Python loop's cost off a cycle. With the work books, without
             the contact effect, or where MuJoCo's shared library is not found beside its
             bindings (:func:`~softventricle.models.physics.rigid_loop.available`) the Python loop
@@ -295,14 +295,13 @@ class RigidVentricle:
         self._f_bias, self._f_grav = memoryview(d.qfrc_bias), memoryview(d.qfrc_gravcomp)
         self._f_cons = memoryview(d.qfrc_constraint)
         self._compiled = None
-        if self.loop == "compiled" and not (self.energy_books or self.ideal_contact):
-            from softventricle.models.physics.rigid_loop import CoupledLoop, available
+        from softventricle.models.physics import rigid_loop
 
-            if not available():  # no MuJoCo shared library beside the bindings: the Python loop
-                return
+        # the Python loop for the work books, the ideal contacts, or no MuJoCo shared library found
+        if self.loop == "compiled" and not (self.energy_books or self.ideal_contact) and rigid_loop.available():
             brake = m.eq_data[self.brake_id] if self.kind == "sea" else None
-            self._compiled = CoupledLoop(m, d, self.c, (self.plate_qadr, self.plate_dadr), self.muscle_acts, brake,
-                                         self._law)
+            self._compiled = rigid_loop.CoupledLoop(m, d, self.c, (self.plate_qadr, self.plate_dadr),
+                                                    self.muscle_acts, brake, self._law)
 
     # ------------------------------------------------------------------ pickling
 
@@ -330,7 +329,7 @@ class RigidVentricle:
             law = (theta_on, float(c.dx) / span, self.d_ed, float(self.k1), float(a.F_ext),
                    float(a.phi_M) * float(m.F_M0_N), float(a.phi_M) * float(m.k_t))
         self._law = law
-        self._activation = _muscle_activation_law(*law)
+        self._activation = lambda theta: actuation.tcpa_muscle_activation(theta, *law)  # a(θ), the Python loop's
         i_max = self.I_supply if self.tcpa_action == "duty" else self.I_max
         s_max = float(self.c.dx1) * max(1.0, (i_max / a.I_ref) ** 2) - self.d_ed
         if not m.F_M0_N - m.k_t * s_max > 0:
@@ -707,22 +706,6 @@ class RigidVentricle:
             "action": self.action,
             "power": power,
         }
-
-
-def _muscle_activation_law(theta_on: float, ds: float, d_ed: float, k1: float, F_ext: float, n0: float,
-                           n1: float):
-    """The TCPA muscles' activation a(θ) (1) as a function of the thermal state θ (1).
-
-    ``a = max(0, (k1·s + F_ext)/(n0 − n1·s))`` with the shortening from free length
-    s = (θ − θ_on)·ds − δ_ED above the activation onset θ_on, else −δ_ED (m): the activation
-    whose stiff-actuator static equilibrium is the reduced model's compression (module
-    docstring); the ``"force"`` model passes ds = 1/span, k1 = n0 = 1, n1 = d_ed = F_ext = 0.
-    """
-
-    def activation(theta: float) -> float:
-        return actuation.tcpa_muscle_activation(theta, theta_on, ds, d_ed, k1, F_ext, n0, n1)
-
-    return activation
 
 
 # --------------------------------------------------------------------------- whole cycles
