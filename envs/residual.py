@@ -23,6 +23,20 @@ agent acts at every step.
 
 The observation gains :data:`RESIDUAL_OBS`: b_k, and the baseline's knobs (level, t_on and
 t_hold as fractions of the cycle; a TCPA's t_hold is its t_on).
+
+With ``residual_law="integral"`` the action moves a correction c instead of being one: each
+control step c ← clip(c + a·Δt/(m·t_cycle), −1, 1), m = :data:`INTEGRAL_CYCLES` (a full action
+held for m cycles moves c by 1), and the command is
+
+    b_k active:   u = clip(b_k + s·c, lo, hi)
+    b_k neutral:  u = b_k (the heater off fills, the SEA's hold holds)
+
+with c = 0 at each episode's start and observed (:data:`INTEGRAL_OBS`). So a = 0 holds the
+correction reached, and a policy that reads the last cycle's errors integrates them, cycle to
+cycle, as iterative learning control does: the per-plant correction is a state the policy can
+hold, not an output it must recompute from observations its own correction changes
+(docs/controllers.md §4.2b measures why that matters). The baseline schedule is still a = 0
+from the start of an episode.
 """
 
 from __future__ import annotations
@@ -40,17 +54,40 @@ BASELINES: tuple[str | None, ...] = (None, "schedule")
 RESIDUAL_OBS: tuple[str, ...] = ("baseline", "baseline_level", "baseline_t_on", "baseline_t_hold")
 """Observations appended with a baseline: b_k (native command), the knobs (duty 1, t/t_cycle)."""
 
+RESIDUAL_LAWS: tuple[str, ...] = ("direct", "integral")
+"""Values of the environments' ``residual_law``: the action is the correction, or moves it (module docstring)."""
+
+INTEGRAL_CYCLES = 5
+"""Cycles a full action of the integral law takes to move the correction by 1 (a policy's small
+bias then moves the correction little over an episode; a correction is held for many cycles)."""
+
+INTEGRAL_OBS: tuple[str, ...] = ("correction", "SV_error_last_pct", "P_max_error_last_pct")
+"""The observations appended with ``residual_law="integral"``: the correction c in [−1, 1], and
+the last completed cycle's signed relative SV and P_max errors in percent (0 before the first
+cycle ends): the errors an integrating policy reads, at order one (a correction's worth is a
+few hundredths of relative error; the fractions of :data:`~softventricle.envs.task.FEEDBACK_OBS`
+are at that scale, which a network's first layer learns to amplify only slowly)."""
+
 DEFAULT_SCALE = 0.1
 """The default ``residual_scale``: a full action moves the command by a tenth of its range."""
 
 
-def check_residual(baseline: Any, residual_scale: Any) -> None:
+def residual_obs(baseline: str | None, residual_law: str = "direct") -> tuple[str, ...]:
+    """The observation names a baseline appends (none without one)."""
+    if baseline is None:
+        return ()
+    return RESIDUAL_OBS + (INTEGRAL_OBS if residual_law == "integral" else ())
+
+
+def check_residual(baseline: Any, residual_scale: Any, residual_law: Any = "direct") -> None:
     """Check the residual arguments (before anything is built).
 
     Raises:
-        ValueError: naming the argument, for a baseline not in :data:`BASELINES` or a scale
-            outside (0, 1].
+        ValueError: naming the argument, for a baseline not in :data:`BASELINES`, a scale
+            outside (0, 1] or a law not in :data:`RESIDUAL_LAWS`.
     """
+    if not isinstance(residual_law, str) or residual_law not in RESIDUAL_LAWS:
+        raise ValueError(f"residual_law={residual_law!r} is not valid; valid: {', '.join(RESIDUAL_LAWS)}")
     if baseline not in BASELINES:
         raise ValueError(f"baseline={baseline!r} is not valid; valid: None, 'schedule'")
     if isinstance(residual_scale, bool) or not isinstance(residual_scale, int | float) or not (
@@ -94,10 +131,13 @@ class ResidualAction:
         I_max: the largest current (A) with ``"current"``.
         to_native: the environment's map from its actions to commands (``native_command``).
         to_action: its inverse (``env_action``), for the float32 rounding of the baseline.
+        law: ``"direct"`` or ``"integral"`` (:data:`RESIDUAL_LAWS`).
     """
 
     def __init__(self, n: int, kind: str, control_dt: float, scale: float, tcpa_action: str, I_max: float,
-                 to_native, to_action) -> None:
+                 to_native, to_action, law: str = "direct") -> None:
+        self.law = law
+        self.correction = np.zeros(n)  # c of the integral law
         self.n, self.kind, self.control_dt, self.scale = n, kind, float(control_dt), float(scale)
         self.tcpa_action, self.I_max = tcpa_action, float(I_max)
         self._to_native, self._to_action = to_native, to_action
@@ -116,6 +156,7 @@ class ResidualAction:
         Raises:
             ValueError: naming the knob, for a schedule out of range on its plant.
         """
+        self.correction[mask] = 0.0
         for j, i in enumerate(np.flatnonzero(mask)):
             self.params[i] = params[j]
             self.knobs[i] = (knobs[j]["level"], knobs[j]["t_on"], knobs[j]["t_hold"])
@@ -139,21 +180,30 @@ class ResidualAction:
         """The commands of actions in [−1, 1] on the baseline of :meth:`baseline` (the module's law)."""
         a = np.asarray(actions, dtype=float)
         b = self.command
+        if self.law == "integral":
+            rate = self.control_dt / (INTEGRAL_CYCLES * self.t_cycle)
+            self.correction = np.clip(self.correction + a * rate, -1.0, 1.0)
+            return np.where(b == 0.0, b, np.clip(b + self.step_size * self.correction, self.lo, self.hi))
         active = np.clip(b + self.step_size * a, self.lo, self.hi)
         z = np.sign(a) * np.maximum(0.0, 2.0 * np.abs(a) - 1.0)
         idle = np.clip(self.step_size * z, self.lo, self.hi)
         return np.where(b == 0.0, idle, active)
 
-    def observe(self) -> np.ndarray:
-        """The :data:`RESIDUAL_OBS` columns, shape (n, 4)."""
-        return np.column_stack([self.command, self.knobs[:, 0], self.knobs[:, 1] / self.t_cycle,
-                                self.knobs[:, 2] / self.t_cycle])
+    def observe(self, last: np.ndarray) -> np.ndarray:
+        """The :data:`RESIDUAL_OBS` columns (and, integral law, :data:`INTEGRAL_OBS`), shape (n, 4 or 7).
+
+        ``last``: the task's last-cycle signed SV and P_max errors (columns 0 and 1; 1).
+        """
+        cols = [self.command, self.knobs[:, 0], self.knobs[:, 1] / self.t_cycle, self.knobs[:, 2] / self.t_cycle]
+        if self.law == "integral":
+            cols += [self.correction, 100.0 * last[:, 0], 100.0 * last[:, 1]]
+        return np.column_stack(cols)
 
     def get_state(self) -> dict[str, Any]:
         """What affects the future: the schedules (plants, knobs), the SEA release under way, the commands."""
         return {"params": list(self.params), "knobs": self.knobs.copy(),
                 "release": None if self.schedule is None else self.schedule._release.copy(),
-                "command": self.command.copy()}
+                "command": self.command.copy(), "correction": self.correction.copy()}
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore :meth:`get_state`."""
@@ -163,3 +213,4 @@ class ResidualAction:
             self.set(np.ones(self.n, dtype=bool), list(state["params"]), knobs)
             self.schedule._release = state["release"].copy()
         self.command = state["command"].copy()
+        self.correction = state.get("correction", np.zeros(self.n)).copy()

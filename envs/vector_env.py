@@ -30,7 +30,7 @@ from gymnasium.vector.utils import batch_space
 
 from softventricle.envs import targets as targets_mod
 from softventricle.envs.arguments import check_env_arguments, check_render_options
-from softventricle.envs.residual import DEFAULT_SCALE, RESIDUAL_OBS, ResidualAction, baseline_knobs, check_residual
+from softventricle.envs.residual import DEFAULT_SCALE, ResidualAction, baseline_knobs, check_residual, residual_obs
 from softventricle.envs.task import CYCLE_METRICS, OBS_BOUND, REWARD_TERMS, TrackingTask
 from softventricle.envs.ventricle_env import (
     DEFAULT_BACKEND,
@@ -108,6 +108,7 @@ class VectorVentricleEnv(VectorEnv):
         feedback_obs: bool = False,
         baseline: str | None = None,
         residual_scale: float = DEFAULT_SCALE,
+        residual_law: str = "direct",
         autoreset_mode: AutoresetMode | str = AutoresetMode.SAME_STEP,
         render_mode: str | None = None,
         width: int = 480,
@@ -127,7 +128,7 @@ class VectorVentricleEnv(VectorEnv):
                             control_dt=control_dt, physics_dt=physics_dt, tcpa_action=tcpa_action, I_max=I_max,
                             weights=weights, lookahead=lookahead, lookahead_dt=lookahead_dt,
                             targets_file=targets_file, target_plant=target_plant, feedback_obs=feedback_obs)
-        check_residual(baseline, residual_scale)
+        check_residual(baseline, residual_scale, residual_law)
         mode = check_autoreset_mode(autoreset_mode)
         check_render_options(render_mode, None, width, height)
         if camera is not None:
@@ -154,11 +155,11 @@ class VectorVentricleEnv(VectorEnv):
         self.task = TrackingTask(num_envs, self.kind, self.t_cycle, self.control_dt,
                                  power_max(self.base, tcpa_action, self.I_max), weights, lookahead, lookahead_dt,
                                  feedback_obs)
-        self.baseline, self.residual_scale = baseline, float(residual_scale)
+        self.baseline, self.residual_scale, self.residual_law = baseline, float(residual_scale), residual_law
         self.residual = None if baseline is None else ResidualAction(
             num_envs, self.kind, self.control_dt, self.residual_scale, tcpa_action, self.I_max, native_command,
-            env_action)
-        self.observation_names = self.task.names + (RESIDUAL_OBS if self.residual is not None else ())
+            env_action, residual_law)
+        self.observation_names = self.task.names + residual_obs(baseline, residual_law)
         """The names of a sub-env's observation entries, in order."""
         self.single_action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         self.single_observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (len(self.observation_names),), np.float32)
@@ -217,6 +218,38 @@ class VectorVentricleEnv(VectorEnv):
         self.task.restart(mask)
         self.steps[mask] = 0
 
+    def mirror(self, source: VectorVentricleEnv, mask: np.ndarray) -> None:
+        """Start the sub-envs in ``mask`` on ``source``'s current episodes: its plants, targets, baselines.
+
+        From rest, as a reset does; nothing is drawn (the episodes are ``source``'s). The
+        zero-correction twin of a residual training run follows its policy's sub-envs so
+        (:class:`~softventricle.controllers.rl.wrappers.TwinReward`).
+
+        Raises:
+            ValueError: for a ``source`` of another size, preset or control step.
+        """
+        if (source.num_envs, source.preset, source.control_dt) != (self.num_envs, self.preset, self.control_dt):
+            raise ValueError(f"source has {source.num_envs} sub-envs of {source.preset!r} at {source.control_dt} s: "
+                             f"must match this env's {self.num_envs} of {self.preset!r} at {self.control_dt} s")
+        mask = np.asarray(mask, dtype=bool)
+        if not mask.any():
+            return
+        idx = np.flatnonzero(mask)
+        for i in idx:
+            self.params[i] = source.params[i]
+            self.task.set_target(int(i), source.task.targets[i])
+            self.target_names[i] = source.target_names[i]
+            self._panels[i] = None
+        if self.residual is not None:
+            knobs = [dict(zip(("level", "t_on", "t_hold"), source.residual.knobs[i], strict=True)) for i in idx]
+            self.residual.set(mask, [self.params[i] for i in idx], knobs)
+        self.physics.set_params([self.params[i] for i in idx], mask)
+        self.physics.reset(mask)
+        self.task.restart(mask)
+        self.steps[mask] = 0
+        self._pending[mask] = False
+        self._obs[mask] = self._observe(self.physics.readouts())[mask]
+
     # ------------------------------------------------------------------ gym API
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict[str, Any] | None = None):
@@ -245,7 +278,7 @@ class VectorVentricleEnv(VectorEnv):
         if self.residual is None:
             return obs
         self.residual.baseline(r)
-        return np.concatenate([obs, self.residual.observe().astype(np.float32)], axis=1)
+        return np.concatenate([obs, self.residual.observe(self.task.last).astype(np.float32)], axis=1)
 
     def step(self, actions):
         """Step every sub-env; those whose episode ends are reset in the same step (or the next)."""

@@ -12,7 +12,7 @@ from gymnasium import spaces
 
 from softventricle.envs import targets as targets_mod
 from softventricle.envs.arguments import check_env_arguments
-from softventricle.envs.residual import DEFAULT_SCALE, RESIDUAL_OBS, ResidualAction, baseline_knobs, check_residual
+from softventricle.envs.residual import DEFAULT_SCALE, ResidualAction, baseline_knobs, check_residual, residual_obs
 from softventricle.envs.task import CYCLE_METRICS, OBS_BOUND, REWARD_TERMS, TASK_READOUTS, TrackingTask
 from softventricle.models.physics import PhysicalRangeError, ReducedPhysics
 from softventricle.models.physics.parameters import PARAMETERS, VentricleParams, get_preset, with_overrides
@@ -197,7 +197,8 @@ class VentricleEnv(gym.Env):
     | 9 + 2k | target volume there | (V* − mean V*)/10 | mL |
     | + 0, 1 (``feedback_obs``) | (P − P*)/ΔP*, (V − V*)/ΔV* now, spans of the target | 1 | 1 |
     | + 2, 3, 4 (``feedback_obs``) | last cycle's (SV − SV*)/SV*, (P_max − P_max*)/P_max*, loop error | 1 | 1 |
-    | last 4 (``baseline``) | the baseline's command b_k now; its level, t_on/t_cycle, t_hold/t_cycle | 1 | native; 1 |
+    | + 4 (``baseline``) | the baseline's command b_k now; its level, t_on/t_cycle, t_hold/t_cycle | 1 | native; 1 |
+    | + 3 (``residual_law="integral"``) | the correction c; last cycle's SV and P_max errors | 1; ×100 | 1; % |
 
     ## Rewards
 
@@ -251,6 +252,8 @@ class VentricleEnv(gym.Env):
       target's generating schedule, or ``reset(options={"baseline": {knobs}})``) by up to
       ``residual_scale`` (0.1) of the command's range, with a dead zone where the baseline
       is neutral; a = 0 is the baseline schedule exactly (:mod:`softventricle.envs.residual`).
+      ``residual_law`` — ``"direct"`` (default, that law) or ``"integral"``: the action moves an
+      observed correction c (5 cycles of a full action move it by 1) that the active steps add.
     * ``render_mode="rgb_array"`` — the rigid model's 3-D view beside the live P–V panel
       (``camera``, ``width``, ``height``); the reduced backend renders the panel alone.
 
@@ -290,6 +293,7 @@ class VentricleEnv(gym.Env):
         feedback_obs: bool = False,
         baseline: str | None = None,
         residual_scale: float = DEFAULT_SCALE,
+        residual_law: str = "direct",
     ) -> None:
         if backend not in BACKENDS:
             raise ValueError(f"backend={backend!r} is not valid; valid: {', '.join(BACKENDS)}")
@@ -298,7 +302,7 @@ class VentricleEnv(gym.Env):
                             weights=weights, lookahead=lookahead, lookahead_dt=lookahead_dt,
                             targets_file=targets_file, target_plant=target_plant, feedback_obs=feedback_obs,
                             render_mode=render_mode, camera=camera, width=width, height=height)
-        check_residual(baseline, residual_scale)
+        check_residual(baseline, residual_scale, residual_law)
         if target_set not in targets_mod.TARGET_SETS:
             raise ValueError(f"target_set={target_set!r} is not valid; valid: {', '.join(targets_mod.TARGET_SETS)}")
         self.base = build_params(preset, params)
@@ -321,10 +325,11 @@ class VentricleEnv(gym.Env):
         if self.task.steps_per_cycle * self.control_dt != self.t_cycle and abs(
                 self.task.steps_per_cycle * self.control_dt - self.t_cycle) > 1e-9 * self.t_cycle:
             raise ValueError(f"control_dt={control_dt} does not divide t_cycle={self.t_cycle} s into whole steps")
-        self.baseline, self.residual_scale = baseline, float(residual_scale)
+        self.baseline, self.residual_scale, self.residual_law = baseline, float(residual_scale), residual_law
         self.residual = None if baseline is None else ResidualAction(
-            1, self.kind, self.control_dt, self.residual_scale, tcpa_action, self.I_max, native_command, env_action)
-        self.observation_names = self.task.names + (RESIDUAL_OBS if self.residual is not None else ())
+            1, self.kind, self.control_dt, self.residual_scale, tcpa_action, self.I_max, native_command, env_action,
+            residual_law)
+        self.observation_names = self.task.names + residual_obs(baseline, residual_law)
         """The names of the observation's entries, in order."""
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (len(self.observation_names),), np.float32)
@@ -435,7 +440,7 @@ class VentricleEnv(gym.Env):
         if self.residual is None:
             return obs
         self.residual.baseline({k: np.array([v]) for k, v in r.items()})
-        return np.concatenate([obs, self.residual.observe()[0].astype(np.float32)])
+        return np.concatenate([obs, self.residual.observe(self.task.last)[0].astype(np.float32)])
 
     def _breach(self, r: dict[str, float]) -> str | None:
         """Why the state is physically unacceptable, or None."""

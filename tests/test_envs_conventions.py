@@ -14,6 +14,7 @@ from gymnasium.vector import AutoresetMode
 
 import softventricle.envs  # noqa: F401 - registers the ids
 from softventricle.envs import EPISODE_CYCLES
+from softventricle.envs.residual import INTEGRAL_CYCLES
 from softventricle.envs.sb3 import SB3VecEnv
 from softventricle.envs.schedules import Schedule
 from softventricle.envs.targets import library_targets
@@ -114,13 +115,14 @@ def test_make_vec_accepts_render_mode():
         VectorVentricleEnv(preset="sea", num_envs=2, render_mode="human")
 
 
+@pytest.mark.parametrize("law", ["direct", "integral"])
 @pytest.mark.parametrize("preset", ["tcpa", "sea"])
-def test_a_residual_of_zero_is_the_baseline_schedule_bit_for_bit(preset):
+def test_a_residual_of_zero_is_the_baseline_schedule_bit_for_bit(preset, law):
     target = library_targets(preset, "held_out")[0]
     knobs = target.meta["schedule"]
-    res = VentricleEnv(preset=preset, baseline="schedule", target_plant=True)
+    res = VentricleEnv(preset=preset, baseline="schedule", target_plant=True, residual_law=law)
     plain = VentricleEnv(preset=preset, target_plant=True)
-    assert res.observation_space.shape[0] == plain.observation_space.shape[0] + 4
+    assert res.observation_space.shape[0] == plain.observation_space.shape[0] + (4 if law == "direct" else 7)
     o_res, _ = res.reset(seed=2, options={"target": target})
     plain.reset(seed=2, options={"target": target})
     sched = Schedule(plain._params, plain.control_dt, knobs["level"], knobs["t_on"], knobs.get("t_hold", knobs["t_on"]))
@@ -134,8 +136,8 @@ def test_a_residual_of_zero_is_the_baseline_schedule_bit_for_bit(preset):
             errors.append((i_res["cycle"]["loop_error"], i_pl["cycle"]["loop_error"]))
     assert len(errors) == 2 and all(a == b for a, b in errors)
     # the vector env's sub-env is the single one, with the residual too
-    vec = VectorVentricleEnv(preset=preset, num_envs=1, baseline="schedule", target_plant=True)
-    single = VentricleEnv(preset=preset, baseline="schedule", target_plant=True)
+    vec = VectorVentricleEnv(preset=preset, num_envs=1, baseline="schedule", target_plant=True, residual_law=law)
+    single = VentricleEnv(preset=preset, baseline="schedule", target_plant=True, residual_law=law)
     ov, _ = vec.reset(seed=4, options={"target": target})
     os_, _ = single.reset(seed=4, options={"target": target})
     assert np.array_equal(ov[0], os_)
@@ -145,7 +147,39 @@ def test_a_residual_of_zero_is_the_baseline_schedule_bit_for_bit(preset):
         assert np.array_equal(ov[0], os_) and rv[0] == rs
 
 
+@pytest.mark.parametrize("preset", ["tcpa", "sea"])
+def test_the_integral_law_moves_an_observed_correction_that_the_active_steps_add(preset):
+    target = library_targets(preset, "held_out")[0]
+    env = VentricleEnv(preset=preset, baseline="schedule", target_plant=True, residual_law="integral")
+    obs, _ = env.reset(seed=5, options={"target": target})
+    col = env.observation_names.index("correction")
+    assert obs[col] == 0.0
+    spc = env.task.steps_per_cycle
+    commands, baselines = [], []
+    step = env.physics.step
+    env.physics.step = lambda u: (commands.append(float(u)), step(u))[1]  # the command applied
+    m = INTEGRAL_CYCLES
+    for k in range(spc):  # a = 0.5 held for a cycle moves c by 0.5/m (a full action for m cycles: by 1)
+        baselines.append(env.residual.command[0])
+        obs, *_ = env.step(np.array([0.5], np.float32))
+        assert obs[col] == pytest.approx(0.5 * (k + 1) / (m * spc), rel=1e-6)
+    b, u = np.array(baselines), np.array(commands)
+    neutral = b == 0.0
+    assert neutral.any() and (~neutral).any()
+    assert np.array_equal(u[neutral], b[neutral])  # the neutral command stays: the heater off, the SEA's hold
+    c = 0.5 * np.arange(1, spc + 1) / (m * spc)
+    hi = 1.0
+    np.testing.assert_allclose(u[~neutral], np.minimum(b[~neutral] + 0.1 * c[~neutral], hi), atol=1e-6)
+    for _ in range(2 * m * spc):  # clipped to its range
+        obs, *_ = env.step(np.array([1.0], np.float32))
+    assert obs[col] == 1.0
+    obs, _ = env.reset(seed=5, options={"target": target})
+    assert obs[col] == 0.0  # each episode starts at the baseline
+
+
 def test_the_residual_arguments_are_checked():
+    with pytest.raises(ValueError, match="residual_law='pid' is not valid"):
+        VentricleEnv(preset="tcpa", baseline="schedule", residual_law="pid")
     with pytest.raises(ValueError, match="baseline='plan' is not valid"):
         VentricleEnv(preset="tcpa", baseline="plan")
     with pytest.raises(ValueError, match="residual_scale=0 is out of range"):

@@ -74,6 +74,25 @@ ones; a first run with 0.1 drifted to 2–6× the baseline's loop error within 2
 the tracking errors observed; each target on its own plant with R2 randomised ±30 %; the
 energy term off."""
 
+RESIDUAL_LAW = {"tcpa": "integral", "sea": "direct"}
+"""The residual law at the residual level, per actuator (:data:`~softventricle.envs.residual.RESIDUAL_LAWS`).
+
+The TCPA's action moves a correction it observes (an integrator): the evaluation plants need a
+correction of the heating level held over the cycles, which a policy that reads only the last
+cycle's errors cannot hold while its own correction moves those errors (a proportional law on
+the last cycle's SV error reaches 0.87× the optimised schedule's loop error on the held-out
+targets, the same law integrated 0.58×; docs/controllers.md §4.2b). The SEA's shipped policy
+acts directly (and beats its baseline so)."""
+
+RESIDUAL_TWIN_REWARD = {"tcpa": 1000.0, "sea": 0.0}
+"""The twin's reward scale at the residual level, per actuator (0: the environment's own reward).
+
+The TCPA trains on the improvement over its zero-correction twin, 1000·(r − r₀) per step: the
+evaluation plants' optimal corrections move the loop error by a few thousandths, a tenth of the
+spread of the baseline's loop error over the plants (0.0008–0.026 on the held-out targets), and
+on its own reward PPO never beat the zero residual (docs/controllers.md §4.2b). The SEA's policy
+beats its baseline on its own reward (and ships so)."""
+
 RESIDUAL_EXTRA_TARGETS = {"tcpa": 1024, "sea": 256}
 """Extra training targets at the residual level: the SEA's generator (seed 1) draws a loop
 that is not periodic after 12 cycles at its 302nd target, so the SEA trains on the first 256."""
@@ -180,6 +199,9 @@ class TrainConfig:
         dead_band: :func:`dead_band`'s width (0: none).
         env: the environment's arguments (:data:`TRAIN_ENV`).
         hyper: the algorithm's keyword arguments (:data:`HYPER`).
+        twin_reward: 0 (the environment's own reward) or the scale of the twin's reward at
+            the residual level (:class:`~softventricle.controllers.rl.wrappers.TwinReward`;
+            :data:`RESIDUAL_TWIN_REWARD`).
     """
 
     preset: str = "tcpa"
@@ -196,6 +218,7 @@ class TrainConfig:
     dead_band: float = DEAD_BAND
     env: dict[str, Any] = field(default_factory=lambda: dict(TRAIN_ENV))
     hyper: dict[str, Any] = field(default_factory=dict)
+    twin_reward: float = 0.0
 
     def validate(self) -> TrainConfig:
         """The config with the algorithm's defaults filled in.
@@ -216,6 +239,12 @@ class TrainConfig:
                 and 0 <= self.seed < MAX_SEED - self.num_envs):
             raise ValueError(f"seed={self.seed!r} is out of range: must be a whole number in [0, "
                              f"{MAX_SEED - self.num_envs}) (sub-environment k is seeded seed + k, below 2^32)")
+        tw = self.twin_reward
+        if isinstance(tw, bool) or not isinstance(tw, int | float) or not (np.isfinite(tw) and tw >= 0):
+            raise ValueError(f"twin_reward={tw!r} is out of range: must be a finite number ≥ 0 (0: the env's reward)")
+        if tw and not (self.residual and self.backend == "reduced"):
+            raise ValueError(f"twin_reward={tw!r}: the twin runs at the residual level on the reduced backend only "
+                             "(its zero action is the baseline schedule; 0 elsewhere)")
         if not (isinstance(self.extra_targets, int) and self.extra_targets >= 0):
             raise ValueError(f"extra_targets={self.extra_targets!r} is out of range: must be a whole number ≥ 0")
         if self.cycle_level:
@@ -277,6 +306,9 @@ def default_config(preset: str, algo: str, level: str = "cycle", **overrides) ->
                 "dead_band": 0.0, "extra_targets": RESIDUAL_EXTRA_TARGETS[kind]}
         if algo in ("ppo", "sac"):
             base["hyper"] = {"policy_kwargs": {"log_std_init": RESIDUAL_LOG_STD[kind]}}
+        base["twin_reward"] = RESIDUAL_TWIN_REWARD[kind]
+        if RESIDUAL_LAW[kind] != "direct":
+            base["env"]["residual_law"] = RESIDUAL_LAW[kind]
     else:
         base = {"num_envs": CYCLE_NUM_ENVS, "steps": CYCLE_STEPS[algo], "env": dict(CYCLE_TRAIN_ENV),
                 "hyper": dict(CYCLE_HYPER[algo]), "checkpoint_every": 25_600, "eval_every": 25_600,

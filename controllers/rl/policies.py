@@ -30,11 +30,9 @@ def policy_observation_names(cfg: TrainConfig) -> tuple[str, ...]:
 
         return OBS_NAMES
     names = observation_names(cfg.env.get("lookahead", 4), cfg.env.get("feedback_obs", False))
-    if cfg.env.get("baseline") is not None:
-        from softventricle.envs.residual import RESIDUAL_OBS
+    from softventricle.envs.residual import residual_obs
 
-        names = names + RESIDUAL_OBS
-    return names
+    return names + residual_obs(cfg.env.get("baseline"), cfg.env.get("residual_law", "direct"))
 
 
 @dataclass
@@ -54,7 +52,8 @@ class Policy:
     def env_kwargs(self) -> dict[str, Any]:
         """The observation-defining arguments of the environment it was trained in."""
         env = self.meta["env"]
-        return {k: env[k] for k in ("lookahead", "lookahead_dt", "feedback_obs", "baseline", "residual_scale")
+        return {k: env[k] for k in ("lookahead", "lookahead_dt", "feedback_obs", "baseline", "residual_scale",
+                                      "residual_law")
                 if k in env}
 
     @property

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from softventricle.controllers.rl.config import TrainConfig, algo_class
@@ -36,7 +37,9 @@ def check_run_folder(cfg: TrainConfig, out: Path, resume: bool) -> dict | None:
         check_checkpoint(out, entry, cfg.algo)
         before = read_json(saved, "a training run's config", ("algo", "preset"))
         now = cfg.to_json()
-        diff = [k for k in now if k != "steps" and before.get(k) != now[k]]
+        fields = {f.name: f for f in dataclasses.fields(TrainConfig)}  # a field newer than the run: its default
+        default = {k: f.default for k, f in fields.items() if f.default is not dataclasses.MISSING}
+        diff = [k for k in now if k != "steps" and before.get(k, default.get(k)) != now[k]]
         if diff:
             raise ValueError(f"--resume: the run in {out} was started with other settings ({', '.join(diff)})")
     elif entry is not None or (out / "checkpoints").is_dir():

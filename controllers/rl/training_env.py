@@ -62,7 +62,12 @@ def make_vec_env(cfg: TrainConfig, targets_file: Path | str | None, target_set: 
         from softventricle.envs.vector_env import VectorVentricleEnv
 
         vec = VectorVentricleEnv(num_envs=cfg.num_envs, max_episode_steps=n_steps, **kw)
-        return VecMonitor(DeadBand(SB3VecEnv(vec), vec.kind, cfg.dead_band))
+        inner = DeadBand(SB3VecEnv(vec), vec.kind, cfg.dead_band)
+        if cfg.twin_reward:
+            from softventricle.controllers.rl.wrappers import TwinReward
+
+            inner = TwinReward(inner, vec, VectorVentricleEnv(num_envs=cfg.num_envs, **kw), cfg.twin_reward)
+        return VecMonitor(inner)
     import gymnasium as gym
 
     from softventricle.controllers.rl.wrappers import DeadBand
