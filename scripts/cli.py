@@ -221,8 +221,16 @@ class _Terminated(BaseException):
     """SIGTERM (handled like Ctrl-C: atomic writers leave nothing at the output path)."""
 
 
-def _raise_terminated(signum, frame) -> None:
-    raise _Terminated
+def _stop_once(signum, frame) -> None:
+    """Raise the signal's exception once; later SIGINTs and SIGTERMs wait until it is handled.
+
+    A second Ctrl-C (or a SIGTERM forwarded with it, as ``timeout`` does) arriving while the
+    command cleans up would otherwise replace the first exception, and its note of what was
+    kept, by one that says nothing was.
+    """
+    for other in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(other, signal.SIG_IGN)
+    raise KeyboardInterrupt if signum == signal.SIGINT else _Terminated
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
@@ -253,8 +261,8 @@ def main(argv: list[str] | None = None) -> int:
     mujoco_warning = mujoco.get_mju_user_warning()
     mujoco.set_mju_user_warning(lambda message: None)
     main_thread = threading.current_thread() is threading.main_thread()
-    previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, _raise_terminated),
-                signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler)} if main_thread else {}
+    previous = {signal.SIGTERM: signal.signal(signal.SIGTERM, _stop_once),
+                signal.SIGINT: signal.signal(signal.SIGINT, _stop_once)} if main_thread else {}
     try:
         with warnings.catch_warnings():
             warnings.showwarning = _one_line_warning

@@ -337,13 +337,35 @@ def test_every_subcommand_stops_on_ctrl_c_or_sigterm_with_one_line(interrupt, co
 
     def stopped(*args, **kwargs):
         if interrupt is None:
-            cli._raise_terminated(signal.SIGTERM, None)
+            cli._stop_once(signal.SIGTERM, None)
         raise interrupt
 
     monkeypatch.setattr(cli, "simulate", stopped)
     assert main(["simulate", "--preset", "tcpa"]) == code
     err = capsys.readouterr().err
     assert err == f"ventricle simulate: {word}; no file written\n"
+
+
+@pytest.mark.parametrize("second", [signal.SIGINT, signal.SIGTERM])
+def test_a_second_signal_during_the_clean_up_keeps_the_first_ones_account(second, monkeypatch, capsys):
+    """A double Ctrl-C (or ``timeout`` forwarding a SIGTERM beside it) said "no file written" after a
+    ``train`` had kept its checkpoints."""
+    import os
+
+    from softventricle.scripts import cli
+
+    def stopped(*args, **kwargs):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)  # the first: the CLI's handler raises KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            os.kill(os.getpid(), second)  # the second, while the command says what it kept
+            exc.add_note("kept: the run folder")
+            raise
+
+    monkeypatch.setattr(cli, "simulate", stopped)
+    assert main(["simulate", "--preset", "tcpa"]) == 130
+    assert capsys.readouterr().err == "ventricle simulate: interrupted; kept: the run folder\n"
+    assert signal.getsignal(signal.SIGINT) is not signal.SIG_IGN  # the handlers are restored afterwards
 
 
 @pytest.mark.slow

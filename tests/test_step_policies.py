@@ -13,7 +13,7 @@ from softventricle.controllers.rl import POLICY_DIR
 
 SHIPPED = [p for p in ("tcpa", "sea") if (POLICY_DIR / f"{p}-step.zip").is_file()]
 IDS = {"tcpa": "SoftVentricle/TCPA-v0", "sea": "SoftVentricle/SEA-v0"}
-MAKE = {"baseline": "schedule", "residual_scale": 0.02, "feedback_obs": True}
+MAKE = {"baseline": "schedule", "residual_scale": 0.02, "residual_law": "integral", "feedback_obs": True}
 """What the policies were trained with (their .json's ``env``), as a user passes it to ``gymnasium.make``."""
 
 

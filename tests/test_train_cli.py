@@ -36,6 +36,8 @@ def test_the_residual_level_trains_on_the_registered_envs_own_action():
     cfg = rl.default_config("sea", "td3", "residual")
     assert cfg.level == "residual" and cfg.env["baseline"] == "schedule" and cfg.env["control_dt"] == 0.1
     assert cfg.dead_band == 0.0 and cfg.hyper["action_noise_sigma"] == 0.1
-    assert rl.policy_observation_names(cfg)[-4:] == ("baseline", "baseline_level", "baseline_t_on", "baseline_t_hold")
+    assert cfg.env["residual_law"] == "integral" and cfg.twin_reward == rl.RESIDUAL_TWIN_REWARD > 0
+    assert rl.policy_observation_names(cfg)[-7:] == ("baseline", "baseline_level", "baseline_t_on", "baseline_t_hold",
+                                                     "correction", "SV_error_last_pct", "P_max_error_last_pct")
     assert rl.reproduce_command(cfg).startswith("ventricle train --preset sea --algo td3 --level residual")
-    assert rl.default_config("tcpa", "ppo", "residual").hyper["policy_kwargs"] == {"log_std_init": -1.5}
+    assert rl.default_config("tcpa", "ppo", "residual").hyper["policy_kwargs"] == {"log_std_init": -0.5}

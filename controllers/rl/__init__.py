@@ -35,6 +35,9 @@ from softventricle.controllers.rl.config import (
     OFF_POLICY,
     POLICY_DIR,
     POLICY_FORMAT,
+    RESIDUAL_HYPER,
+    RESIDUAL_TRAIN_ENV,
+    RESIDUAL_TWIN_REWARD,
     TRAIN_ENV,
     TrainConfig,
     dead_band,
@@ -64,7 +67,8 @@ from softventricle.controllers.rl.training import check_run_folder, train
 
 __all__ = [
     "ALGOS", "CYCLE_HYPER", "CYCLE_NUM_ENVS", "CYCLE_STEPS", "CYCLE_TRAIN_ENV", "DEAD_BAND", "DEFAULT_STEPS", "HYPER",
-    "LEVELS", "MAX_SEED", "NUM_ENVS", "OFF_POLICY", "POLICY_DIR", "POLICY_FORMAT", "TRAIN_ENV", "CycleLevel",
+    "LEVELS", "MAX_SEED", "NUM_ENVS", "OFF_POLICY", "POLICY_DIR", "POLICY_FORMAT", "RESIDUAL_HYPER",
+    "RESIDUAL_TRAIN_ENV", "RESIDUAL_TWIN_REWARD", "TRAIN_ENV", "CycleLevel",
     "Policy", "PolicyController", "TrainConfig", "WallClock", "check_archive", "check_checkpoint", "check_run_folder",
     "dead_band", "default_config", "latest_checkpoint", "load_policy", "policy_metadata", "policy_observation_names",
     "reproduce_command", "save_checkpoint", "save_model", "shipped_policy", "train", "versions", "write_json",

@@ -65,33 +65,32 @@ RESIDUAL_TRAIN_ENV: dict[str, Any] = {
     "weights": {"energy": 0.0},
     "baseline": "schedule",
     "residual_scale": 0.02,
+    "residual_law": "integral",
 }
 """The residual step level's training environment: the registered env's own observation and
-0.1 s control step, the action a correction of the episode's baseline schedule (the target's
-generating schedule, :mod:`softventricle.envs.residual`) by up to 0.02 of the command's
-range at every step (the evaluation plants' optimal duties lie within 0.013 of the nominal
-ones; a first run with 0.1 drifted to 2–6× the baseline's loop error within 2.2M steps);
-the tracking errors observed; each target on its own plant with R2 randomised ±30 %; the
-energy term off."""
+0.1 s control step, the action moving a correction of the episode's baseline schedule (the
+target's generating schedule, :mod:`softventricle.envs.residual`) of up to 0.02 of the
+command's range (the evaluation plants' optimal duties lie within 0.013 of the nominal ones;
+a first run with 0.1 drifted to 2–6× the baseline's loop error within 2.2M steps); the
+tracking errors observed; each target on its own plant with R2 randomised ±30 %; the energy
+term off.
 
-RESIDUAL_LAW = {"tcpa": "integral", "sea": "direct"}
-"""The residual law at the residual level, per actuator (:data:`~softventricle.envs.residual.RESIDUAL_LAWS`).
+``residual_law="integral"``: the action moves a correction the policy observes, and a zero
+action holds it. The evaluation plants need a correction held over the cycles, which a
+policy that reads only the last cycle's errors cannot hold while its own correction moves
+those errors: on the held-out TCPA targets a proportional law on the last cycle's SV error
+reaches 0.87× the optimised schedule's loop error at best (and is unstable from a gain 3×
+that one), the same law integrated 0.58×; with the direct law no TCPA PPO run beat the zero
+residual, and the SEA's shipped direct-law policy transferred to the rigid backend at 2.1×
+(docs/controllers.md §4.2b)."""
 
-The TCPA's action moves a correction it observes (an integrator): the evaluation plants need a
-correction of the heating level held over the cycles, which a policy that reads only the last
-cycle's errors cannot hold while its own correction moves those errors (a proportional law on
-the last cycle's SV error reaches 0.87× the optimised schedule's loop error on the held-out
-targets, the same law integrated 0.58×; docs/controllers.md §4.2b). The SEA's shipped policy
-acts directly (and beats its baseline so)."""
-
-RESIDUAL_TWIN_REWARD = {"tcpa": 1000.0, "sea": 0.0}
-"""The twin's reward scale at the residual level, per actuator (0: the environment's own reward).
-
-The TCPA trains on the improvement over its zero-correction twin, 1000·(r − r₀) per step: the
-evaluation plants' optimal corrections move the loop error by a few thousandths, a tenth of the
-spread of the baseline's loop error over the plants (0.0008–0.026 on the held-out targets), and
-on its own reward PPO never beat the zero residual (docs/controllers.md §4.2b). The SEA's policy
-beats its baseline on its own reward (and ships so)."""
+RESIDUAL_TWIN_REWARD = 1000.0
+"""The twin's reward scale at the residual level: the policy trains on the improvement over
+a zero-correction twin of each episode, 1000·(r − r₀) per step
+(:class:`~softventricle.controllers.rl.wrappers.TwinReward`). The evaluation plants' optimal
+corrections move the loop error by a few thousandths, a tenth of the spread of the baseline's
+loop error over the plants (0.0008–0.026 on the held-out TCPA targets), which the twin takes
+out of the return (docs/controllers.md §4.2b)."""
 
 RESIDUAL_EXTRA_TARGETS = {"tcpa": 1024, "sea": 256}
 """Extra training targets at the residual level: the SEA's generator (seed 1) draws a loop
@@ -117,19 +116,15 @@ HYPER: dict[str, dict[str, Any]] = {
 
 RESIDUAL_HYPER: dict[str, dict[str, Any]] = {
     "ppo": {"n_steps": 256, "batch_size": 1024, "n_epochs": 5, "gamma": 0.98, "gae_lambda": 0.95,
-            "learning_rate": 3e-4, "policy_kwargs": {"log_std_init": -0.5}},
-    "sac": {**HYPER["sac"], "policy_kwargs": {"log_std_init": -0.5}},
+            "learning_rate": "linear:3e-4", "policy_kwargs": {"log_std_init": -0.5}},
+    "sac": {**HYPER["sac"], "gradient_steps": 1, "policy_kwargs": {"log_std_init": -0.5}},
     "td3": HYPER["td3"],
 }
 """Hyperparameters at the residual step level: as :data:`HYPER`, with a small initial
-exploration (a correction of a few hundredths of the command is what the plants need)."""
-
-RESIDUAL_LOG_STD = {"tcpa": -1.5, "sea": -0.5}
-"""The initial log-std of PPO's and SAC's Gaussian at the residual level, per actuator. The
-TCPA's is smaller: while its heater is off an action beyond the dead zone (|a| > 0.5) heats
-the filling chamber, which a standard deviation of 0.6 (log-std −0.5, the SEA's) does at 40 %
-of the off-phase steps; with it a 3M-step TCPA run never came back to its baseline's loop
-error (0.020–0.037 against 0.0102 on the training targets), where the SEA's beat its own."""
+exploration (a correction of a few hundredths of the command is what the plants need), PPO's
+learning rate decaying linearly to zero over the run (``"linear:LR"``), and SAC at one
+gradient step per vector step (with two, a 150,000-step leaderboard run took up to 13.7 min
+on 2 shared cores, over the 10 min a run may take)."""
 
 CYCLE_HYPER: dict[str, dict[str, Any]] = {
     "ppo": {"n_steps": 10, "batch_size": 512, "n_epochs": 10, "gamma": 0.9, "gae_lambda": 0.9,
@@ -291,8 +286,9 @@ def default_config(preset: str, algo: str, level: str = "cycle", **overrides) ->
     Cycle level: :data:`CYCLE_TRAIN_ENV`, :data:`CYCLE_HYPER`, :data:`CYCLE_NUM_ENVS`,
     :data:`CYCLE_STEPS`, checkpoints and evaluations every 25,600 cycles. Step level:
     :data:`TRAIN_ENV`, :data:`HYPER`, :data:`NUM_ENVS`, :data:`DEFAULT_STEPS`. Residual:
-    :data:`RESIDUAL_TRAIN_ENV`, :data:`RESIDUAL_HYPER`, no dead band (the residual's own dead
-    zone keeps the neutral command).
+    :data:`RESIDUAL_TRAIN_ENV`, :data:`RESIDUAL_HYPER`, the twin's reward
+    (:data:`RESIDUAL_TWIN_REWARD`), no dead band (the integral residual law leaves a neutral
+    baseline command as it is).
     """
     if algo not in ALGOS:
         raise ValueError(f"algo={algo!r} is not valid; valid: {', '.join(ALGOS)}")
@@ -304,11 +300,7 @@ def default_config(preset: str, algo: str, level: str = "cycle", **overrides) ->
         kind = get_preset(preset).kind
         base = {"num_envs": NUM_ENVS[algo], "steps": DEFAULT_STEPS[algo], "env": dict(RESIDUAL_TRAIN_ENV),
                 "dead_band": 0.0, "extra_targets": RESIDUAL_EXTRA_TARGETS[kind]}
-        if algo in ("ppo", "sac"):
-            base["hyper"] = {"policy_kwargs": {"log_std_init": RESIDUAL_LOG_STD[kind]}}
-        base["twin_reward"] = RESIDUAL_TWIN_REWARD[kind]
-        if RESIDUAL_LAW[kind] != "direct":
-            base["env"]["residual_law"] = RESIDUAL_LAW[kind]
+        base["twin_reward"] = RESIDUAL_TWIN_REWARD
     else:
         base = {"num_envs": CYCLE_NUM_ENVS, "steps": CYCLE_STEPS[algo], "env": dict(CYCLE_TRAIN_ENV),
                 "hyper": dict(CYCLE_HYPER[algo]), "checkpoint_every": 25_600, "eval_every": 25_600,
