@@ -46,16 +46,19 @@ def test_a_shipped_step_policy_runs_with_plain_sb3_on_gym_make_for_one_cycle(pre
 @pytest.mark.slow  # the evaluation protocol on the 8 held-out targets: a few minutes
 @pytest.mark.parametrize("preset", SHIPPED)
 def test_the_shipped_step_policy_ratios_are_those_documented(preset):
-    """Re-measures the ratios of docs/controllers.md §6 (reduced backend) to 1 %."""
+    """Re-measures the ratios of docs/controllers.md §5 (reduced backend) to 1 %, and the issue's bars."""
     from softventricle.controllers import evaluate as ev
     from softventricle.controllers.rl import load_policy
     from softventricle.envs.targets import library_targets
 
-    documented = {"tcpa": {"oracle": 2.433, "optimised": 1.216, "open_loop": 0.02312},
-                  "sea": {"oracle": 0.713, "optimised": 0.526, "open_loop": 0.0388}}[preset]
+    documented = {"tcpa": {"oracle": 1.253, "optimised": 0.6264, "open_loop": 0.01191},
+                  "sea": {"oracle": 0.6468, "optimised": 0.4775, "open_loop": 0.03514}}[preset]
+    goals = {"tcpa": {"oracle": 1.5, "optimised": 0.8, "open_loop": 0.1},
+             "sea": {"oracle": 2.0, "optimised": 0.9, "open_loop": 0.2}}[preset]
     setup = ev.EvalSetup(preset, list(library_targets(preset, "held_out")))
     rows, _ = ev.evaluate(setup, ["oracle", "optimised", "open_loop", "ppo"], "reduced",
                           {"ppo": load_policy(POLICY_DIR / f"{preset}-step.zip")})
     means = ev.mean_loop_error(rows)
     for ref, ratio in documented.items():
         assert means["ppo"] / means[ref] == pytest.approx(ratio, rel=0.01), ref
+        assert means["ppo"] / means[ref] < goals[ref], ref  # the issue's bars
