@@ -62,3 +62,24 @@ def test_the_shipped_step_policy_ratios_are_those_documented(preset):
     for ref, ratio in documented.items():
         assert means["ppo"] / means[ref] == pytest.approx(ratio, rel=0.01), ref
         assert means["ppo"] / means[ref] < goals[ref], ref  # the issue's bars
+
+
+@pytest.mark.slow  # three laws on two held-out targets, 10 cycles each: about half a minute
+def test_an_integrating_residual_law_beats_the_memoryless_one_it_integrates():
+    """docs/controllers.md §4.2b: the same law on the last cycle's SV error, integrated, corrects more."""
+    from softventricle.scripts.residual_laws import law_loop_errors
+
+    zero = law_loop_errors("tcpa", "zero", 0.0, n_targets=2).mean()
+    direct = law_loop_errors("tcpa", "direct", 0.03, n_targets=2).mean()
+    integral = law_loop_errors("tcpa", "integral", 0.25, n_targets=2).mean()
+    assert integral < direct <= zero
+    assert integral < 0.8 * zero  # the per-plant correction the issue asks the policies for
+
+
+@pytest.mark.parametrize(("args", "name"), [(("tcpa", "pid", 1.0), "law"), (("tcpa", "integral", -1.0), "gain"),
+                                            (("tcpa", "integral", 1.0, 0.02, 9), "n_targets")])
+def test_the_residual_law_script_names_a_bad_argument(args, name):
+    from softventricle.scripts.residual_laws import law_loop_errors
+
+    with pytest.raises(ValueError, match=f"^{name}="):
+        law_loop_errors(*args)
