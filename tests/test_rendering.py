@@ -454,12 +454,28 @@ def test_committed_stills_show_what_the_code_draws():
     assert sorted(manifest["files"]) == sorted(s[0] for s in render.STILLS)
     for name, digest in manifest["files"].items():
         assert hashlib.sha256((img / name).read_bytes()).hexdigest() == digest, f"{name} is not the recorded still"
-    now = render.stills_loops(manifest["mode"])
     for preset, loops in manifest["loops"].items():
-        for backend, rec in loops.items():
-            for q, tol in (("P", 2e-3), ("V", 2e-3)):
-                np.testing.assert_allclose(now[preset][backend][q], rec[q], rtol=0, atol=tol,
-                                           err_msg=f"{preset} {backend} {q}: the stills show another loop")
+        _, result, _, reduced = render._stills_cycle(preset, manifest["mode"])
+        for backend, trace in (("rigid", result.trace), ("reduced", reduced)):
+            rec = loops[backend]
+            gap = _distance_to_loop(np.column_stack([rec["V"], rec["P"]]), np.column_stack([trace.V, trace.P]))
+            assert gap.max() < 2e-3, f"{preset} {backend}: the stills show another loop ({gap.max():.4g} mL/mmHg off)"
+
+
+def _distance_to_loop(points: np.ndarray, loop: np.ndarray) -> np.ndarray:
+    """Each point's distance (in the P–V plane, mL and mmHg) to the closed polyline ``loop``.
+
+    The stills show P–V loops, not times: a CPU's rounding moves the event-located SEA trace's
+    samples in time (0.3 mmHg at a sampled point of its steep pressure rise, on another CPU
+    than the one that drew the stills) while the loop itself stays within 1e-4 of the record.
+    """
+    a, b = loop, np.roll(loop, -1, axis=0)
+    ab = b - a
+    out = np.empty(len(points))
+    for i, q in enumerate(points):
+        t = np.clip(((q - a) * ab).sum(1) / np.maximum((ab * ab).sum(1), 1e-30), 0.0, 1.0)
+        out[i] = np.hypot(*(a + t[:, None] * ab - q).T).min()
+    return out
 
 
 def test_render_rate_times_the_whole_video_frame_and_the_bare_render_beside_it(monkeypatch):

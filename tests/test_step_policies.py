@@ -77,7 +77,8 @@ def test_an_integrating_residual_law_beats_the_memoryless_one_it_integrates():
 
 
 @pytest.mark.parametrize(("args", "name"), [(("tcpa", "pid", 1.0), "law"), (("tcpa", "integral", -1.0), "gain"),
-                                            (("tcpa", "integral", 1.0, 0.02, 9), "n_targets")])
+                                            (("tcpa", "integral", 1.0, 0.02, 9), "n_targets"),
+                                            (("tcpa", "integral", 1.0, 0.02, 1, "mujoco"), "backend")])
 def test_the_residual_law_script_names_a_bad_argument(args, name):
     from softventricle.scripts.residual_laws import law_loop_errors
 
