@@ -81,6 +81,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print("residual_laws: interrupted; nothing printed", file=sys.stderr)
+        return 130
     zero = rows[0][2].mean()
     print(f"| law ({args.preset}, {args.backend}) | gain (per % SV error) | mean loop error | / zero residual "
           "| per target |")
